@@ -2,6 +2,36 @@
 //!
 //! Architecture invariant: this crate does no I/O, no async and no HTTP. It takes
 //! a built scene, steps it, and reports through [`observer::Observer`].
+//!
+//! Map: `particles` (SoA store) · `bonds` (cohesive law, static array) ·
+//! `contact_law` + `contacts` (frictional contacts) · `neighbors` (cell grid,
+//! Verlet lists) · `adjacency` (race-free gathering) · `tools` + `mesh` +
+//! `geometry` (rigid triangle tools) · `integrate` (central differences) ·
+//! `timestep` · `energy` · `recorder` · `simulation` (the step pipeline) ·
+//! `run` (run loop, summary) · `checkpoint` · `packing` · `scene` (Scenario → Simulation).
+pub mod adjacency;
+pub mod bonds;
+pub mod checkpoint;
+pub mod contact_law;
+pub mod contacts;
+pub mod energy;
+pub mod error;
 pub mod geometry;
+pub mod integrate;
 pub mod mesh;
+pub mod neighbors;
+pub mod observer;
 pub mod packing;
+pub mod particles;
+pub mod recorder;
+pub mod run;
+pub mod scene;
+pub mod simulation;
+pub mod timestep;
+pub mod tools;
+
+pub use error::EngineError;
+pub use observer::{NullObserver, Observer, Progress};
+pub use run::{RunEnd, RunPlan};
+pub use scene::{build, build_with_packing, BuiltScene, SceneInfo};
+pub use simulation::{Settings, Simulation};

@@ -1,1 +1,14 @@
+//! rockcut-proto: the wire types shared by the rockcut server and client.
+//!
+//! Plain data with serde. Every quantity is SI and says its unit in its name
+//! (`_m`, `_s`, `_pa`, `_kg_m3`, `_n`, `_nm`) or its doc comment.
+//! Architecture invariant: this crate depends on serde only; it knows nothing
+//! of the engine, HTTP or storage.
+pub mod error;
+pub mod result;
+pub mod scenario;
+pub mod validate;
 
+pub use error::{ApiError, ErrorBody, FieldError};
+pub use result::{EnergyReport, ForceSample, RunSummary, ToolSummary};
+pub use scenario::*;

@@ -1,0 +1,143 @@
+//! Exact checkpoints: every piece of mutable state, so that a run restored onto a
+//! freshly built copy of the same scene continues bit-identically. Encoding is
+//! the caller's business (use a binary serde format, or JSON with exact floats).
+use crate::bonds::BreakEvent;
+use crate::energy::EnergyLedger;
+use crate::error::EngineError;
+use crate::particles::{Motion, Vec3};
+use crate::recorder::ForceRecorder;
+use crate::simulation::Simulation;
+use nalgebra::UnitQuaternion;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ToolState {
+    pub position: Vec3,
+    pub rotation: UnitQuaternion<f64>,
+    pub candidates: Vec<(u32, u32)>,
+    pub ft: Vec<Vec3>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Checkpoint {
+    pub step: u64,
+    pub time_s: f64,
+    pub pos: Vec<Vec3>,
+    pub vel: Vec<Vec3>,
+    pub omega: Vec<Vec3>,
+    pub motion: Vec<Motion>,
+    pub bond_ut: Vec<Vec3>,
+    pub bond_intact: Vec<bool>,
+    pub bond_events: Vec<BreakEvent>,
+    pub contact_pairs: Vec<(u32, u32)>,
+    pub contact_ft: Vec<Vec3>,
+    pub tools: Vec<ToolState>,
+    pub energy: EnergyLedger,
+    pub recorder: ForceRecorder,
+    pub removed: usize,
+    pub particle_travel: f64,
+    pub tool_travel: f64,
+    pub needs_rebuild: bool,
+}
+
+impl Simulation {
+    pub fn checkpoint(&self) -> Checkpoint {
+        let p = &self.particles;
+        Checkpoint {
+            step: self.step,
+            time_s: self.time_s,
+            pos: p.pos.clone(),
+            vel: p.vel.clone(),
+            omega: p.omega.clone(),
+            motion: p.motion.clone(),
+            bond_ut: self.bonds.as_ref().map_or(Vec::new(), |b| b.ut.clone()),
+            bond_intact: self.bonds.as_ref().map_or(Vec::new(), |b| b.intact.clone()),
+            bond_events: self.bonds.as_ref().map_or(Vec::new(), |b| b.events.clone()),
+            contact_pairs: self.contacts.as_ref().map_or(Vec::new(), |c| c.pairs.clone()),
+            contact_ft: self.contacts.as_ref().map_or(Vec::new(), |c| c.ft.clone()),
+            tools: self
+                .tools
+                .iter()
+                .map(|t| ToolState {
+                    position: t.position,
+                    rotation: t.rotation,
+                    candidates: t.candidates.clone(),
+                    ft: t.ft.clone(),
+                })
+                .collect(),
+            energy: self.energy.clone(),
+            recorder: self.recorder.clone(),
+            removed: self.removed,
+            particle_travel: self.particle_travel,
+            tool_travel: self.tool_travel,
+            needs_rebuild: self.needs_rebuild,
+        }
+    }
+
+    /// Overwrite the state of this (freshly built) simulation with `c`.
+    pub fn restore(&mut self, c: Checkpoint) -> Result<(), EngineError> {
+        let n = self.particles.len();
+        let bad = |what: &str| Err(EngineError::Checkpoint(format!("{what} does not match this scene")));
+        if c.pos.len() != n || c.vel.len() != n || c.omega.len() != n || c.motion.len() != n {
+            return bad("particle count");
+        }
+        if c.tools.len() != self.tools.len() || c.recorder.tools.len() != self.tools.len() {
+            return bad("tool count");
+        }
+        let nb = self.bonds.as_ref().map_or(0, |b| b.len());
+        if c.bond_ut.len() != nb || c.bond_intact.len() != nb {
+            return bad("bond count");
+        }
+        if c.contact_pairs.len() != c.contact_ft.len() || c.contact_pairs.iter().any(|&(i, j)| i as usize >= n || j as usize >= n) {
+            return bad("contact list");
+        }
+        for (t, s) in self.tools.iter().zip(&c.tools) {
+            let nt = t.mesh.triangles.len() as u32;
+            if s.candidates.len() != s.ft.len() || s.candidates.iter().any(|&(i, k)| i as usize >= n || k >= nt) {
+                return bad("tool candidate list");
+            }
+        }
+        let p = &mut self.particles;
+        for i in 0..n {
+            if c.motion[i] != p.motion[i] {
+                match c.motion[i] {
+                    Motion::Removed => p.remove(i),
+                    Motion::Prescribed => p.prescribe(i, c.vel[i], c.omega[i]),
+                    Motion::Free => return bad("particle motion"),
+                }
+            }
+        }
+        p.pos = c.pos;
+        p.vel = c.vel;
+        p.omega = c.omega;
+        if let Some(b) = &mut self.bonds {
+            b.ut = c.bond_ut;
+            b.intact = c.bond_intact;
+            b.intact_count = b.intact.iter().filter(|&&x| x).count();
+            b.events = c.bond_events;
+        }
+        if let Some(ct) = &mut self.contacts {
+            ct.pairs.clear();
+            ct.ft.clear();
+            ct.add_pairs(&c.contact_pairs);
+            ct.ft = c.contact_ft;
+        } else if !c.contact_pairs.is_empty() {
+            return bad("contact list");
+        }
+        for (t, s) in self.tools.iter_mut().zip(c.tools) {
+            t.position = s.position;
+            t.rotation = s.rotation;
+            t.candidates = s.candidates;
+            t.ft = s.ft;
+        }
+        self.step = c.step;
+        self.time_s = c.time_s;
+        self.energy = c.energy;
+        self.recorder = c.recorder;
+        self.removed = c.removed;
+        self.particle_travel = c.particle_travel;
+        self.tool_travel = c.tool_travel;
+        self.needs_rebuild = c.needs_rebuild;
+        Ok(())
+    }
+}

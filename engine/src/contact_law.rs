@@ -1,0 +1,178 @@
+//! Frictional contact laws (compressive-only normal force, Coulomb limit,
+//! incremental tangential force history): linear spring–dashpot and Hertz–Mindlin.
+//! The law sees only the geometry of one contact; it never builds neighbours.
+use crate::particles::Vec3;
+use rockcut_proto::ContactModel;
+use serde::{Deserialize, Serialize};
+
+/// Constants of one contact law, SI.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ContactLaw {
+    pub model: ContactModel,
+    /// Linear: kn = stiffness_modulus · 2R* (N/m). Hertz: the effective modulus E*.
+    pub stiffness_modulus: f64,
+    /// Linear: kt = shear_ratio · kn.
+    pub shear_ratio: f64,
+    /// Hertz–Mindlin: effective shear modulus G*, Pa.
+    pub g_star: f64,
+    pub friction: f64,
+    /// Dimensionless damping constant calibrated to the restitution (see [`damping_for_restitution`]).
+    pub damping: f64,
+}
+
+/// What the law needs to know about one contact.
+#[derive(Clone, Copy, Debug)]
+pub struct ContactGeometry {
+    /// Unit normal from the first body towards the second.
+    pub n: Vec3,
+    /// Overlap, m (> 0 in contact).
+    pub overlap: f64,
+    /// Effective radius R*, m, and mass m*, kg.
+    pub r_eff: f64,
+    pub m_eff: f64,
+    /// Velocity of the second body's contact point relative to the first's.
+    pub vrel: Vec3,
+}
+
+/// Force on the first body and the energy bookkeeping of one step.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ContactOutcome {
+    pub force: Vec3,
+    pub ft: Vec3,
+    pub strain_j: f64,
+    pub friction_j: f64,
+    pub damping_j: f64,
+}
+
+impl ContactLaw {
+    /// Evaluate one step. `ft` is the tangential force history on the first body.
+    #[inline]
+    pub fn apply(&self, g: &ContactGeometry, ft: &mut Vec3, dt: f64) -> ContactOutcome {
+        let n = g.n;
+        let delta = g.overlap;
+        let vn = g.vrel.dot(&n); // > 0 separating
+        let (f_el, k_n, k_t, e_el) = match self.model {
+            ContactModel::Linear => {
+                let kn = self.stiffness_modulus * 2.0 * g.r_eff;
+                (kn * delta, kn, self.shear_ratio * kn, 0.5 * kn * delta * delta)
+            }
+            ContactModel::HertzMindlin => {
+                let a = (g.r_eff * delta).sqrt(); // contact radius
+                let kh = 4.0 / 3.0 * self.stiffness_modulus * g.r_eff.sqrt();
+                let f = kh * delta * delta.sqrt();
+                (f, kh, 8.0 * self.g_star * a, 0.4 * f * delta)
+            }
+        };
+        let c = match self.model {
+            ContactModel::Linear => self.damping * (g.m_eff * k_n).sqrt(),
+            ContactModel::HertzMindlin => self.damping * (g.m_eff * k_n).sqrt() * delta.sqrt().sqrt(),
+        };
+        let f_n = (f_el - c * vn).max(0.0);
+        let damping_j = -(f_n - f_el) * vn * dt;
+        // Tangential spring, kept in the current plane, capped at μ Fn.
+        let vt = g.vrel - n * vn;
+        let mut t = *ft - n * n.dot(ft);
+        t += vt * (k_t * dt);
+        let limit = self.friction * f_n;
+        let t2 = t.norm_squared();
+        let mut friction_j = 0.0;
+        if t2 > limit * limit {
+            let tn = t2.sqrt();
+            friction_j = if k_t > 0.0 { (t2 - limit * limit) / (2.0 * k_t) } else { 0.0 };
+            t *= limit / tn;
+        }
+        *ft = t;
+        let strain_j = e_el + if k_t > 0.0 { t.norm_squared() / (2.0 * k_t) } else { 0.0 };
+        ContactOutcome { force: t - n * f_n, ft: t, strain_j, friction_j, damping_j }
+    }
+
+    /// Largest stiffness this law can reach for a body of radius r (secant at an
+    /// overlap of 1 % of r for Hertz), N/m, for the time-step estimate.
+    pub fn stiffness_bound(&self, r_eff: f64) -> f64 {
+        match self.model {
+            ContactModel::Linear => self.stiffness_modulus * 2.0 * r_eff * self.shear_ratio.max(1.0),
+            ContactModel::HertzMindlin => 2.0 * self.stiffness_modulus * (r_eff * 0.01 * r_eff).sqrt(),
+        }
+    }
+}
+
+/// Damping constant that gives the normal restitution `e` for this model, with
+/// the compressive-only clamp the law applies. Solves the dimensionless impact
+/// x'' = −x^p − c x^((p−1)/2) x' (p = 1 linear, 3/2 Hertz, whose rebound ratio is
+/// independent of speed and size) by bisection on c.
+pub fn damping_for_restitution(model: ContactModel, e: f64) -> f64 {
+    if e >= 1.0 {
+        return 0.0;
+    }
+    let p = match model {
+        ContactModel::Linear => 1.0,
+        ContactModel::HertzMindlin => 1.5,
+    };
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    while rebound(p, hi) > e && hi < 1e4 {
+        hi *= 2.0;
+    }
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if rebound(p, mid) > e {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Rebound speed ratio of the dimensionless impact with damping c (RK4).
+fn rebound(p: f64, c: f64) -> f64 {
+    let q = 0.5 * (p - 1.0);
+    let acc = |x: f64, v: f64| {
+        let xp = x.max(0.0);
+        -(xp.powf(p) + c * xp.powf(q) * v).max(0.0)
+    };
+    let h = 1e-3;
+    let (mut x, mut v) = (0.0f64, 1.0f64);
+    for _ in 0..2_000_000 {
+        let (k1x, k1v) = (v, acc(x, v));
+        let (k2x, k2v) = (v + 0.5 * h * k1v, acc(x + 0.5 * h * k1x, v + 0.5 * h * k1v));
+        let (k3x, k3v) = (v + 0.5 * h * k2v, acc(x + 0.5 * h * k2x, v + 0.5 * h * k2v));
+        let (k4x, k4v) = (v + h * k3v, acc(x + h * k3x, v + h * k3v));
+        let xn = x + h / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+        let vn = v + h / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+        if xn <= 0.0 {
+            // Interpolate the exit velocity linearly in x.
+            let s = x / (x - xn);
+            return -(v + s * (vn - v));
+        }
+        // Overdamped: the force is zero and the body creeps out at -v.
+        if vn < 0.0 && acc(xn, vn) == 0.0 {
+            return -vn;
+        }
+        x = xn;
+        v = vn;
+    }
+    0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn linear_damping_matches_the_closed_form_when_the_clamp_is_inactive_at_exit() {
+        // Undamped: exactly elastic.
+        assert!((rebound(1.0, 0.0) - 1.0).abs() < 1e-6);
+        assert_eq!(damping_for_restitution(ContactModel::Linear, 1.0), 0.0);
+    }
+
+    #[test]
+    fn calibrated_damping_reproduces_the_restitution() {
+        for model in [ContactModel::Linear, ContactModel::HertzMindlin] {
+            for e in [0.05, 0.3, 0.5, 0.8, 0.98] {
+                let c = damping_for_restitution(model, e);
+                let p = if model == ContactModel::Linear { 1.0 } else { 1.5 };
+                assert!((rebound(p, c) - e).abs() < 1e-6, "{model:?} e={e}");
+            }
+        }
+    }
+}

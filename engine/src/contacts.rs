@@ -1,0 +1,168 @@
+//! Dynamic frictional contacts between particles without an intact bond.
+//!
+//! The list holds every Verlet pair (centres within r_i + r_j + skin) that is not
+//! held by an intact bond; a bond that breaks adds its pair at once. Each entry
+//! keeps its tangential force history across steps and across list rebuilds.
+use crate::adjacency::{Adjacency, PairSlot};
+use crate::bonds::Bonds;
+use crate::contact_law::{ContactGeometry, ContactLaw};
+use crate::particles::{Particles, Vec3};
+use rayon::prelude::*;
+
+pub const CHUNK: usize = 2048;
+
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ContactChunkSums {
+    pub strain_j: f64,
+    pub friction_j: f64,
+    pub damping_j: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct Contacts {
+    pub law: ContactLaw,
+    pub pairs: Vec<(u32, u32)>,
+    /// Tangential force on the pair's first particle, N.
+    pub ft: Vec<Vec3>,
+    pub slots: Vec<PairSlot>,
+    adjacency: Adjacency,
+    adjacency_stale: bool,
+    sums: Vec<ContactChunkSums>,
+}
+
+impl Contacts {
+    pub fn new(law: ContactLaw) -> Contacts {
+        Contacts {
+            law,
+            pairs: Vec::new(),
+            ft: Vec::new(),
+            slots: Vec::new(),
+            adjacency: Adjacency::default(),
+            adjacency_stale: true,
+            sums: Vec::new(),
+        }
+    }
+
+    /// Replace the list with `verlet` minus intact-bonded pairs, carrying the
+    /// history of pairs that persist.
+    pub fn rebuild(&mut self, verlet: &[(u32, u32)], bonds: Option<&Bonds>) {
+        let mut old: Vec<((u32, u32), Vec3)> =
+            self.pairs.iter().copied().zip(self.ft.iter().copied()).filter(|(_, f)| *f != Vec3::zeros()).collect();
+        old.sort_unstable_by_key(|(p, _)| *p);
+        let bonded = |i: u32, j: u32| -> bool {
+            bonds.is_some_and(|b| {
+                b.adjacency.row(i as usize).iter().any(|&e| {
+                    let bp = &b.params[(e >> 1) as usize];
+                    e & 1 == 0 && bp.j == j && b.intact[(e >> 1) as usize]
+                })
+            })
+        };
+        self.pairs.clear();
+        self.ft.clear();
+        let mut k = 0;
+        for &(i, j) in verlet {
+            if bonded(i, j) {
+                continue;
+            }
+            while k < old.len() && old[k].0 < (i, j) {
+                k += 1;
+            }
+            let f = if k < old.len() && old[k].0 == (i, j) { old[k].1 } else { Vec3::zeros() };
+            self.pairs.push((i, j));
+            self.ft.push(f);
+        }
+        self.adjacency_stale = true;
+    }
+
+    /// Add pairs whose bond just broke (they start with no history).
+    pub fn add_pairs(&mut self, pairs: &[(u32, u32)]) {
+        for &p in pairs {
+            self.pairs.push(p);
+            self.ft.push(Vec3::zeros());
+        }
+        self.adjacency_stale = !pairs.is_empty() || self.adjacency_stale;
+    }
+
+    /// Evaluate every listed pair into its slot. Returns the chunk sums, added in order.
+    pub fn compute(&mut self, p: &Particles, dt: f64) -> ContactChunkSums {
+        let m = self.pairs.len();
+        if self.adjacency_stale {
+            self.adjacency = Adjacency::build(p.len(), self.pairs.iter().copied());
+            self.slots.resize(m, PairSlot::default());
+            self.sums.resize(m.div_ceil(CHUNK), ContactChunkSums::default());
+            self.adjacency_stale = false;
+        }
+        let law = self.law;
+        let pairs = &self.pairs;
+        self.slots
+            .par_chunks_mut(CHUNK)
+            .zip(self.ft.par_chunks_mut(CHUNK))
+            .zip(self.sums.par_iter_mut())
+            .enumerate()
+            .for_each(|(c, ((slots, ft), sums))| {
+                *sums = ContactChunkSums::default();
+                for k in 0..slots.len() {
+                    let (i, j) = pairs[c * CHUNK + k];
+                    let (i, j) = (i as usize, j as usize);
+                    let d = p.pos[j] - p.pos[i];
+                    let (ri, rj) = (p.radius[i], p.radius[j]);
+                    let dist2 = d.norm_squared();
+                    let reach = ri + rj;
+                    if dist2 >= reach * reach || !p.is_active(i) || !p.is_active(j) {
+                        ft[k] = Vec3::zeros();
+                        slots[k] = PairSlot::default();
+                        continue;
+                    }
+                    let dist = dist2.sqrt();
+                    let n = d / dist;
+                    let (mi, mj) = (p.mass[i], p.mass[j]);
+                    let g = ContactGeometry {
+                        n,
+                        overlap: reach - dist,
+                        r_eff: ri * rj / reach,
+                        m_eff: mi * mj / (mi + mj),
+                        vrel: p.vel[j] - p.vel[i] - (p.omega[i] * ri + p.omega[j] * rj).cross(&n),
+                    };
+                    let out = law.apply(&g, &mut ft[k], dt);
+                    slots[k] = PairSlot { force: out.force, n_cross_ft: n.cross(&out.ft) };
+                    sums.strain_j += out.strain_j;
+                    sums.friction_j += out.friction_j;
+                    sums.damping_j += out.damping_j;
+                }
+            });
+        let mut total = ContactChunkSums::default();
+        for s in &self.sums {
+            total.strain_j += s.strain_j;
+            total.friction_j += s.friction_j;
+            total.damping_j += s.damping_j;
+        }
+        total
+    }
+
+    /// Sum of this particle's contact contributions, in ascending list order.
+    #[inline]
+    pub fn gather(&self, i: usize, radius: f64) -> (Vec3, Vec3) {
+        let mut f = Vec3::zeros();
+        let mut t = Vec3::zeros();
+        for &e in self.adjacency.row(i) {
+            let s = &self.slots[(e >> 1) as usize];
+            if e & 1 == 0 {
+                f += s.force;
+            } else {
+                f -= s.force;
+            }
+            t += s.n_cross_ft * radius;
+        }
+        (f, t)
+    }
+
+    /// Number of pairs currently touching.
+    pub fn touching(&self) -> usize {
+        self.slots.iter().filter(|s| s.force != Vec3::zeros()).count()
+    }
+
+    /// Number of touching contacts on each particle.
+    pub fn touching_on(&self, i: usize) -> usize {
+        self.adjacency.row(i).iter().filter(|&&e| self.slots[(e >> 1) as usize].force != Vec3::zeros()).count()
+    }
+}

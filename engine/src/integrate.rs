@@ -1,0 +1,134 @@
+//! Central-difference (leapfrog) update of translation and rotation, with
+//! Cundall's local non-viscous damping.
+//!
+//! Each particle gathers its bond and contact slots (fixed order), adds the
+//! external forces of this step, and moves: v(t+dt/2) = v(t−dt/2) + dt F/m,
+//! x(t+dt) = x(t) + dt v(t+dt/2); the same for ω with J = 2/5 m r². Per-chunk
+//! sums over fixed-size chunks keep reductions independent of the thread count.
+use crate::bonds::Bonds;
+use crate::contacts::Contacts;
+use crate::particles::{Motion, Particles, Vec3};
+use rayon::prelude::*;
+
+pub const CHUNK: usize = 1024;
+
+pub struct Integration<'a> {
+    pub bonds: Option<&'a Bonds>,
+    pub contacts: Option<&'a Contacts>,
+    pub dt: f64,
+    pub gravity: Vec3,
+    pub local_damping: f64,
+    pub domain: Option<(Vec3, Vec3)>,
+    /// Also sum the kinetic energy at time t (from the mean of the half-step velocities).
+    pub measure_kinetic: bool,
+}
+
+/// Sums of one integration pass. Energies in J.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct IntegrateSums {
+    pub max_v2: f64,
+    pub first_bad: Option<usize>,
+    pub kinetic_j: f64,
+    pub damping_j: f64,
+    pub gravity_j: f64,
+    pub boundary_j: f64,
+    pub escaped: u32,
+}
+
+/// Damping force of Cundall's law: −α |F_k| sign(v_k) per component.
+#[inline(always)]
+fn local_damping(f: &Vec3, v: &Vec3, alpha: f64) -> Vec3 {
+    Vec3::new(
+        -alpha * f.x.abs() * v.x.signum() * (v.x != 0.0) as u8 as f64,
+        -alpha * f.y.abs() * v.y.signum() * (v.y != 0.0) as u8 as f64,
+        -alpha * f.z.abs() * v.z.signum() * (v.z != 0.0) as u8 as f64,
+    )
+}
+
+pub fn integrate(p: &mut Particles, cfg: &Integration, sums: &mut Vec<IntegrateSums>) -> IntegrateSums {
+    let n = p.len();
+    sums.resize(n.div_ceil(CHUNK), IntegrateSums::default());
+    let dt = cfg.dt;
+    let (ext_f, ext_t) = (&p.force, &p.torque);
+    let (radius, mass, inv_mass, inv_inertia, motion) = (&p.radius, &p.mass, &p.inv_mass, &p.inv_inertia, &p.motion);
+    p.pos
+        .par_chunks_mut(CHUNK)
+        .zip(p.vel.par_chunks_mut(CHUNK))
+        .zip(p.omega.par_chunks_mut(CHUNK))
+        .zip(sums.par_iter_mut())
+        .enumerate()
+        .for_each(|(c, (((pos, vel), omega), s))| {
+            *s = IntegrateSums::default();
+            for k in 0..pos.len() {
+                let i = c * CHUNK + k;
+                if motion[i] == Motion::Removed {
+                    continue;
+                }
+                let r = radius[i];
+                let mut f = ext_f[i];
+                let mut t = ext_t[i];
+                if let Some(b) = cfg.bonds {
+                    let (bf, bt) = b.gather(i, r);
+                    f += bf;
+                    t += bt;
+                }
+                if let Some(cs) = cfg.contacts {
+                    let (cf, ct) = cs.gather(i, r);
+                    f += cf;
+                    t += ct;
+                }
+                let (v0, w0) = (vel[k], omega[k]);
+                if motion[i] == Motion::Prescribed {
+                    // The boundary does work on the rest through the reaction −F.
+                    s.boundary_j -= (f.dot(&v0) + t.dot(&w0)) * dt;
+                    pos[k] += v0 * dt;
+                    continue;
+                }
+                let m = mass[i];
+                f += cfg.gravity * m;
+                let (mut fd, mut td) = (Vec3::zeros(), Vec3::zeros());
+                if cfg.local_damping > 0.0 {
+                    fd = local_damping(&f, &v0, cfg.local_damping);
+                    td = local_damping(&t, &w0, cfg.local_damping);
+                }
+                let v1 = v0 + (f + fd) * (inv_mass[i] * dt);
+                let w1 = w0 + (t + td) * (inv_inertia[i] * dt);
+                let vm = (v0 + v1) * 0.5;
+                let wm = (w0 + w1) * 0.5;
+                s.damping_j -= (fd.dot(&vm) + td.dot(&wm)) * dt;
+                s.gravity_j += m * cfg.gravity.dot(&vm) * dt;
+                if cfg.measure_kinetic {
+                    s.kinetic_j += 0.5 * m * vm.norm_squared() + 0.5 / inv_inertia[i] * wm.norm_squared();
+                }
+                vel[k] = v1;
+                omega[k] = w1;
+                pos[k] += v1 * dt;
+                let v2 = v1.norm_squared();
+                if !(v2 + w1.norm_squared() * r * r).is_finite() || !pos[k].x.is_finite() {
+                    s.first_bad.get_or_insert(i);
+                }
+                if v2 > s.max_v2 {
+                    s.max_v2 = v2;
+                }
+                if let Some((lo, hi)) = cfg.domain {
+                    let x = pos[k];
+                    if x.x < lo.x || x.y < lo.y || x.z < lo.z || x.x > hi.x || x.y > hi.y || x.z > hi.z {
+                        s.escaped += 1;
+                    }
+                }
+            }
+        });
+    let mut total = IntegrateSums::default();
+    for s in sums.iter() {
+        total.max_v2 = total.max_v2.max(s.max_v2);
+        if total.first_bad.is_none() {
+            total.first_bad = s.first_bad;
+        }
+        total.kinetic_j += s.kinetic_j;
+        total.damping_j += s.damping_j;
+        total.gravity_j += s.gravity_j;
+        total.boundary_j += s.boundary_j;
+        total.escaped += s.escaped;
+    }
+    total
+}

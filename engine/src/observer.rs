@@ -1,0 +1,30 @@
+//! How a running simulation talks to whoever drives it, without knowing who.
+use crate::simulation::Simulation;
+use rockcut_proto::ForceSample;
+
+/// Where the run stands, sent every energy check.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Progress {
+    pub step: u64,
+    pub total_steps: u64,
+    pub time_s: f64,
+    pub energy_error: f64,
+    pub bonds_broken: usize,
+}
+
+/// Receives what the run produces. Every method has a default that ignores it.
+pub trait Observer {
+    /// Tool-force samples of one interval, one per tool, in tool order.
+    fn forces(&mut self, _samples: &[ForceSample]) {}
+    fn progress(&mut self, _p: &Progress) {}
+    /// A snapshot point: read what you need from `sim`.
+    fn snapshot(&mut self, _sim: &Simulation) {}
+    /// Asked after every force sample; `true` stops the run cleanly at that step.
+    fn should_stop(&mut self, _sim: &Simulation) -> bool {
+        false
+    }
+}
+
+/// An observer that keeps nothing.
+pub struct NullObserver;
+impl Observer for NullObserver {}

@@ -1,0 +1,131 @@
+//! Running a simulation to its end, reporting through an [`Observer`].
+use crate::error::EngineError;
+use crate::observer::{Observer, Progress};
+use crate::simulation::Simulation;
+use rockcut_proto::{ForceSample, RunSpec, RunSummary, ToolSummary};
+use std::time::Instant;
+
+/// Step counts derived from a [`RunSpec`] and the time step (counts, not times,
+/// so a resumed run samples at exactly the same steps).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct RunPlan {
+    pub total_steps: u64,
+    pub force_every: u64,
+    /// 0: a snapshot only at the start and the end.
+    pub snapshot_every: u64,
+}
+
+impl RunPlan {
+    pub fn new(run: &RunSpec, dt: f64) -> RunPlan {
+        let steps = |t: f64| ((t / dt).round() as u64).max(1);
+        RunPlan {
+            total_steps: ((run.duration_s / dt).ceil() as u64).max(1),
+            force_every: steps(run.force_interval_s),
+            snapshot_every: if run.snapshot_interval_s > 0.0 { steps(run.snapshot_interval_s) } else { 0 },
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunEnd {
+    Finished,
+    /// The observer asked to stop; the state is consistent and can be checkpointed.
+    Stopped,
+}
+
+impl Simulation {
+    /// Step until `plan.total_steps`, or until the observer asks to stop.
+    pub fn run(&mut self, plan: &RunPlan, obs: &mut dyn Observer) -> Result<RunEnd, EngineError> {
+        if self.step == 0 {
+            obs.snapshot(self);
+        }
+        while self.step < plan.total_steps {
+            self.step()?;
+            let last = self.step == plan.total_steps;
+            if self.step % plan.force_every == 0 || last {
+                let samples = self.force_samples();
+                obs.forces(&samples);
+            }
+            if (plan.snapshot_every > 0 && self.step % plan.snapshot_every == 0) || last {
+                obs.snapshot(self);
+            }
+            if self.step % self.settings.energy_interval == 0 || last {
+                obs.progress(&Progress {
+                    step: self.step,
+                    total_steps: plan.total_steps,
+                    time_s: self.time_s,
+                    energy_error: self.energy.last.error,
+                    bonds_broken: self.bonds_broken(),
+                });
+            }
+            if !last && self.step % plan.force_every == 0 && obs.should_stop(self) {
+                return Ok(RunEnd::Stopped);
+            }
+        }
+        Ok(RunEnd::Finished)
+    }
+
+    fn force_samples(&mut self) -> Vec<ForceSample> {
+        let loads = self.recorder.take_interval();
+        self.tools
+            .iter()
+            .zip(loads)
+            .map(|(t, (f, m))| ForceSample {
+                time_s: self.time_s,
+                tool: t.name.clone(),
+                force_n: [f.x, f.y, f.z],
+                torque_nm: [m.x, m.y, m.z],
+            })
+            .collect()
+    }
+
+    pub fn bonds_broken(&self) -> usize {
+        self.bonds.as_ref().map_or(0, |b| b.len() - b.intact_count)
+    }
+
+    /// The result summary of the run so far.
+    pub fn summary(&self, kind: &str, wall_time_s: f64) -> RunSummary {
+        let (tension, shear) = self.bonds.as_ref().map_or((0, 0), |b| {
+            let t = b.events.iter().filter(|e| e.mode == crate::bonds::BreakMode::Tension).count();
+            (t, b.events.len() - t)
+        });
+        RunSummary {
+            scenario: kind.into(),
+            steps: self.step,
+            simulated_time_s: self.time_s,
+            wall_time_s,
+            time_step_s: self.settings.dt,
+            particles: self.particles.len(),
+            bonds_initial: self.bonds.as_ref().map_or(0, |b| b.len()),
+            bonds_broken: self.bonds_broken(),
+            bonds_broken_tension: tension,
+            bonds_broken_shear: shear,
+            particles_removed: self.removed,
+            energy_balance_error: self.energy.last.error,
+            energy: self.energy.last.clone(),
+            tools: self
+                .tools
+                .iter()
+                .enumerate()
+                .map(|(k, t)| {
+                    let (f, m) = self.recorder.mean(k);
+                    let p = self.recorder.tools[k].peak_force;
+                    ToolSummary {
+                        name: t.name.clone(),
+                        mean_force_n: [f.x, f.y, f.z],
+                        peak_force_n: [p.x, p.y, p.z],
+                        mean_torque_nm: [m.x, m.y, m.z],
+                        wear_volume_m3: 0.0,
+                    }
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Wall-clock helper for drivers that time a whole run.
+pub fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let t = Instant::now();
+    let out = f();
+    (out, t.elapsed().as_secs_f64())
+}

@@ -1,0 +1,317 @@
+//! Building a [`Simulation`] from a [`Scenario`]: packing, bonds, contacts, fixed
+//! faces, tools, time step. Everything is checked here, once, with the field path
+//! of the offending value; the step loop then trusts its inputs.
+use crate::bonds::{BondParams, Bonds};
+use crate::contact_law::{damping_for_restitution, ContactLaw};
+use crate::contacts::Contacts;
+use crate::error::EngineError;
+use crate::mesh::TriMesh;
+use crate::packing::{pack, pairs_within_gap, Packing, PackingSpec, Region};
+use crate::particles::{Particles, Vec3};
+use crate::run::RunPlan;
+use crate::simulation::{Settings, Simulation};
+use crate::timestep::critical_step;
+use crate::tools::Tool;
+use nalgebra::UnitQuaternion;
+use rand::{Rng, SeedableRng};
+use rockcut_proto::*;
+
+/// A built scene: the simulation, how long to run it, and what the builder measured.
+pub struct BuiltScene {
+    pub sim: Simulation,
+    pub plan: RunPlan,
+    pub info: SceneInfo,
+}
+
+/// Facts about the built scene, for reports and MCAP metadata.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SceneInfo {
+    pub kind: String,
+    pub particles: usize,
+    pub bonds: usize,
+    pub solid_fraction: f64,
+    pub mean_coordination: f64,
+    pub critical_step_s: f64,
+    pub time_step_s: f64,
+    pub skin_m: f64,
+}
+
+fn v3(a: &[f64; 3]) -> Vec3 {
+    Vec3::new(a[0], a[1], a[2])
+}
+
+pub fn region_of(spec: &RegionSpec) -> Region {
+    match spec {
+        RegionSpec::Box { min_m, max_m } => Region::Box { min: v3(min_m), max: v3(max_m) },
+        RegionSpec::Cylinder { base_m, axis, radius_m, length_m } => {
+            Region::Cylinder { base: v3(base_m), axis: v3(axis).normalize(), radius: *radius_m, length: *length_m }
+        }
+    }
+}
+
+fn region_bounds(r: &Region) -> (Vec3, Vec3) {
+    match r {
+        Region::Box { min, max } => (*min, *max),
+        Region::Cylinder { base, axis, radius, length } => {
+            let top = base + axis * *length;
+            let ext = Vec3::from_fn(|k, _| radius * (1.0 - axis[k] * axis[k]).max(0.0).sqrt());
+            (base.inf(&top) - ext, base.sup(&top) + ext)
+        }
+    }
+}
+
+/// Order particles along a Morton curve so neighbours sit close in memory.
+fn morton_order(centers: &[Vec3], cell: f64) -> Vec<u32> {
+    let lo = centers.iter().fold(Vec3::repeat(f64::INFINITY), |a, c| a.inf(c));
+    let spread = |x: u64| {
+        let mut x = x & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f00000000ffff;
+        x = (x | x << 16) & 0x1f0000ff0000ff;
+        x = (x | x << 8) & 0x100f00f00f00f00f;
+        x = (x | x << 4) & 0x10c30c30c30c30c3;
+        (x | x << 2) & 0x1249249249249249
+    };
+    let mut keyed: Vec<(u64, u32)> = centers
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let q = |k: usize| ((c[k] - lo[k]) / cell).max(0.0) as u64;
+            (spread(q(0)) | spread(q(1)) << 1 | spread(q(2)) << 2, i as u32)
+        })
+        .collect();
+    keyed.sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+/// Contact law of the rock from its spec.
+pub fn rock_contact_law(c: &ContactSpec) -> ContactLaw {
+    let (e, nu) = (c.young_modulus_pa, c.poisson_ratio);
+    let g = e / (2.0 * (1.0 + nu));
+    let stiffness_modulus = match c.model {
+        ContactModel::Linear => e,
+        ContactModel::HertzMindlin => e / (2.0 * (1.0 - nu * nu)),
+    };
+    ContactLaw {
+        model: c.model,
+        stiffness_modulus,
+        shear_ratio: c.shear_stiffness_ratio,
+        g_star: g / (2.0 * (2.0 - nu)),
+        friction: c.friction,
+        damping: damping_for_restitution(c.model, c.restitution),
+    }
+}
+
+fn tool_mesh(shape: &ToolShape, field: &str) -> Result<TriMesh, EngineError> {
+    let err = |e: crate::mesh::MeshError| EngineError::invalid(format!("{field}.shape"), e.to_string());
+    match shape {
+        ToolShape::Box { half_extents_m } => TriMesh::cuboid(v3(half_extents_m)).map_err(err),
+        ToolShape::Cylinder { radius_m, length_m, segments } => {
+            TriMesh::cylinder(*radius_m, *length_m, *segments).map_err(err)
+        }
+        ToolShape::DiscCutter { radius_m, tip_width_m, flank_half_angle_rad, hub_radius_m, segments } => {
+            TriMesh::disc_cutter(*radius_m, *tip_width_m, *flank_half_angle_rad, *hub_radius_m, *segments).map_err(err)
+        }
+        ToolShape::Cone { half_angle_rad, height_m, segments } => {
+            TriMesh::cone(*half_angle_rad, *height_m, *segments).map_err(err)
+        }
+        ToolShape::Stl { data_base64, scale } => {
+            use base64::Engine;
+            let bytes = base64::engine::general_purpose::STANDARD
+                .decode(data_base64.as_bytes())
+                .map_err(|e| EngineError::invalid(format!("{field}.shape.data_base64"), format!("not base64: {e}")))?;
+            TriMesh::from_stl(&bytes, *scale).map_err(err)
+        }
+    }
+}
+
+fn tool_of(spec: &ToolSpec, field: &str, rock: Option<&ContactSpec>) -> Result<Tool, EngineError> {
+    let mesh = tool_mesh(&spec.shape, field)?;
+    let c = &spec.contact;
+    let stiffness_modulus = match c.model {
+        ContactModel::Linear => c.stiffness_modulus_pa,
+        ContactModel::HertzMindlin => {
+            let rock = rock.ok_or_else(|| {
+                EngineError::invalid(format!("{field}.contact.model"), "hertz_mindlin needs scene.rock.contact (its E and ν)")
+            })?;
+            rock.young_modulus_pa / (1.0 - rock.poisson_ratio * rock.poisson_ratio)
+        }
+    };
+    let g_star = rock.map_or(0.0, |r| {
+        let g = r.young_modulus_pa / (2.0 * (1.0 + r.poisson_ratio));
+        g / (2.0 - r.poisson_ratio)
+    });
+    let law = ContactLaw {
+        model: c.model,
+        stiffness_modulus,
+        shear_ratio: c.shear_stiffness_ratio,
+        g_star,
+        friction: c.friction,
+        damping: damping_for_restitution(c.model, c.restitution),
+    };
+    let rotation = UnitQuaternion::from_scaled_axis(v3(&spec.rotation_rad));
+    let mut tool = Tool::new(spec.name.clone(), mesh, v3(&spec.position_m), rotation, law);
+    tool.velocity = v3(&spec.velocity_m_s);
+    tool.angular_velocity = v3(&spec.angular_velocity_rad_s);
+    Ok(tool)
+}
+
+/// Build the scene of a scenario (it is validated here).
+pub fn build(scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+    build_with_packing(scenario, None)
+}
+
+/// Build with a given packing (centres m, radii m) instead of generating one:
+/// for benchmarks on a peer code's exact input.
+pub fn build_with_packing(scenario: &Scenario, given: Option<Packing>) -> Result<BuiltScene, EngineError> {
+    scenario.validate()?;
+    match &scenario.scene {
+        Scene::Generic(g) => build_generic(g, scenario, given),
+    }
+}
+
+fn build_generic(g: &GenericScene, scenario: &Scenario, given: Option<Packing>) -> Result<BuiltScene, EngineError> {
+    let rock = &g.rock;
+    let region = region_of(&rock.region);
+    let packing = match given {
+        Some(p) => p,
+        None => pack(&PackingSpec {
+            region: region.clone(),
+            r_min: rock.radius_min_m,
+            r_max: rock.radius_max_m,
+            seed: scenario.seed,
+        })
+        .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
+            EngineError::invalid(format!("scene.rock.{field}"), reason)
+        })?,
+    };
+    if packing.centers.is_empty() {
+        return Err(EngineError::invalid("scene.rock", "the packing holds no particle"));
+    }
+    let order = morton_order(&packing.centers, 2.0 * rock.radius_max_m);
+    let centers: Vec<Vec3> = order.iter().map(|&i| packing.centers[i as usize]).collect();
+    let radii: Vec<f64> = order.iter().map(|&i| packing.radii[i as usize]).collect();
+    let mut particles = Particles::default();
+    for (c, r) in centers.iter().zip(&radii) {
+        particles.push(*c, *r, 0, rock.density_kg_m3);
+    }
+    let r_mean = radii.iter().sum::<f64>() / radii.len().max(1) as f64;
+    let mut info = SceneInfo {
+        kind: scenario.scene.kind().into(),
+        particles: particles.len(),
+        solid_fraction: packing.solid_fraction,
+        ..Default::default()
+    };
+
+    let bonds = rock.bond.as_ref().map(|b| {
+        let pairs = pairs_within_gap(&centers, &radii, b.gap_tolerance * r_mean);
+        let params = pairs
+            .iter()
+            .map(|&(i, j)| {
+                let (ri, rj) = (radii[i as usize], radii[j as usize]);
+                let rb = b.radius_factor * ri.min(rj);
+                let area = std::f64::consts::PI * rb * rb;
+                let kn = b.modulus_pa * area / (ri + rj);
+                BondParams {
+                    i,
+                    j,
+                    kn,
+                    kt: b.shear_stiffness_ratio * kn,
+                    rn: b.tensile_strength_pa * area,
+                    rt: b.shear_strength_pa * area,
+                    d0: (centers[j as usize] - centers[i as usize]).norm(),
+                }
+            })
+            .collect();
+        Bonds::new(particles.len(), params)
+    });
+    info.bonds = bonds.as_ref().map_or(0, |b| b.len());
+    info.mean_coordination = crate::packing::mean_coordination(&centers, &radii, 0.1 * r_mean);
+    let contacts = rock.contact.as_ref().map(|c| Contacts::new(rock_contact_law(c)));
+
+    // Fixed faces: particles within one largest radius of a face of the bounding box.
+    let (lo, hi) = region_bounds(&region);
+    for i in 0..particles.len() {
+        let x = particles.pos[i];
+        let r = rock.radius_max_m;
+        let on = |f: &Face| match f {
+            Face::XMin => x.x - lo.x < r,
+            Face::XMax => hi.x - x.x < r,
+            Face::YMin => x.y - lo.y < r,
+            Face::YMax => hi.y - x.y < r,
+            Face::ZMin => x.z - lo.z < r,
+            Face::ZMax => hi.z - x.z < r,
+        };
+        if g.fixed_faces.iter().any(on) {
+            particles.prescribe(i, Vec3::zeros(), Vec3::zeros());
+        }
+    }
+    if g.initial_velocity_m_s > 0.0 {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x5eed_7e10_c17e);
+        let a = g.initial_velocity_m_s;
+        let (mut momentum, mut mass) = (Vec3::zeros(), 0.0);
+        let free: Vec<usize> = (0..particles.len()).filter(|&i| particles.inv_mass[i] > 0.0).collect();
+        for &i in &free {
+            let v = Vec3::new(rng.random_range(-a..=a), rng.random_range(-a..=a), rng.random_range(-a..=a));
+            particles.vel[i] = v;
+            momentum += v * particles.mass[i];
+            mass += particles.mass[i];
+        }
+        let drift = momentum / mass.max(f64::MIN_POSITIVE);
+        for &i in &free {
+            particles.vel[i] -= drift;
+        }
+    }
+
+    let mut tools = Vec::with_capacity(g.tools.len());
+    for (k, t) in g.tools.iter().enumerate() {
+        tools.push(tool_of(t, &format!("scene.tools[{k}]"), rock.contact.as_ref())?);
+    }
+
+    let tool_laws: Vec<ContactLaw> = tools.iter().map(|t| t.law).collect();
+    let crit = critical_step(&particles, bonds.as_ref(), contacts.as_ref().map(|c| &c.law), &tool_laws);
+    let ts = &scenario.run.time_step;
+    let dt = match ts.fixed_s {
+        Some(dt) if dt > crit.dt_s && !ts.force => {
+            return Err(EngineError::invalid(
+                "run.time_step.fixed_s",
+                format!(
+                    "{dt:.4e} s exceeds the critical step {:.4e} s (set by particle {}); use a smaller step or set run.time_step.force = true",
+                    crit.dt_s, crit.particle
+                ),
+            ))
+        }
+        Some(dt) => dt,
+        None if crit.dt_s.is_finite() => ts.safety_factor * crit.dt_s,
+        None => return Err(EngineError::invalid("run.time_step", "no interaction sets a critical step; give fixed_s")),
+    };
+    info.critical_step_s = crit.dt_s;
+    info.time_step_s = dt;
+    info.skin_m = 0.1 * r_mean;
+
+    let e_max = rock
+        .bond
+        .as_ref()
+        .map(|b| b.modulus_pa)
+        .into_iter()
+        .chain(rock.contact.as_ref().map(|c| c.young_modulus_pa))
+        .fold(0.0, f64::max);
+    let domain = match &g.domain {
+        Some(d) => (v3(&d.min_m), v3(&d.max_m)),
+        None => {
+            let grow = Vec3::repeat((hi - lo).max());
+            (lo - grow, hi + grow)
+        }
+    };
+    let settings = Settings {
+        dt,
+        gravity: v3(&g.gravity_m_s2),
+        local_damping: g.damping.local,
+        skin: info.skin_m,
+        energy_interval: scenario.run.energy_interval_steps,
+        energy_error_limit: scenario.run.energy_error_limit,
+        max_speed: (e_max / rock.density_kg_m3).sqrt().max(1.0),
+        domain: Some(domain),
+    };
+    let plan = RunPlan::new(&scenario.run, dt);
+    Ok(BuiltScene { sim: Simulation::new(particles, bonds, contacts, tools, settings), plan, info })
+}

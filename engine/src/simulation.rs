@@ -1,0 +1,301 @@
+//! `Simulation`: the state of one scene and its step pipeline.
+//!
+//! `step()` runs named stages in a fixed order — neighbours → bonds → contacts →
+//! tools → integrate → monitors — each timed. A scene holds only what it needs:
+//! no bonds, no contacts, no tools means none of those stages run or allocate.
+use crate::bonds::Bonds;
+use crate::contacts::Contacts;
+use crate::energy::EnergyLedger;
+use crate::error::EngineError;
+use crate::integrate::{integrate, IntegrateSums, Integration};
+use crate::neighbors::{verlet_pairs, CellGrid};
+use crate::particles::{Motion, Particles, Vec3};
+use crate::recorder::ForceRecorder;
+use crate::tools::Tool;
+use std::time::Instant;
+
+/// Integration and monitoring parameters, validated once when the scene is built.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// Time step, s.
+    pub dt: f64,
+    /// Gravitational acceleration, m/s².
+    pub gravity: Vec3,
+    /// Cundall's local damping coefficient α (0 = off).
+    pub local_damping: f64,
+    /// Verlet skin, m: lists are rebuilt when particles may have moved half of it.
+    pub skin: f64,
+    /// Energy balance and stability check every this many steps.
+    pub energy_interval: u64,
+    /// Relative energy imbalance that stops the run.
+    pub energy_error_limit: f64,
+    /// Any particle faster than this (m/s) stops the run as a runaway.
+    pub max_speed: f64,
+    /// Particles whose centre leaves this box are removed.
+    pub domain: Option<(Vec3, Vec3)>,
+}
+
+/// Wall time spent in each stage, s.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StageTimers {
+    pub neighbours_s: f64,
+    pub bonds_s: f64,
+    pub contacts_s: f64,
+    pub tools_s: f64,
+    pub integrate_s: f64,
+    pub monitors_s: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct Simulation {
+    pub particles: Particles,
+    pub bonds: Option<Bonds>,
+    pub contacts: Option<Contacts>,
+    pub tools: Vec<Tool>,
+    pub settings: Settings,
+    pub step: u64,
+    pub time_s: f64,
+    pub energy: EnergyLedger,
+    pub recorder: ForceRecorder,
+    pub timers: StageTimers,
+    pub rebuilds: u64,
+    pub removed: usize,
+    /// Bound on how far any particle (tool surface) moved since the last rebuild, m.
+    pub(crate) particle_travel: f64,
+    pub(crate) tool_travel: f64,
+    pub(crate) needs_rebuild: bool,
+    grid: CellGrid,
+    chunk_sums: Vec<IntegrateSums>,
+}
+
+fn secs(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64()
+}
+
+impl Simulation {
+    pub fn new(
+        particles: Particles,
+        bonds: Option<Bonds>,
+        contacts: Option<Contacts>,
+        tools: Vec<Tool>,
+        settings: Settings,
+    ) -> Simulation {
+        let n_tools = tools.len();
+        Simulation {
+            particles,
+            bonds,
+            contacts,
+            tools,
+            settings,
+            step: 0,
+            time_s: 0.0,
+            energy: EnergyLedger::default(),
+            recorder: ForceRecorder::new(n_tools),
+            timers: StageTimers::default(),
+            rebuilds: 0,
+            removed: 0,
+            particle_travel: 0.0,
+            tool_travel: 0.0,
+            needs_rebuild: true,
+            grid: CellGrid::default(),
+            chunk_sums: Vec::new(),
+        }
+    }
+
+    fn needs_neighbours(&self) -> bool {
+        self.contacts.is_some() || !self.tools.is_empty()
+    }
+
+    /// Rebuild the Verlet list and the tool candidates.
+    fn rebuild_neighbours(&mut self) {
+        let skin = self.settings.skin;
+        let reach = 2.0 * self.particles.max_radius() + skin;
+        self.grid = CellGrid::build(&self.particles, reach);
+        if let Some(c) = &mut self.contacts {
+            let pairs = verlet_pairs(&self.particles, &self.grid, skin);
+            c.rebuild(&pairs, self.bonds.as_ref());
+        }
+        for t in &mut self.tools {
+            t.rebuild(&self.particles, &self.grid, skin);
+        }
+        self.particle_travel = 0.0;
+        self.tool_travel = 0.0;
+        self.needs_rebuild = false;
+        self.rebuilds += 1;
+    }
+
+    /// Advance one time step.
+    pub fn step(&mut self) -> Result<(), EngineError> {
+        let dt = self.settings.dt;
+        let check = self.step % self.settings.energy_interval == 0;
+
+        let t = Instant::now();
+        if self.needs_neighbours() {
+            let skin = self.settings.skin;
+            if self.needs_rebuild
+                || 2.0 * self.particle_travel > skin
+                || self.particle_travel + self.tool_travel > skin
+            {
+                self.rebuild_neighbours();
+            }
+        }
+        self.timers.neighbours_s += secs(t);
+
+        let t = Instant::now();
+        let mut bond_strain = 0.0;
+        if let Some(b) = &mut self.bonds {
+            let (breaks, strain) = b.compute(&self.particles, dt, check);
+            bond_strain = strain;
+            if breaks > 0 {
+                let first = b.events.len();
+                let pairs = b.collect_breaks(&self.particles, self.time_s);
+                self.energy.break_released_j += b.events[first..].iter().map(|e| e.released_j).sum::<f64>();
+                if let Some(c) = &mut self.contacts {
+                    c.add_pairs(&pairs);
+                }
+            }
+        }
+        self.timers.bonds_s += secs(t);
+
+        let t = Instant::now();
+        let mut contact_strain = 0.0;
+        if let Some(c) = &mut self.contacts {
+            let s = c.compute(&self.particles, dt);
+            contact_strain = s.strain_j;
+            self.energy.friction_j += s.friction_j;
+            self.energy.damping_j += s.damping_j;
+        }
+        self.timers.contacts_s += secs(t);
+
+        let t = Instant::now();
+        if !self.tools.is_empty() {
+            self.particles.force.fill(Vec3::zeros());
+            self.particles.torque.fill(Vec3::zeros());
+            for tool in &mut self.tools {
+                let s = tool.compute(&mut self.particles, dt);
+                self.energy.tool_work_j += s.work_j;
+                self.energy.friction_j += s.friction_j;
+                self.energy.damping_j += s.damping_j;
+                contact_strain += s.strain_j;
+            }
+        }
+        self.timers.tools_s += secs(t);
+
+        let t = Instant::now();
+        let sums = integrate(
+            &mut self.particles,
+            &Integration {
+                bonds: self.bonds.as_ref(),
+                contacts: self.contacts.as_ref(),
+                dt,
+                gravity: self.settings.gravity,
+                local_damping: self.settings.local_damping,
+                domain: self.settings.domain,
+                measure_kinetic: check,
+            },
+            &mut self.chunk_sums,
+        );
+        self.timers.integrate_s += secs(t);
+
+        let t = Instant::now();
+        self.energy.damping_j += sums.damping_j;
+        self.energy.gravity_work_j += sums.gravity_j;
+        self.energy.boundary_work_j += sums.boundary_j;
+        if let Some(i) = sums.first_bad {
+            return Err(self.unstable(i, "non-finite velocity (NaN or infinity)".into()));
+        }
+        let max_speed = sums.max_v2.sqrt();
+        if max_speed > self.settings.max_speed {
+            let i = self.fastest_particle();
+            return Err(self.unstable(
+                i,
+                format!("speed {max_speed:.4e} m/s exceeds the runaway limit {:.4e} m/s", self.settings.max_speed),
+            ));
+        }
+        self.particle_travel += max_speed * dt;
+        let tool_motion = self.tools.iter().map(|t| t.max_step_motion(dt)).fold(0.0, f64::max);
+        self.tool_travel += tool_motion;
+        for tool in &mut self.tools {
+            tool.advance(dt);
+        }
+        if sums.escaped > 0 {
+            self.remove_escaped();
+        }
+        self.recorder.accumulate(&self.tools);
+        if check {
+            let report = self.energy.check(sums.kinetic_j, bond_strain, contact_strain);
+            let error = report.error;
+            if error > self.settings.energy_error_limit {
+                let i = self.fastest_particle();
+                return Err(self.unstable(
+                    i,
+                    format!(
+                        "energy balance error {error:.3e} exceeds the limit {:.3e} (runaway energy; fastest particle named)",
+                        self.settings.energy_error_limit
+                    ),
+                ));
+            }
+        }
+        self.time_s += dt;
+        self.step += 1;
+        self.timers.monitors_s += secs(t);
+        Ok(())
+    }
+
+    fn unstable(&self, particle: usize, cause: String) -> EngineError {
+        EngineError::Unstable { step: self.step, time_s: self.time_s, particle, cause }
+    }
+
+    fn fastest_particle(&self) -> usize {
+        let mut best = (0, -1.0);
+        for (i, v) in self.particles.vel.iter().enumerate() {
+            let s = v.norm_squared();
+            if !(s <= best.1) {
+                best = (i, s);
+                if s.is_nan() {
+                    break;
+                }
+            }
+        }
+        best.0
+    }
+
+    /// Remove free particles whose centre left the domain (their kinetic energy is booked).
+    fn remove_escaped(&mut self) {
+        let Some((lo, hi)) = self.settings.domain else { return };
+        for i in 0..self.particles.len() {
+            let x = self.particles.pos[i];
+            let inside = (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
+            if inside || self.particles.motion[i] != Motion::Free {
+                continue;
+            }
+            self.remove_particle(i);
+        }
+    }
+
+    /// Take particle i out of the simulation: its bonds break, its kinetic energy is booked as removed.
+    pub fn remove_particle(&mut self, i: usize) {
+        let p = &mut self.particles;
+        self.energy.removed_j += 0.5 * p.mass[i] * p.vel[i].norm_squared()
+            + 0.5 * p.moment_of_inertia(i) * p.omega[i].norm_squared();
+        if let Some(b) = &mut self.bonds {
+            let row: Vec<u32> = b.adjacency.row(i).to_vec();
+            for e in row {
+                let before = b.events.len();
+                b.force_break((e >> 1) as usize, p, self.time_s);
+                self.energy.break_released_j += b.events[before..].iter().map(|e| e.released_j).sum::<f64>();
+            }
+        }
+        p.remove(i);
+        self.removed += 1;
+    }
+
+    /// Number of particles (all, removed included).
+    pub fn len(&self) -> usize {
+        self.particles.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.particles.is_empty()
+    }
+}

@@ -1,0 +1,65 @@
+//! What a finished (or running) simulation reports.
+use serde::{Deserialize, Serialize};
+
+/// Resultant load on one tool, averaged over one sampling interval.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ForceSample {
+    /// Simulated time at the end of the interval, s.
+    pub time_s: f64,
+    /// Tool name.
+    pub tool: String,
+    /// Force exerted by the rock on the tool, global axes, N.
+    pub force_n: [f64; 3],
+    /// Moment about the tool's reference point, global axes, N·m.
+    pub torque_nm: [f64; 3],
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ToolSummary {
+    pub name: String,
+    /// Time average over the whole run, N.
+    pub mean_force_n: [f64; 3],
+    /// Component-wise largest magnitude (sign kept), N.
+    pub peak_force_n: [f64; 3],
+    pub mean_torque_nm: [f64; 3],
+    /// Volume removed from the tool by wear, m³ (0 without wear).
+    pub wear_volume_m3: f64,
+}
+
+/// Energy balance terms, J. `error` is the relative imbalance
+/// |E_now - E_0 - W_in + D| / max(E_0 + |W_in| + D, tiny).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EnergyReport {
+    pub kinetic_j: f64,
+    pub bond_strain_j: f64,
+    pub contact_strain_j: f64,
+    pub damping_dissipated_j: f64,
+    pub friction_dissipated_j: f64,
+    /// Strain energy released when bonds broke, J.
+    pub bond_break_released_j: f64,
+    pub tool_work_j: f64,
+    pub boundary_work_j: f64,
+    pub gravity_work_j: f64,
+    /// Kinetic energy carried away by particles that left the domain or were removed, J.
+    pub removed_j: f64,
+    pub error: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunSummary {
+    /// Scenario kind, e.g. `generic`.
+    pub scenario: String,
+    pub steps: u64,
+    pub simulated_time_s: f64,
+    pub wall_time_s: f64,
+    pub time_step_s: f64,
+    pub particles: usize,
+    pub bonds_initial: usize,
+    pub bonds_broken: usize,
+    pub bonds_broken_tension: usize,
+    pub bonds_broken_shear: usize,
+    pub particles_removed: usize,
+    pub energy_balance_error: f64,
+    pub energy: EnergyReport,
+    pub tools: Vec<ToolSummary>,
+}

@@ -1,0 +1,283 @@
+//! `Scenario`: what a user submits. Versioned; unknown fields are refused so a
+//! typo never silently falls back to a default.
+use serde::{Deserialize, Serialize};
+
+/// The scenario format version this build reads and writes.
+pub const SCENARIO_VERSION: u32 = 1;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Must equal [`SCENARIO_VERSION`].
+    pub version: u32,
+    /// Free text shown in job lists.
+    #[serde(default)]
+    pub name: String,
+    /// Seed of every random choice (packing, initial velocities).
+    #[serde(default)]
+    pub seed: u64,
+    pub scene: Scene,
+    pub run: RunSpec,
+}
+
+/// The scene to build. Tagged by `kind`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Scene {
+    /// A packed, bonded rock region, optional fixed faces, any number of moving tools.
+    Generic(GenericScene),
+}
+
+impl Scene {
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Scene::Generic(_) => "generic",
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GenericScene {
+    pub rock: RockSpec,
+    #[serde(default)]
+    pub tools: Vec<ToolSpec>,
+    /// Faces of the rock region whose particles (within one largest radius) are held fixed.
+    #[serde(default)]
+    pub fixed_faces: Vec<Face>,
+    #[serde(default)]
+    pub damping: DampingSpec,
+    /// Gravitational acceleration, m/s². Default none.
+    #[serde(default)]
+    pub gravity_m_s2: [f64; 3],
+    /// Amplitude of a random initial velocity given to every free particle (uniform in ±a per component), m/s.
+    #[serde(default)]
+    pub initial_velocity_m_s: f64,
+    /// Particles whose centre leaves this box are removed (counted, their energy booked).
+    /// Default: the rock region grown by its largest dimension on every side.
+    #[serde(default)]
+    pub domain: Option<BoxSpec>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Face {
+    XMin,
+    XMax,
+    YMin,
+    YMax,
+    ZMin,
+    ZMax,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    pub min_m: [f64; 3],
+    pub max_m: [f64; 3],
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RegionSpec {
+    Box { min_m: [f64; 3], max_m: [f64; 3] },
+    /// Circular cylinder from `base_m` along the unit vector `axis`.
+    Cylinder { base_m: [f64; 3], axis: [f64; 3], radius_m: f64, length_m: f64 },
+}
+
+/// The rock: a dense random packing of spheres, bonded to their neighbours.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RockSpec {
+    pub region: RegionSpec,
+    /// Sphere radii are uniform in [radius_min_m, radius_max_m]; ratio at most 8.
+    pub radius_min_m: f64,
+    pub radius_max_m: f64,
+    pub density_kg_m3: f64,
+    /// Cohesive bonds; `null` gives a cohesionless granular packing.
+    #[serde(default)]
+    pub bond: Option<BondSpec>,
+    /// Frictional contact between unbonded particles; `null` disables contact detection.
+    #[serde(default)]
+    pub contact: Option<ContactSpec>,
+}
+
+/// Elastic–perfectly-brittle bond (seed eq. 2–3). Micro-parameters as moduli and
+/// stresses over the bond cross-section, so they keep their meaning when the
+/// particle size changes: with bond radius r_b = radius_factor · min(r_i, r_j),
+/// area A = π r_b² and length L = r_i + r_j,
+///   kn = modulus_pa · A / L  [N/m],   kt = shear_stiffness_ratio · kn,
+///   Rn = tensile_strength_pa · A [N], Rt = shear_strength_pa · A [N].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BondSpec {
+    pub modulus_pa: f64,
+    #[serde(default = "default_shear_ratio")]
+    pub shear_stiffness_ratio: f64,
+    pub tensile_strength_pa: f64,
+    pub shear_strength_pa: f64,
+    #[serde(default = "one")]
+    pub radius_factor: f64,
+    /// Bond every pair whose surface gap is below this fraction of the mean radius.
+    #[serde(default = "default_gap")]
+    pub gap_tolerance: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactModel {
+    /// kn = 2 E R* (E·r for equal radii), kt = shear_stiffness_ratio · kn.
+    #[default]
+    Linear,
+    /// Hertz normal, Mindlin no-slip tangential stiffness.
+    HertzMindlin,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSpec {
+    #[serde(default)]
+    pub model: ContactModel,
+    pub young_modulus_pa: f64,
+    #[serde(default = "default_poisson")]
+    pub poisson_ratio: f64,
+    /// Coulomb coefficient μ.
+    pub friction: f64,
+    /// Coefficient of normal restitution e in [0, 1], mapped to viscous damping.
+    #[serde(default = "one")]
+    pub restitution: f64,
+    /// Linear model only: kt / kn.
+    #[serde(default = "default_shear_ratio")]
+    pub shear_stiffness_ratio: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct DampingSpec {
+    /// Cundall's local non-viscous damping coefficient α in [0, 1).
+    #[serde(default)]
+    pub local: f64,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ToolShape {
+    /// Axis-aligned (in the tool frame) box with half extents.
+    Box { half_extents_m: [f64; 3] },
+    /// Closed cylinder along the tool-frame z axis, z ∈ [0, length].
+    Cylinder { radius_m: f64, length_m: f64, #[serde(default = "default_segments")] segments: u32 },
+    /// Disc cutter with its axle along the tool-frame y axis.
+    DiscCutter {
+        radius_m: f64,
+        tip_width_m: f64,
+        /// Half-angle of the V between the flanks, rad; 0 = constant cross-section.
+        #[serde(default)]
+        flank_half_angle_rad: f64,
+        hub_radius_m: f64,
+        #[serde(default = "default_segments")]
+        segments: u32,
+    },
+    /// Cone with apex at the tool origin, axis +z.
+    Cone { half_angle_rad: f64, height_m: f64, #[serde(default = "default_segments")] segments: u32 },
+    /// Binary or ASCII STL, base64-encoded, coordinates multiplied by `scale` to get metres.
+    Stl { data_base64: String, #[serde(default = "one")] scale: f64 },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolContactSpec {
+    /// Contact stiffness modulus: kn = stiffness_modulus_pa · r for a sphere of radius r, N/m.
+    pub stiffness_modulus_pa: f64,
+    pub friction: f64,
+    /// Normal restitution of tool–particle impacts, [0, 1].
+    #[serde(default = "one")]
+    pub restitution: f64,
+    #[serde(default = "default_shear_ratio")]
+    pub shear_stiffness_ratio: f64,
+    /// `hertz_mindlin` treats the tool as a rigid half-space against the rock's E and ν.
+    #[serde(default)]
+    pub model: ContactModel,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ToolSpec {
+    pub name: String,
+    pub shape: ToolShape,
+    /// Position of the tool origin (its reference point for moments), m.
+    pub position_m: [f64; 3],
+    /// Initial orientation as a rotation vector (axis × angle), rad.
+    #[serde(default)]
+    pub rotation_rad: [f64; 3],
+    /// Prescribed translation velocity, m/s.
+    #[serde(default)]
+    pub velocity_m_s: [f64; 3],
+    /// Prescribed angular velocity about the tool origin, global axes, rad/s.
+    #[serde(default)]
+    pub angular_velocity_rad_s: [f64; 3],
+    pub contact: ToolContactSpec,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeStepSpec {
+    /// Fraction of the computed critical step used when `fixed_s` is absent.
+    #[serde(default = "default_safety")]
+    pub safety_factor: f64,
+    /// A user time step, s. Refused if above the critical step unless `force`.
+    #[serde(default)]
+    pub fixed_s: Option<f64>,
+    #[serde(default)]
+    pub force: bool,
+}
+
+impl Default for TimeStepSpec {
+    fn default() -> Self {
+        TimeStepSpec { safety_factor: default_safety(), fixed_s: None, force: false }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// Simulated time to run, s.
+    pub duration_s: f64,
+    #[serde(default)]
+    pub time_step: TimeStepSpec,
+    /// Interval of tool-force samples (averages over the interval), s.
+    pub force_interval_s: f64,
+    /// Interval of particle snapshots, s; 0 = only the final state.
+    #[serde(default)]
+    pub snapshot_interval_s: f64,
+    /// Energy balance and stability check every this many steps.
+    #[serde(default = "default_energy_interval")]
+    pub energy_interval_steps: u64,
+    /// A run whose relative energy imbalance exceeds this stops as unstable.
+    #[serde(default = "default_energy_limit")]
+    pub energy_error_limit: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn default_shear_ratio() -> f64 {
+    0.25
+}
+fn default_gap() -> f64 {
+    0.1
+}
+fn default_poisson() -> f64 {
+    0.25
+}
+fn default_segments() -> u32 {
+    48
+}
+fn default_safety() -> f64 {
+    0.5
+}
+fn default_energy_interval() -> u64 {
+    100
+}
+fn default_energy_limit() -> f64 {
+    0.5
+}

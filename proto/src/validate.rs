@@ -1,0 +1,225 @@
+//! Checks of a parsed [`Scenario`] that need no engine: every number finite and in
+//! range, every size positive. The first problem found is returned with its JSON path.
+use crate::error::FieldError;
+use crate::scenario::*;
+
+/// Largest supported r_max / r_min (the neighbour search is verified up to this).
+pub const MAX_RADIUS_RATIO: f64 = 8.0;
+
+type Check = Result<(), FieldError>;
+
+fn finite(path: &str, v: f64) -> Check {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(FieldError::new(path, format!("must be a finite number, got {v}")))
+    }
+}
+
+fn positive(path: &str, v: f64) -> Check {
+    finite(path, v)?;
+    if v > 0.0 {
+        Ok(())
+    } else {
+        Err(FieldError::new(path, format!("must be > 0, got {v}")))
+    }
+}
+
+fn in_range(path: &str, v: f64, lo: f64, hi: f64) -> Check {
+    finite(path, v)?;
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(FieldError::new(path, format!("must be in [{lo}, {hi}], got {v}")))
+    }
+}
+
+fn vec3(path: &str, v: &[f64; 3]) -> Check {
+    for (k, x) in v.iter().enumerate() {
+        finite(&format!("{path}[{k}]"), *x)?;
+    }
+    Ok(())
+}
+
+fn unit_axis(path: &str, v: &[f64; 3]) -> Check {
+    vec3(path, v)?;
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if n > 1e-12 {
+        Ok(())
+    } else {
+        Err(FieldError::new(path, "must be a non-zero direction"))
+    }
+}
+
+fn boxed(path: &str, min: &[f64; 3], max: &[f64; 3]) -> Check {
+    vec3(&format!("{path}.min_m"), min)?;
+    vec3(&format!("{path}.max_m"), max)?;
+    for k in 0..3 {
+        if max[k] <= min[k] {
+            return Err(FieldError::new(
+                format!("{path}.max_m[{k}]"),
+                format!("must exceed min_m[{k}] = {}, got {}", min[k], max[k]),
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl Scenario {
+    /// Validate every field. Errors name the JSON path of the offending value.
+    pub fn validate(&self) -> Check {
+        if self.version != SCENARIO_VERSION {
+            return Err(FieldError::new(
+                "version",
+                format!("unsupported scenario version {}, this server reads {SCENARIO_VERSION}", self.version),
+            ));
+        }
+        match &self.scene {
+            Scene::Generic(g) => g.validate("scene")?,
+        }
+        self.run.validate("run")
+    }
+}
+
+impl GenericScene {
+    fn validate(&self, p: &str) -> Check {
+        self.rock.validate(&format!("{p}.rock"))?;
+        for (k, t) in self.tools.iter().enumerate() {
+            t.validate(&format!("{p}.tools[{k}]"))?;
+        }
+        for (a, ta) in self.tools.iter().enumerate() {
+            if self.tools[..a].iter().any(|tb| tb.name == ta.name) {
+                return Err(FieldError::new(format!("{p}.tools[{a}].name"), format!("duplicate tool name {:?}", ta.name)));
+            }
+        }
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)?;
+        vec3(&format!("{p}.gravity_m_s2"), &self.gravity_m_s2)?;
+        in_range(&format!("{p}.initial_velocity_m_s"), self.initial_velocity_m_s, 0.0, 1e3)?;
+        if let Some(d) = &self.domain {
+            boxed(&format!("{p}.domain"), &d.min_m, &d.max_m)?;
+        }
+        Ok(())
+    }
+}
+
+impl RockSpec {
+    fn validate(&self, p: &str) -> Check {
+        match &self.region {
+            RegionSpec::Box { min_m, max_m } => boxed(&format!("{p}.region"), min_m, max_m)?,
+            RegionSpec::Cylinder { base_m, axis, radius_m, length_m } => {
+                vec3(&format!("{p}.region.base_m"), base_m)?;
+                unit_axis(&format!("{p}.region.axis"), axis)?;
+                positive(&format!("{p}.region.radius_m"), *radius_m)?;
+                positive(&format!("{p}.region.length_m"), *length_m)?;
+            }
+        }
+        positive(&format!("{p}.radius_min_m"), self.radius_min_m)?;
+        positive(&format!("{p}.radius_max_m"), self.radius_max_m)?;
+        if self.radius_max_m < self.radius_min_m {
+            return Err(FieldError::new(format!("{p}.radius_max_m"), "must be >= radius_min_m"));
+        }
+        if self.radius_max_m > MAX_RADIUS_RATIO * self.radius_min_m {
+            return Err(FieldError::new(
+                format!("{p}.radius_max_m"),
+                format!(
+                    "radius ratio {:.3} exceeds the supported {MAX_RADIUS_RATIO}",
+                    self.radius_max_m / self.radius_min_m
+                ),
+            ));
+        }
+        positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
+        if let Some(b) = &self.bond {
+            let q = format!("{p}.bond");
+            positive(&format!("{q}.modulus_pa"), b.modulus_pa)?;
+            in_range(&format!("{q}.shear_stiffness_ratio"), b.shear_stiffness_ratio, 0.0, 10.0)?;
+            in_range(&format!("{q}.tensile_strength_pa"), b.tensile_strength_pa, 0.0, f64::MAX)?;
+            in_range(&format!("{q}.shear_strength_pa"), b.shear_strength_pa, 0.0, f64::MAX)?;
+            in_range(&format!("{q}.radius_factor"), b.radius_factor, 1e-3, 2.0)?;
+            in_range(&format!("{q}.gap_tolerance"), b.gap_tolerance, 0.0, 1.0)?;
+        }
+        if let Some(c) = &self.contact {
+            let q = format!("{p}.contact");
+            positive(&format!("{q}.young_modulus_pa"), c.young_modulus_pa)?;
+            in_range(&format!("{q}.poisson_ratio"), c.poisson_ratio, -0.99, 0.49)?;
+            in_range(&format!("{q}.friction"), c.friction, 0.0, 10.0)?;
+            in_range(&format!("{q}.restitution"), c.restitution, 0.0, 1.0)?;
+            in_range(&format!("{q}.shear_stiffness_ratio"), c.shear_stiffness_ratio, 0.0, 10.0)?;
+        }
+        Ok(())
+    }
+}
+
+impl ToolSpec {
+    fn validate(&self, p: &str) -> Check {
+        if self.name.is_empty() || self.name.len() > 64 {
+            return Err(FieldError::new(format!("{p}.name"), "must be 1 to 64 characters"));
+        }
+        let s = format!("{p}.shape");
+        match &self.shape {
+            ToolShape::Box { half_extents_m } => {
+                for (k, h) in half_extents_m.iter().enumerate() {
+                    positive(&format!("{s}.half_extents_m[{k}]"), *h)?;
+                }
+            }
+            ToolShape::Cylinder { radius_m, length_m, segments } => {
+                positive(&format!("{s}.radius_m"), *radius_m)?;
+                positive(&format!("{s}.length_m"), *length_m)?;
+                segments_ok(&format!("{s}.segments"), *segments)?;
+            }
+            ToolShape::DiscCutter { radius_m, tip_width_m, flank_half_angle_rad, hub_radius_m, segments } => {
+                positive(&format!("{s}.radius_m"), *radius_m)?;
+                positive(&format!("{s}.tip_width_m"), *tip_width_m)?;
+                in_range(&format!("{s}.flank_half_angle_rad"), *flank_half_angle_rad, 0.0, 1.4)?;
+                positive(&format!("{s}.hub_radius_m"), *hub_radius_m)?;
+                if hub_radius_m >= radius_m {
+                    return Err(FieldError::new(format!("{s}.hub_radius_m"), "must be below radius_m"));
+                }
+                segments_ok(&format!("{s}.segments"), *segments)?;
+            }
+            ToolShape::Cone { half_angle_rad, height_m, segments } => {
+                in_range(&format!("{s}.half_angle_rad"), *half_angle_rad, 0.01, 1.55)?;
+                positive(&format!("{s}.height_m"), *height_m)?;
+                segments_ok(&format!("{s}.segments"), *segments)?;
+            }
+            ToolShape::Stl { data_base64, scale } => {
+                if data_base64.is_empty() {
+                    return Err(FieldError::new(format!("{s}.data_base64"), "empty mesh"));
+                }
+                positive(&format!("{s}.scale"), *scale)?;
+            }
+        }
+        vec3(&format!("{p}.position_m"), &self.position_m)?;
+        vec3(&format!("{p}.rotation_rad"), &self.rotation_rad)?;
+        vec3(&format!("{p}.velocity_m_s"), &self.velocity_m_s)?;
+        vec3(&format!("{p}.angular_velocity_rad_s"), &self.angular_velocity_rad_s)?;
+        let c = format!("{p}.contact");
+        positive(&format!("{c}.stiffness_modulus_pa"), self.contact.stiffness_modulus_pa)?;
+        in_range(&format!("{c}.friction"), self.contact.friction, 0.0, 10.0)?;
+        in_range(&format!("{c}.restitution"), self.contact.restitution, 0.0, 1.0)?;
+        in_range(&format!("{c}.shear_stiffness_ratio"), self.contact.shear_stiffness_ratio, 0.0, 10.0)
+    }
+}
+
+fn segments_ok(path: &str, n: u32) -> Check {
+    if (3..=4096).contains(&n) {
+        Ok(())
+    } else {
+        Err(FieldError::new(path, format!("must be in [3, 4096], got {n}")))
+    }
+}
+
+impl RunSpec {
+    fn validate(&self, p: &str) -> Check {
+        positive(&format!("{p}.duration_s"), self.duration_s)?;
+        in_range(&format!("{p}.time_step.safety_factor"), self.time_step.safety_factor, 1e-6, 1.0)?;
+        if let Some(dt) = self.time_step.fixed_s {
+            positive(&format!("{p}.time_step.fixed_s"), dt)?;
+        }
+        positive(&format!("{p}.force_interval_s"), self.force_interval_s)?;
+        in_range(&format!("{p}.snapshot_interval_s"), self.snapshot_interval_s, 0.0, f64::MAX)?;
+        if self.energy_interval_steps == 0 {
+            return Err(FieldError::new(format!("{p}.energy_interval_steps"), "must be >= 1"));
+        }
+        positive(&format!("{p}.energy_error_limit"), self.energy_error_limit)
+    }
+}

@@ -78,12 +78,25 @@ impl ContactLaw {
         let mut friction_j = 0.0;
         if t2 > limit * limit {
             let tn = t2.sqrt();
-            friction_j = if k_t > 0.0 { (t2 - limit * limit) / (2.0 * k_t) } else { 0.0 };
+            // The spring holds `limit`; the rest of the trial stretch is slip, at force `limit`.
+            friction_j = if k_t > 0.0 { limit * (tn - limit) / k_t } else { 0.0 };
             t *= limit / tn;
         }
         *ft = t;
         let strain_j = e_el + if k_t > 0.0 { t.norm_squared() / (2.0 * k_t) } else { 0.0 };
         ContactOutcome { force: t - n * f_n, ft: t, strain_j, friction_j, damping_j }
+    }
+
+    /// Energy held by a tangential spring that is let go (the contact opened), J.
+    /// Booked as friction loss. Hertz–Mindlin holds none: |F_t| ≤ μ F_n → 0 as the overlap closes.
+    pub fn released_tangential_energy(&self, ft: &Vec3, r_eff: f64) -> f64 {
+        match self.model {
+            ContactModel::Linear => {
+                let kt = self.shear_ratio * self.stiffness_modulus * 2.0 * r_eff;
+                if kt > 0.0 { ft.norm_squared() / (2.0 * kt) } else { 0.0 }
+            }
+            ContactModel::HertzMindlin => 0.0,
+        }
     }
 
     /// Largest stiffness this law can reach for a body of radius r (secant at an

@@ -109,6 +109,9 @@ impl Contacts {
                     let dist2 = d.norm_squared();
                     let reach = ri + rj;
                     if dist2 >= reach * reach || !p.is_active(i) || !p.is_active(j) {
+                        if ft[k] != Vec3::zeros() {
+                            sums.friction_j += law.released_tangential_energy(&ft[k], ri * rj / reach);
+                        }
                         ft[k] = Vec3::zeros();
                         slots[k] = PairSlot::default();
                         continue;

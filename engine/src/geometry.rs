@@ -166,7 +166,13 @@ mod tests {
     }
 
     /// Minimum distance from p to the barycentric grid a + (i/n) ab + (j/n) ac, i + j ≤ n.
-    fn grid_dist(p: &Vector3<f64>, a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>, n: u32) -> f64 {
+    fn grid_dist(
+        p: &Vector3<f64>,
+        a: &Vector3<f64>,
+        b: &Vector3<f64>,
+        c: &Vector3<f64>,
+        n: u32,
+    ) -> f64 {
         let mut best = f64::INFINITY;
         for i in 0..=n {
             for j in 0..=(n - i) {
@@ -206,7 +212,10 @@ mod tests {
         ];
         for (p, want, feature) in cases {
             let (q, f) = unit_tri(p);
-            assert!((q - want).norm() < 1e-15, "p={p:?}: got {q:?}, want {want:?}");
+            assert!(
+                (q - want).norm() < 1e-15,
+                "p={p:?}: got {q:?}, want {want:?}"
+            );
             assert_eq!(f, feature, "p={p:?}");
         }
     }
@@ -224,7 +233,10 @@ mod tests {
             // Every triangle point is within (longest edge)/n of a grid point.
             let h = (b - a).norm().max((c - b).norm()).max((a - c).norm()) / n as f64;
             assert!(d <= g + 1e-12, "case {case}: exact {d} worse than grid {g}");
-            assert!(g - d <= h, "case {case}: exact {d}, grid {g}, grid tolerance {h}");
+            assert!(
+                g - d <= h,
+                "case {case}: exact {d}, grid {g}, grid tolerance {h}"
+            );
             // The point lies on the reported feature.
             let on = match f {
                 Feature::Vertex(k) => (q - [a, b, c][k as usize]).norm(),
@@ -237,7 +249,10 @@ mod tests {
                     (p - q).cross(&nrm).norm() // p - q is along the normal
                 }
             };
-            assert!(on < 1e-12, "case {case}: {q:?} off its feature {f:?} by {on}");
+            assert!(
+                on < 1e-12,
+                "case {case}: {q:?} off its feature {f:?} by {on}"
+            );
         }
     }
 
@@ -271,6 +286,9 @@ mod tests {
         assert_eq!(point_aabb_dist2(&v(0.5, -1.0, 2.0), &lo, &hi), 0.0);
         assert_eq!(point_aabb_dist2(&v(1.0, 2.0, 3.0), &lo, &hi), 0.0);
         assert_eq!(point_aabb_dist2(&v(0.0, 0.0, -2.0), &lo, &hi), 4.0);
-        assert_eq!(point_aabb_dist2(&v(3.0, -5.0, 4.0), &lo, &hi), 4.0 + 9.0 + 1.0);
+        assert_eq!(
+            point_aabb_dist2(&v(3.0, -5.0, 4.0), &lo, &hi),
+            4.0 + 9.0 + 1.0
+        );
     }
 }

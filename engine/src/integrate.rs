@@ -19,7 +19,7 @@ pub struct Integration<'a> {
     pub gravity: Vec3,
     pub local_damping: f64,
     pub domain: Option<(Vec3, Vec3)>,
-    /// Also sum the kinetic energy at time t (from the mean of the half-step velocities).
+    /// Also sum the kinetic energy at time t (from the two half-step velocities).
     pub measure_kinetic: bool,
 }
 
@@ -98,7 +98,9 @@ pub fn integrate(p: &mut Particles, cfg: &Integration, sums: &mut Vec<IntegrateS
                 s.damping_j -= (fd.dot(&vm) + td.dot(&wm)) * dt;
                 s.gravity_j += m * cfg.gravity.dot(&vm) * dt;
                 if cfg.measure_kinetic {
-                    s.kinetic_j += 0.5 * m * vm.norm_squared() + 0.5 / inv_inertia[i] * wm.norm_squared();
+                    // ½ m v(t−dt/2)·v(t+dt/2): the kinetic term that central
+                    // differences conserve exactly for linear springs.
+                    s.kinetic_j += 0.5 * m * v0.dot(&v1) + 0.5 / inv_inertia[i] * w0.dot(&w1);
                 }
                 vel[k] = v1;
                 omega[k] = w1;

@@ -37,78 +37,77 @@ pub enum MeshError {
     Stl(String),
 }
 
-fn invalid(field: &'static str, reason: impl Into<String>) -> MeshError {
-    MeshError::Invalid { field, reason: reason.into() }
+fn invalid(field: &'static str, reason: String) -> MeshError {
+    MeshError::Invalid { field, reason }
 }
 
 fn stl(reason: impl Into<String>) -> MeshError {
     MeshError::Stl(reason.into())
 }
 
-fn positive(field: &'static str, v: f64) -> Result<f64, MeshError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(invalid(field, format!("must be finite and > 0, got {v}")))
+/// A parameter check: (passes, field, value, what is required).
+type Check = (bool, &'static str, f64, &'static str);
+const POSITIVE: &str = "must be finite and > 0";
+const SEGMENTS: &str = "must be an integer in 3..=100000";
+
+/// The first failing check as `Invalid`, naming the parameter and its value.
+fn check(checks: &[Check]) -> Result<(), MeshError> {
+    match checks.iter().find(|c| !c.0) {
+        Some(&(_, field, v, why)) => Err(invalid(field, format!("{why}, got {v}"))),
+        None => Ok(()),
     }
 }
 
-fn check_segments(segments: u32) -> Result<(), MeshError> {
-    if (3..=MAX_SEGMENTS).contains(&segments) {
-        Ok(())
-    } else {
-        Err(invalid("segments", format!("must be in 3..={MAX_SEGMENTS}, got {segments}")))
-    }
+fn pos(field: &'static str, v: f64) -> Check {
+    (v.is_finite() && v > 0.0, field, v, POSITIVE)
+}
+
+fn seg(n: u32) -> Check {
+    let ok = (3..=MAX_SEGMENTS).contains(&n);
+    (ok, "segments", n.into(), SEGMENTS)
 }
 
 /// True when abc has (numerically) zero area; NaN corners count as degenerate.
 fn is_degenerate(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> bool {
-    let l2 = (b - a).norm_squared().max((c - b).norm_squared()).max((a - c).norm_squared());
+    let l2 = [b - a, c - b, a - c]
+        .iter()
+        .map(|e| e.norm_squared())
+        .fold(0.0, f64::max);
     !((b - a).cross(&(c - a)).norm() > DEGENERATE_REL * l2)
 }
 
-fn bounds<'a>(points: impl IntoIterator<Item = &'a Vector3<f64>>) -> Option<(Vector3<f64>, Vector3<f64>)> {
-    points.into_iter().fold(None, |acc, p| match acc {
-        None => Some((*p, *p)),
-        Some((lo, hi)) => Some((lo.inf(p), hi.sup(p))),
-    })
+type Aabb = (Vector3<f64>, Vector3<f64>);
+
+fn bounds<'a>(points: impl IntoIterator<Item = &'a Vector3<f64>>) -> Option<Aabb> {
+    let mut it = points.into_iter();
+    let first = *it.next()?;
+    Some(it.fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
 }
 
 type Soup = Vec<[Vector3<f64>; 3]>;
 
-/// Whitespace tokens of an ASCII STL with their line numbers (for error messages).
-struct Tokens<'a> {
-    list: Vec<(usize, &'a str)>,
-    pos: usize,
+fn word<'a>(words: &mut impl Iterator<Item = &'a str>) -> Result<&'a str, MeshError> {
+    words
+        .next()
+        .ok_or_else(|| stl("ASCII: file ends early (no 'endsolid'?)"))
 }
 
-impl<'a> Tokens<'a> {
-    fn next(&mut self) -> Option<(usize, &'a str)> {
-        let t = self.list.get(self.pos).copied();
-        self.pos += 1;
-        t
+fn expect<'a>(words: &mut impl Iterator<Item = &'a str>, kw: &str) -> Result<(), MeshError> {
+    match word(words)? {
+        w if w.eq_ignore_ascii_case(kw) => Ok(()),
+        w => Err(stl(format!("ASCII: expected '{kw}', found '{w}'"))),
     }
-    fn peek_is(&self, kw: &str) -> bool {
-        self.list.get(self.pos).is_some_and(|t| t.1.eq_ignore_ascii_case(kw))
+}
+
+fn point<'a>(words: &mut impl Iterator<Item = &'a str>) -> Result<Vector3<f64>, MeshError> {
+    let mut p = Vector3::zeros();
+    for x in p.iter_mut() {
+        let w = word(words)?;
+        *x = w
+            .parse()
+            .map_err(|_| stl(format!("ASCII: '{w}' is not a number")))?;
     }
-    fn expect(&mut self, kw: &str) -> Result<(), MeshError> {
-        match self.next() {
-            Some((_, t)) if t.eq_ignore_ascii_case(kw) => Ok(()),
-            Some((line, t)) => Err(stl(format!("ASCII line {line}: expected '{kw}', found '{t}'"))),
-            None => Err(stl(format!("ASCII: file ends where '{kw}' was expected"))),
-        }
-    }
-    fn number(&mut self) -> Result<f64, MeshError> {
-        match self.next() {
-            Some((line, t)) => t
-                .parse::<f64>()
-                .map_err(|_| stl(format!("ASCII line {line}: '{t}' is not a number"))),
-            None => Err(stl("ASCII: file ends inside a facet")),
-        }
-    }
-    fn point(&mut self) -> Result<Vector3<f64>, MeshError> {
-        Ok(Vector3::new(self.number()?, self.number()?, self.number()?))
-    }
+    Ok(p)
 }
 
 /// ASCII STL: `solid name` (facet normal n n n / outer loop / vertex x y z ×≥3 / endloop /
@@ -116,48 +115,42 @@ impl<'a> Tokens<'a> {
 /// vertex order defines the side, as the format specifies. Polygons are fanned.
 fn parse_ascii(bytes: &[u8]) -> Result<Soup, MeshError> {
     let text = std::str::from_utf8(bytes).map_err(|e| stl(format!("ASCII: not UTF-8 ({e})")))?;
-    let mut list = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let mut words = line.split_whitespace();
-        if let Some(first) = words.next() {
-            list.push((i + 1, first));
-            // Solid names are free text to the end of the line.
-            if !first.eq_ignore_ascii_case("solid") && !first.eq_ignore_ascii_case("endsolid") {
-                list.extend(words.map(|w| (i + 1, w)));
-            }
-        }
-    }
-    let mut tok = Tokens { list, pos: 0 };
-    let mut soup = Vec::new();
-    let mut poly = Vec::new();
-    tok.expect("solid")?;
+    let is = |w: &str, kw: &str| w.eq_ignore_ascii_case(kw);
+    // Solid names are free text to the end of their line: keep only the keyword.
+    let named = |w: &str| is(w, "solid") || is(w, "endsolid");
+    let mut words = text
+        .lines()
+        .flat_map(|line| {
+            let keep = match line.split_whitespace().next() {
+                Some(w) if named(w) => 1,
+                _ => usize::MAX,
+            };
+            line.split_whitespace().take(keep)
+        })
+        .peekable();
+    let (mut soup, mut poly) = (Vec::new(), Vec::new());
+    expect(&mut words, "solid")?;
     loop {
-        match tok.next() {
-            None => return Err(stl("ASCII: file ends without 'endsolid'")),
-            Some((_, t)) if t.eq_ignore_ascii_case("endsolid") => {
-                if tok.pos >= tok.list.len() {
-                    return Ok(soup);
-                }
-                tok.expect("solid")?;
-            }
-            Some((line, t)) if t.eq_ignore_ascii_case("facet") => {
-                tok.expect("normal")?;
-                tok.point()?;
-                tok.expect("outer")?;
-                tok.expect("loop")?;
+        match word(&mut words)? {
+            w if is(w, "endsolid") && words.peek().is_none() => return Ok(soup),
+            w if is(w, "endsolid") => expect(&mut words, "solid")?,
+            w if is(w, "facet") => {
+                expect(&mut words, "normal")?;
+                point(&mut words)?;
+                expect(&mut words, "outer")?;
+                expect(&mut words, "loop")?;
                 poly.clear();
-                while tok.peek_is("vertex") {
-                    tok.pos += 1;
-                    poly.push(tok.point()?);
+                while words.next_if(|w| is(w, "vertex")).is_some() {
+                    poly.push(point(&mut words)?);
                 }
-                tok.expect("endloop")?;
-                tok.expect("endfacet")?;
+                expect(&mut words, "endloop")?;
+                expect(&mut words, "endfacet")?;
                 if poly.len() < 3 {
-                    return Err(stl(format!("ASCII line {line}: facet has {} vertices", poly.len())));
+                    return Err(stl(format!("ASCII: facet with {} vertices", poly.len())));
                 }
                 soup.extend((1..poly.len() - 1).map(|k| [poly[0], poly[k], poly[k + 1]]));
             }
-            Some((line, t)) => return Err(stl(format!("ASCII line {line}: unexpected '{t}'"))),
+            w => return Err(stl(format!("ASCII: unexpected '{w}'"))),
         }
     }
 }
@@ -168,19 +161,21 @@ fn le_u32(b: &[u8], at: usize) -> u32 {
 
 /// Binary STL: 80-byte header, u32 count n, n × (normal, 3 corners as 3 × f32 LE, u16).
 fn parse_binary(bytes: &[u8]) -> Result<Soup, MeshError> {
-    if bytes.len() < 84 {
-        return Err(stl(format!("binary: {} bytes, shorter than the 84-byte header", bytes.len())));
+    let len = bytes.len();
+    if len < 84 {
+        return Err(stl(format!("binary: {len} bytes, the header alone is 84")));
     }
     let n = u64::from(le_u32(bytes, 80));
     let need = 84 + 50 * n;
-    if (bytes.len() as u64) < need {
-        return Err(stl(format!("binary: header says {n} triangles ({need} bytes), got {} bytes", bytes.len())));
+    if (len as u64) < need {
+        let why = format!("binary: header says {n} triangles ({need} bytes), got {len} bytes");
+        return Err(stl(why));
     }
     let f = |r: &[u8], at: usize| f64::from(f32::from_bits(le_u32(r, at)));
-    let corner = |r: &[u8], k: usize| Vector3::new(f(r, 12 + 12 * k), f(r, 16 + 12 * k), f(r, 20 + 12 * k));
-    Ok(bytes[84..need as usize]
-        .chunks_exact(50)
-        .map(|r| [corner(r, 0), corner(r, 1), corner(r, 2)])
+    let corner = |r: &[u8], k: usize| Vector3::new(f(r, k), f(r, k + 4), f(r, k + 8));
+    let records = bytes[84..need as usize].chunks_exact(50);
+    Ok(records
+        .map(|r| [corner(r, 12), corner(r, 24), corner(r, 36)])
         .collect())
 }
 
@@ -193,8 +188,9 @@ impl TriMesh {
     /// bounding-box diagonal are welded, in order of first appearance (deterministic);
     /// zero-area triangles and the vertices only they used are dropped.
     pub fn from_stl(bytes: &[u8], scale: f64) -> Result<TriMesh, MeshError> {
-        positive("scale", scale)?;
-        let binary_len = bytes.len() >= 84 && bytes.len() as u64 == 84 + 50 * u64::from(le_u32(bytes, 80));
+        check(&[pos("scale", scale)])?;
+        let count = |b: &[u8]| u64::from(le_u32(b, 80));
+        let binary_len = bytes.len() >= 84 && bytes.len() as u64 == 84 + 50 * count(bytes);
         let soup = if bytes.trim_ascii_start().starts_with(b"solid") {
             match parse_ascii(bytes) {
                 Ok(soup) => soup,
@@ -207,33 +203,29 @@ impl TriMesh {
         Self::from_soup(&soup, scale)
     }
 
-    /// Weld a triangle soup into an indexed mesh. The grid has cells of the weld
-    /// tolerance, so any partner lies in the 27 neighbouring cells; the HashMap is only
-    /// looked up, never iterated, so the output order is that of the input.
+    /// Weld a triangle soup into an indexed mesh. Grid cells are one weld tolerance wide,
+    /// so any partner lies in the 27 cells around a point; the HashMap is only looked up,
+    /// never iterated, and ties go to the lowest index, so the output is deterministic.
     fn from_soup(soup: &[[Vector3<f64>; 3]], scale: f64) -> Result<TriMesh, MeshError> {
-        let mut points = Vec::with_capacity(3 * soup.len());
-        for (t, tri) in soup.iter().enumerate() {
-            for p in tri {
-                let q = p * scale;
-                if !q.iter().all(|x| x.is_finite()) {
-                    return Err(stl(format!("triangle {t}: non-finite coordinate")));
-                }
-                points.push(q);
-            }
+        let points: Vec<Vector3<f64>> = soup.iter().flatten().map(|p| p * scale).collect();
+        if let Some(i) = points.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(stl(format!("triangle {}: non-finite coordinate", i / 3)));
         }
         let (lo, hi) = bounds(&points).ok_or_else(|| stl("no triangles"))?;
-        let tol = Some(WELD_REL * (hi - lo).norm()).filter(|t| t.is_finite()).unwrap_or(0.0);
+        let tol = Some(WELD_REL * (hi - lo).norm())
+            .filter(|t| t.is_finite())
+            .unwrap_or(0.0);
         let cell = if tol > 0.0 { tol } else { 1.0 };
-        let key = |p: &Vector3<f64>| ((p - lo) / cell).map(|x| x.floor() as i64);
         let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
         let mut welded: Vec<Vector3<f64>> = Vec::new();
         let mut remap = Vec::with_capacity(points.len());
         for p in &points {
-            let k = key(p);
+            let k = ((p - lo) / cell).map(|x| x.floor() as i64);
             let mut found: Option<u32> = None;
             for d in 0..27i64 {
-                let nb = [k.x.saturating_add(d % 3 - 1), k.y.saturating_add(d / 3 % 3 - 1), k.z.saturating_add(d / 9 - 1)];
-                for &i in grid.get(&nb).map_or(&[][..], |v| v.as_slice()) {
+                let off = [d % 3 - 1, d / 3 % 3 - 1, d / 9 - 1];
+                let nb = [0, 1, 2].map(|a| k[a].saturating_add(off[a]));
+                for &i in grid.get(&nb).into_iter().flatten() {
                     if (welded[i as usize] - p).norm() <= tol && found.is_none_or(|f| i < f) {
                         found = Some(i);
                     }
@@ -242,7 +234,7 @@ impl TriMesh {
             let id = match found {
                 Some(i) => i,
                 None => {
-                    let i = u32::try_from(welded.len()).map_err(|_| stl("more than 2^32 vertices"))?;
+                    let i = u32::try_from(welded.len()).map_err(|_| stl("over 2^32 vertices"))?;
                     welded.push(*p);
                     grid.entry([k.x, k.y, k.z]).or_default().push(i);
                     i
@@ -250,25 +242,29 @@ impl TriMesh {
             };
             remap.push(id);
         }
+        // Keep non-degenerate triangles, renumbering vertices in order of first use.
         let mut new_index = vec![u32::MAX; welded.len()];
-        let mut mesh = TriMesh { vertices: Vec::new(), triangles: Vec::new() };
+        let (mut vertices, mut triangles) = (Vec::new(), Vec::new());
         for t in remap.chunks_exact(3) {
-            let [a, b, c] = [t[0], t[1], t[2]].map(|i| welded[i as usize]);
-            if is_degenerate(&a, &b, &c) {
+            let t = [t[0], t[1], t[2]].map(|i| i as usize);
+            if is_degenerate(&welded[t[0]], &welded[t[1]], &welded[t[2]]) {
                 continue;
             }
-            mesh.triangles.push([t[0], t[1], t[2]].map(|i| {
-                if new_index[i as usize] == u32::MAX {
-                    new_index[i as usize] = mesh.vertices.len() as u32;
-                    mesh.vertices.push(welded[i as usize]);
+            triangles.push(t.map(|i| {
+                if new_index[i] == u32::MAX {
+                    new_index[i] = vertices.len() as u32;
+                    vertices.push(welded[i]);
                 }
-                new_index[i as usize]
+                new_index[i]
             }));
         }
-        if mesh.triangles.is_empty() {
+        if triangles.is_empty() {
             return Err(stl(format!("all {} triangles have zero area", soup.len())));
         }
-        Ok(mesh)
+        Ok(TriMesh {
+            vertices,
+            triangles,
+        })
     }
 
     /// Binary STL (f32 coordinates, so precision drops to ~1e-7 relative). The header does
@@ -276,18 +272,15 @@ impl TriMesh {
     pub fn to_stl_binary(&self) -> Vec<u8> {
         let n = self.triangles.len().min(u32::MAX as usize);
         let mut out = Vec::with_capacity(84 + 50 * n);
-        let mut header = [0u8; 80];
         let text = b"binary STL from rockcut-engine";
-        header[..text.len()].copy_from_slice(text);
-        out.extend_from_slice(&header);
+        out.extend_from_slice(text);
+        out.resize(80, 0);
         out.extend_from_slice(&(n as u32).to_le_bytes());
-        for (t, tri) in self.triangles.iter().enumerate().take(n) {
-            let nrm = self.normal(t);
-            let corners = tri.map(|i| self.vertices.get(i as usize).copied().unwrap_or_else(Vector3::zeros));
-            for v in std::iter::once(&nrm).chain(&corners) {
-                for x in v.iter() {
-                    out.extend_from_slice(&(*x as f32).to_le_bytes());
-                }
+        for t in 0..n {
+            let corners = self.corners(t).unwrap_or([Vector3::zeros(); 3]);
+            for v in std::iter::once(&self.normal(t)).chain(&corners) {
+                v.iter()
+                    .for_each(|x| out.extend_from_slice(&(*x as f32).to_le_bytes()));
             }
             out.extend_from_slice(&[0, 0]);
         }
@@ -296,24 +289,29 @@ impl TriMesh {
 
     /// Axis-aligned box centred at the origin with half extents `half` (> 0 each).
     pub fn cuboid(half: Vector3<f64>) -> Result<TriMesh, MeshError> {
-        for x in half.iter() {
-            positive("half", *x)?;
-        }
+        check(&[half.x, half.y, half.z].map(|h| pos("half", h)))?;
         // Vertex i has bit 0/1/2 set for +x/+y/+z; quads are counter-clockwise from outside.
+        let sign = |i: u32, bit: u32| if i & bit != 0 { 1.0 } else { -1.0 };
         let vertices = (0..8)
-            .map(|i| half.zip_map(&Vector3::new(i & 1, i & 2, i & 4), |h, bit| if bit != 0 { h } else { -h }))
+            .map(|i| half.component_mul(&Vector3::new(sign(i, 1), sign(i, 2), sign(i, 4))))
             .collect();
-        let quads = [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4], [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]];
-        let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-        Ok(TriMesh { vertices, triangles })
+        #[rustfmt::skip]
+        let quads = [[0, 4, 6, 2], [1, 3, 7, 5], [0, 1, 5, 4],
+                     [2, 6, 7, 3], [0, 2, 3, 1], [4, 5, 7, 6]];
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]);
+        Ok(TriMesh {
+            vertices,
+            triangles: triangles.collect(),
+        })
     }
 
     /// Closed cylinder of `radius` about local z from z = 0 to z = `length`, as a prism
     /// on a regular `segments`-gon inscribed in the circle.
     pub fn cylinder(radius: f64, length: f64, segments: u32) -> Result<TriMesh, MeshError> {
-        let r = positive("radius", radius)?;
-        let l = positive("length", length)?;
-        check_segments(segments)?;
+        check(&[pos("radius", radius), pos("length", length), seg(segments)])?;
+        let (r, l) = (radius, length);
         Self::revolve(&[(0.0, 0.0), (r, 0.0), (r, l), (0.0, l)], segments)
     }
 
@@ -332,40 +330,39 @@ impl TriMesh {
         hub_radius: f64,
         segments: u32,
     ) -> Result<TriMesh, MeshError> {
-        let r = positive("radius", radius)?;
-        let tip = positive("tip_width", tip_width)?;
-        let hub_r = positive("hub_radius", hub_radius)?;
-        check_segments(segments)?;
-        if !(0.0..FRAC_PI_2).contains(&flank_half_angle) {
-            return Err(invalid("flank_half_angle", format!("must be in [0, π/2) rad, got {flank_half_angle}")));
-        }
-        if hub_r >= r {
-            return Err(invalid("hub_radius", format!("must be < radius {r}, got {hub_r}")));
-        }
-        if tip > 2.0 * r {
-            return Err(invalid("tip_width", format!("must be ≤ the diameter {}, got {tip}", 2.0 * r)));
-        }
-        let hub_w = tip + 2.0 * (r - hub_r) * flank_half_angle.tan();
-        if !(hub_w <= 2.0 * r) {
-            return Err(invalid("flank_half_angle", format!("gives hub width {hub_w} > the diameter {}", 2.0 * r)));
-        }
+        let (r, tip, beta, hub_r) = (radius, tip_width, flank_half_angle, hub_radius);
+        let hub_w = tip + 2.0 * (r - hub_r) * beta.tan();
+        let (beta_ok, narrow) = ((0.0..FRAC_PI_2).contains(&beta), hub_w <= 2.0 * r);
+        check(&[
+            pos("radius", r),
+            pos("tip_width", tip),
+            pos("hub_radius", hub_r),
+            seg(segments),
+            (beta_ok, "flank_half_angle", beta, "must be in [0, π/2)"),
+            (hub_r < r, "hub_radius", hub_r, "must be < radius"),
+            (tip <= 2.0 * r, "tip_width", tip, "must be ≤ 2·radius"),
+            (narrow, "flank_half_angle", beta, "hub wider than 2·radius"),
+        ])?;
         let (t, h) = (tip / 2.0, hub_w / 2.0);
+        #[rustfmt::skip]
         let profile = [(0.0, -h), (hub_r, -h), (r, -t), (r, t), (hub_r, h), (0.0, h)];
-        let disc = Self::revolve(&profile, segments)?;
         // Revolved about z; a −90° turn about x takes z to y.
-        Ok(disc.transformed(&UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -FRAC_PI_2), &Vector3::zeros()))
+        let turn = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -FRAC_PI_2);
+        Ok(Self::revolve(&profile, segments)?.transformed(&turn, &Vector3::zeros()))
     }
 
     /// Cone (conical pick tip): apex at the origin, axis +z, `half_angle` in (0, π/2) rad,
     /// base disc of radius `height`·tan(half_angle) at z = `height`.
     pub fn cone(half_angle: f64, height: f64, segments: u32) -> Result<TriMesh, MeshError> {
-        if !(half_angle > 0.0 && half_angle < FRAC_PI_2) {
-            return Err(invalid("half_angle", format!("must be in (0, π/2) rad, got {half_angle}")));
-        }
-        let h = positive("height", height)?;
-        check_segments(segments)?;
-        let r = positive("half_angle", h * half_angle.tan())?;
-        Self::revolve(&[(0.0, 0.0), (r, h), (0.0, h)], segments)
+        let (a, r) = (half_angle, height * half_angle.tan());
+        let (a_ok, r_ok) = (a > 0.0 && a < FRAC_PI_2, r.is_finite() && r > 0.0);
+        check(&[
+            (a_ok, "half_angle", a, "must be in (0, π/2)"),
+            pos("height", height),
+            seg(segments),
+            (r_ok, "half_angle", a, "gives no finite base radius"),
+        ])?;
+        Self::revolve(&[(0.0, 0.0), (r, height), (0.0, height)], segments)
     }
 
     /// Surface of revolution about local z of the polyline `profile` of (r ≥ 0, z) points,
@@ -375,70 +372,78 @@ impl TriMesh {
     /// profile starts and ends on the axis, or when it is a loop (last point == first);
     /// closed profiles are reoriented so normals point outwards whichever way they run.
     /// An open profile keeps its direction: normals point to the right of travel in the
-    /// (r, z) plane (r to the right, z up).
+    /// (r, z) plane (r to the right, z up). Self-intersecting profiles are not detected.
     pub fn revolve(profile: &[(f64, f64)], segments: u32) -> Result<TriMesh, MeshError> {
-        check_segments(segments)?;
+        check(&[seg(segments)])?;
+        let bad = |why: String| Err(invalid("profile", why));
         if profile.len() < 2 {
-            return Err(invalid("profile", "needs at least 2 points"));
+            return bad("needs at least 2 points".into());
         }
-        for (i, &(r, z)) in profile.iter().enumerate() {
-            if !(r.is_finite() && z.is_finite() && r >= 0.0) {
-                return Err(invalid("profile", format!("point {i} ({r}, {z}) must be finite with r ≥ 0")));
-            }
+        let ok = |&(r, z): &(f64, f64)| r.is_finite() && z.is_finite() && r >= 0.0;
+        if let Some(i) = profile.iter().position(|p| !ok(p)) {
+            return bad(format!("point {i} must be finite with r ≥ 0"));
         }
         let looped = profile.len() >= 4 && profile.first() == profile.last();
         let mut pts = profile[..profile.len() - usize::from(looped)].to_vec();
         let m = pts.len();
         let spans = if looped { m } else { m - 1 };
         if let Some(i) = (0..spans).find(|&i| pts[i] == pts[(i + 1) % m]) {
-            return Err(invalid("profile", format!("points {i} and {} coincide", (i + 1) % m)));
+            return bad(format!("points {i} and {} coincide", (i + 1) % m));
         }
-        let twice_area: f64 = (0..m).map(|i| pts[i].0 * pts[(i + 1) % m].1 - pts[(i + 1) % m].0 * pts[i].1).sum();
+        let next = |i: usize| pts[(i + 1) % m];
+        let twice_area: f64 = (0..m)
+            .map(|i| pts[i].0 * next(i).1 - next(i).0 * pts[i].1)
+            .sum();
         if (looped || (pts[0].0 == 0.0 && pts[m - 1].0 == 0.0)) && twice_area < 0.0 {
             pts.reverse();
         }
         let n = segments as usize;
         let rings = pts.iter().filter(|p| p.0 > 0.0).count();
-        if (m + rings * n) as u64 > u64::from(u32::MAX) || 2 * spans as u64 * n as u64 > u32::MAX as u64 {
-            return Err(invalid("segments", format!("{segments} × {m} profile points is too many triangles")));
+        if (m + rings * n) as u64 > u32::MAX.into() || (2 * spans * n) as u64 > u32::MAX.into() {
+            let why = format!("{segments} × {m} points is too many");
+            return Err(invalid("segments", why));
         }
-        let mut vertices = Vec::with_capacity(m + rings * n);
-        let mut start = Vec::with_capacity(m);
+        let (mut vertices, mut start) = (Vec::with_capacity(m + rings * n), Vec::new());
         for &(r, z) in &pts {
             start.push(vertices.len());
-            if r == 0.0 {
-                vertices.push(Vector3::new(0.0, 0.0, z));
-            } else {
-                vertices.extend((0..n).map(|k| {
-                    let (s, c) = (TAU * k as f64 / n as f64).sin_cos();
-                    Vector3::new(r * c, r * s, z)
-                }));
-            }
+            let ring = (0..if r == 0.0 { 1 } else { n }).map(|k| {
+                let (s, c) = (TAU * k as f64 / n as f64).sin_cos();
+                Vector3::new(r * c, r * s, z)
+            });
+            vertices.extend(ring);
         }
-        let idx = |i: usize, k: usize| (if pts[i].0 == 0.0 { start[i] } else { start[i] + k % n }) as u32;
+        let idx = |i: usize, k: usize| (start[i] + if pts[i].0 == 0.0 { 0 } else { k % n }) as u32;
         let mut triangles = Vec::with_capacity(2 * spans * n);
-        for i in 0..spans {
-            let j = (i + 1) % m;
-            for k in 0..n {
-                // Quad (i,k) (i,k+1) (j,k+1) (j,k): first side along θ, then along the profile.
-                let (a, b, c, d) = (idx(i, k), idx(i, k + 1), idx(j, k + 1), idx(j, k));
-                if pts[i].0 > 0.0 {
-                    triangles.push([a, b, c]);
-                }
-                if pts[j].0 > 0.0 {
-                    triangles.push([a, c, d]);
-                }
+        for (i, j, k) in (0..spans).flat_map(|i| (0..n).map(move |k| (i, (i + 1) % m, k))) {
+            // Quad (i,k) (i,k+1) (j,k+1) (j,k): first side along θ, then along the profile;
+            // at a pole one of its two triangles collapses and is left out.
+            let (a, b, c, d) = (idx(i, k), idx(i, k + 1), idx(j, k + 1), idx(j, k));
+            if pts[i].0 > 0.0 {
+                triangles.push([a, b, c]);
+            }
+            if pts[j].0 > 0.0 {
+                triangles.push([a, c, d]);
             }
         }
-        let mesh = TriMesh { vertices, triangles };
-        mesh.validate()?;
+        let mesh = TriMesh {
+            vertices,
+            triangles,
+        };
+        // Only a profile with sub-1e-300 features gets here (underflowing cross products).
+        mesh.validate()
+            .map_err(|e| invalid("profile", e.to_string()))?;
         Ok(mesh)
     }
 
     /// The mesh moved rigidly: each vertex v becomes rotation·v + translation.
-    pub fn transformed(&self, rotation: &UnitQuaternion<f64>, translation: &Vector3<f64>) -> TriMesh {
+    pub fn transformed(
+        &self,
+        rotation: &UnitQuaternion<f64>,
+        translation: &Vector3<f64>,
+    ) -> TriMesh {
+        let vertices = self.vertices.iter().map(|v| rotation * v + translation);
         TriMesh {
-            vertices: self.vertices.iter().map(|v| rotation * v + translation).collect(),
+            vertices: vertices.collect(),
             triangles: self.triangles.clone(),
         }
     }
@@ -448,67 +453,72 @@ impl TriMesh {
         let off = u32::try_from(self.vertices.len()).unwrap_or(u32::MAX);
         let mut out = self.clone();
         out.vertices.extend_from_slice(&other.vertices);
-        out.triangles.extend(other.triangles.iter().map(|t| t.map(|i| i.saturating_add(off))));
+        let shifted = other
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| i.saturating_add(off)));
+        out.triangles.extend(shifted);
         out
     }
 
     /// Corners of triangle t, or None when t or one of its indices is out of range.
     fn corners(&self, t: usize) -> Option<[Vector3<f64>; 3]> {
-        let tri = self.triangles.get(t)?;
-        Some([
-            *self.vertices.get(tri[0] as usize)?,
-            *self.vertices.get(tri[1] as usize)?,
-            *self.vertices.get(tri[2] as usize)?,
-        ])
+        let [a, b, c] = self
+            .triangles
+            .get(t)?
+            .map(|i| self.vertices.get(i as usize));
+        Some([*a?, *b?, *c?])
+    }
+
+    fn all_corners(&self) -> impl Iterator<Item = [Vector3<f64>; 3]> + '_ {
+        (0..self.triangles.len()).filter_map(|t| self.corners(t))
     }
 
     /// Enclosed volume by the divergence theorem, Σ a·(b×c)/6, positive for outward
     /// winding; taken about the first vertex so far-from-origin tools keep precision.
     pub fn volume(&self) -> f64 {
-        let o = self.vertices.first().copied().unwrap_or_else(Vector3::zeros);
-        (0..self.triangles.len())
-            .filter_map(|t| self.corners(t))
-            .map(|[a, b, c]| (a - o).dot(&(b - o).cross(&(c - o))) / 6.0)
-            .sum()
+        let o = self.vertices.first().copied().unwrap_or_default();
+        let tet = |[a, b, c]: [Vector3<f64>; 3]| (a - o).dot(&(b - o).cross(&(c - o))) / 6.0;
+        self.all_corners().map(tet).sum()
     }
 
     /// Surface area (unit²).
     pub fn area(&self) -> f64 {
-        (0..self.triangles.len())
-            .filter_map(|t| self.corners(t))
+        self.all_corners()
             .map(|[a, b, c]| (b - a).cross(&(c - a)).norm() / 2.0)
             .sum()
     }
 
     /// Axis-aligned bounding box (lo, hi) of the vertices; (0, 0) for an empty mesh.
     pub fn aabb(&self) -> (Vector3<f64>, Vector3<f64>) {
-        bounds(&self.vertices).unwrap_or_else(|| (Vector3::zeros(), Vector3::zeros()))
+        bounds(&self.vertices).unwrap_or_default()
     }
 
     /// Unit outward normal of triangle t; zero for a zero-area or out-of-range triangle.
     pub fn normal(&self, t: usize) -> Vector3<f64> {
-        self.corners(t)
-            .and_then(|[a, b, c]| (b - a).cross(&(c - a)).try_normalize(0.0))
-            .unwrap_or_else(Vector3::zeros)
+        let n = self.corners(t).map(|[a, b, c]| (b - a).cross(&(c - a)));
+        n.and_then(|n| n.try_normalize(0.0)).unwrap_or_default()
     }
 
     /// Checks at least one triangle, finite vertices, indices in range and no zero-area
     /// triangle; the error names the field ("mesh.vertices" or "mesh.triangles").
     pub fn validate(&self) -> Result<(), MeshError> {
+        let tris = |why: String| Err(invalid("mesh.triangles", why));
         if self.triangles.is_empty() {
-            return Err(invalid("mesh.triangles", "no triangles"));
+            return tris("no triangles".into());
         }
-        if let Some(i) = self.vertices.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
-            return Err(invalid("mesh.vertices", format!("vertex {i} is not finite")));
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        if let Some(i) = self.vertices.iter().position(|v| !finite(v)) {
+            let why = format!("vertex {i} is not finite");
+            return Err(invalid("mesh.vertices", why));
         }
-        for (t, tri) in self.triangles.iter().enumerate() {
-            if let Some(i) = tri.iter().find(|&&i| i as usize >= self.vertices.len()) {
-                let n = self.vertices.len();
-                return Err(invalid("mesh.triangles", format!("triangle {t} uses vertex {i} of {n}")));
-            }
-            let [a, b, c] = tri.map(|i| self.vertices[i as usize]);
-            if is_degenerate(&a, &b, &c) {
-                return Err(invalid("mesh.triangles", format!("triangle {t} has zero area")));
+        for t in 0..self.triangles.len() {
+            match self.corners(t) {
+                None => return tris(format!("triangle {t} indexes past the vertices")),
+                Some([a, b, c]) if is_degenerate(&a, &b, &c) => {
+                    return tris(format!("triangle {t} has zero area"))
+                }
+                Some(_) => {}
             }
         }
         Ok(())
@@ -517,12 +527,11 @@ impl TriMesh {
     /// True when every edge is shared by exactly two triangles (watertight), checked by
     /// sorting edges rather than hashing them.
     pub fn is_closed(&self) -> bool {
-        let mut edges: Vec<(u32, u32)> = self
+        let edges = self
             .triangles
             .iter()
-            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
-            .map(|(a, b)| (a.min(b), a.max(b)))
-            .collect();
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
+        let mut edges: Vec<(u32, u32)> = edges.map(|(a, b)| (a.min(b), a.max(b))).collect();
         edges.sort_unstable();
         !edges.is_empty() && edges.chunk_by(|x, y| x == y).all(|run| run.len() == 2)
     }
@@ -547,14 +556,18 @@ mod tests {
     fn assert_solid(m: &TriMesh) {
         m.validate().unwrap();
         assert!(m.is_closed());
-        let mut e: Vec<_> = m.triangles.iter().flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]).collect();
+        let e = m
+            .triangles
+            .iter()
+            .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])]);
+        let mut e: Vec<_> = e.collect();
         e.sort_unstable();
-        assert!(e.windows(2).all(|w| w[0] != w[1]), "a directed edge repeats");
-        assert!(e.iter().all(|&(a, b)| e.binary_search(&(b, a)).is_ok()), "an edge is unmatched");
+        assert!(e.windows(2).all(|w| w[0] != w[1]), "edge repeats");
+        assert!(e.iter().all(|&(a, b)| e.binary_search(&(b, a)).is_ok()));
         assert!(m.volume() > 0.0);
     }
 
-    fn field(r: Result<impl std::fmt::Debug, MeshError>) -> &'static str {
+    fn field<T: std::fmt::Debug>(r: Result<T, MeshError>) -> &'static str {
         match r {
             Err(MeshError::Invalid { field, .. }) => field,
             other => panic!("expected Invalid, got {other:?}"),
@@ -570,12 +583,14 @@ mod tests {
         let m = box_mesh();
         assert_solid(&m);
         assert!(rel(m.volume(), 8.0) < 1e-12 && rel(m.area(), 28.0) < 1e-12);
-        for (t, tri) in m.triangles.iter().enumerate() {
-            let centroid = tri.iter().map(|&i| m.vertices[i as usize]).sum::<Vector3<f64>>() / 3.0;
+        for (t, c) in m.all_corners().enumerate() {
             let n = m.normal(t);
-            assert!(n.dot(&centroid) > 0.0 && (n.amax() - 1.0).abs() < 1e-15, "triangle {t}: {n:?}");
+            let centroid = (c[0] + c[1] + c[2]) / 3.0;
+            assert!(n.dot(&centroid) > 0.0, "{t}: {n:?}");
+            assert!((n.amax() - 1.0).abs() < 1e-15, "{t}: {n:?}");
         }
-        assert_eq!(m.aabb(), (Vector3::new(-1.0, -2.0, -0.5), Vector3::new(1.0, 2.0, 0.5)));
+        let h = Vector3::new(1.0, 2.0, 0.5);
+        assert_eq!(m.aabb(), (-h, h));
     }
 
     #[test]
@@ -601,10 +616,11 @@ mod tests {
             // Slices y = const are regular n-gons: circumradius r on the rim |y| ≤ tip/2,
             // falling linearly to hub_r over each flank (∫ρ² = Δy (r² + r·hub_r + hub_r²)/3).
             let flanks = (hub_w - tip) * (r * r + r * hub_r + hub_r * hub_r) / 3.0;
-            assert!(rel(m.volume(), k(n) * (r * r * tip + flanks)) < 1e-12, "beta {beta}");
-            let (lo, hi) = m.aabb();
-            let want = Vector3::new(r, hub_w / 2.0, r);
-            assert!((hi - want).amax() < 1e-12 && (lo + want).amax() < 1e-12, "{lo:?} {hi:?}");
+            let want = k(n) * (r * r * tip + flanks);
+            assert!(rel(m.volume(), want) < 1e-12, "beta {beta}");
+            let ((lo, hi), want) = (m.aabb(), Vector3::new(r, hub_w / 2.0, r));
+            assert!((hi - want).amax() < 1e-12, "{hi}");
+            assert!((lo + want).amax() < 1e-12, "{lo}");
         }
     }
 
@@ -632,8 +648,9 @@ mod tests {
         }
         let tube = TriMesh::revolve(&[(1.0, 0.0), (1.0, 1.0)], 8).unwrap();
         assert!(!tube.is_closed() && tube.triangles.len() == 16);
-        let c = tube.triangles[0].map(|i| tube.vertices[i as usize]).iter().sum::<Vector3<f64>>();
-        assert!(tube.normal(0).dot(&Vector3::new(c.x, c.y, 0.0)) > 0.0, "travel up: normals face +r");
+        let c = tube.corners(0).unwrap().iter().sum::<Vector3<f64>>();
+        // Travelling up, the right-hand side is +r: normals face away from the axis.
+        assert!(tube.normal(0).dot(&Vector3::new(c.x, c.y, 0.0)) > 0.0);
     }
 
     #[test]
@@ -658,9 +675,7 @@ mod tests {
         let m = TriMesh::from_stl(&bytes, 1.0).unwrap();
         assert_eq!((m.vertices.len(), m.triangles.len()), (8, 12));
         assert_solid(&m);
-        for (tm, tc) in m.triangles.iter().zip(&c.triangles) {
-            assert_eq!(tm.map(|i| m.vertices[i as usize]), tc.map(|i| c.vertices[i as usize]));
-        }
+        assert!(m.all_corners().eq(c.all_corners()), "same corners");
         assert!(rel(TriMesh::from_stl(&bytes, 1e-3).unwrap().volume(), 8e-9) < 1e-12);
         // Binary with a "solid" header: not ASCII, length fits the count → read as binary.
         let mut solid = bytes.clone();
@@ -675,7 +690,7 @@ mod tests {
     }
 
     /// Tetrahedron in mm, wound outwards; plus a collinear facet (dropped) and a corner
-    /// repeated 1e-9 mm off (welded: tolerance is 1e-9 × 17.3 mm).
+    /// repeated 1e-9 mm off (welded: the tolerance is 1e-9 × 17.3 mm).
     const TETRA: &str = "solid tetra by hand
  facet normal 0 0 -1
   outer loop
@@ -684,34 +699,10 @@ mod tests {
    vertex 10 0 0
   endloop
  endfacet
- facet normal 0 -1 0
-  outer loop
-   vertex 0 0 0
-   vertex 10.000000001 0 0
-   vertex 0 0 10
-  endloop
- endfacet
- FACET NORMAL -1 0 0
-  OUTER LOOP
-   VERTEX 0 0 0
-   VERTEX 0 0 10
-   VERTEX 0 10 0
-  ENDLOOP
- ENDFACET
- facet normal 0 0 0
-  outer loop
-   vertex 0 0 0
-   vertex 5 0 0
-   vertex 10 0 0
-  endloop
- endfacet
- facet normal 0.577 0.577 0.577
-  outer loop
-   vertex 10 0 0
-   vertex 0 10 0
-   vertex 0 0 10
-  endloop
- endfacet
+ facet normal 0 -1 0 outer loop vertex 0 0 0 vertex 10.000000001 0 0 vertex 0 0 10 endloop endfacet
+ FACET NORMAL -1 0 0 OUTER LOOP VERTEX 0 0 0 VERTEX 0 0 10 VERTEX 0 10 0 ENDLOOP ENDFACET
+ facet normal 0 0 0 outer loop vertex 0 0 0 vertex 5 0 0 vertex 10 0 0 endloop endfacet
+ facet normal 0.577 0.577 0.577 outer loop vertex 10 0 0 vertex 0 10 0 vertex 0 0 10 endloop endfacet
 endsolid tetra by hand
 ";
 
@@ -733,35 +724,35 @@ endsolid tetra by hand
         huge[80..].copy_from_slice(&u32::MAX.to_le_bytes());
         let mut nan = good.clone();
         nan[96..100].copy_from_slice(&f32::NAN.to_le_bytes());
-        let mut zero_area = good[..134].to_vec();
-        zero_area[80..84].copy_from_slice(&1u32.to_le_bytes());
-        zero_area[84..].fill(0);
+        let mut zero_area = vec![0; 134];
+        zero_area[80] = 1;
         cases.extend([huge, nan, zero_area]);
-        for s in [
-            TETRA[..TETRA.len() / 2].to_string(),
-            TETRA.replace("vertex 0 10 0", "vertex 0 nan 0"),
-            TETRA.replace("vertex 0 10 0", "vertex 0 1e400 0"),
-            TETRA.replace("vertex 0 10 0", "vertex 0 10"),
-            TETRA.replacen("outer loop", "outer", 1),
-            TETRA.replace("endsolid tetra by hand", ""),
-            "solid empty\nendsolid empty\n".to_string(),
-        ] {
-            cases.push(s.into_bytes());
-        }
+        let ascii = [
+            &TETRA[..TETRA.len() / 2],
+            &TETRA.replace("vertex 0 10 0", "vertex 0 nan 0"),
+            &TETRA.replace("vertex 0 10 0", "vertex 0 1e400 0"),
+            &TETRA.replace("vertex 0 10 0", "vertex 0 10"),
+            &TETRA.replacen("outer loop", "outer", 1),
+            &TETRA.replace("endsolid tetra by hand", ""),
+            "solid empty\nendsolid empty\n",
+        ];
+        cases.extend(ascii.map(|s| s.as_bytes().to_vec()));
         for (i, bytes) in cases.iter().enumerate() {
-            assert!(matches!(TriMesh::from_stl(bytes, 1.0), Err(MeshError::Stl(_))), "case {i}");
+            let r = TriMesh::from_stl(bytes, 1.0);
+            assert!(matches!(r, Err(MeshError::Stl(_))), "case {i}: {r:?}");
         }
         assert_eq!(field(TriMesh::from_stl(&good, 0.0)), "scale");
         assert_eq!(field(TriMesh::from_stl(&good, f64::NAN)), "scale");
         // Random bytes, some with a "solid" start or a count that fits: must not panic.
         let mut x = 7u64;
         for len in 0..400usize {
-            let mut b: Vec<u8> = (0..len)
-                .map(|_| {
-                    x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                    (x >> 56) as u8
-                })
-                .collect();
+            let mut next = || {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (x >> 56) as u8
+            };
+            let mut b: Vec<u8> = (0..len).map(|_| next()).collect();
             if len % 3 == 0 && len >= 5 {
                 b[..5].copy_from_slice(b"solid");
             }
@@ -774,9 +765,8 @@ endsolid tetra by hand
 
     #[test]
     fn validation_names_the_field() {
-        let good = box_mesh();
         let with = |f: &dyn Fn(&mut TriMesh)| {
-            let mut m = good.clone();
+            let mut m = box_mesh();
             f(&mut m);
             field(m.validate())
         };
@@ -785,26 +775,38 @@ endsolid tetra by hand
         assert_eq!(with(&|m| m.triangles[5][1] = 8), "mesh.triangles");
         assert_eq!(with(&|m| m.triangles[2] = [0, 0, 1]), "mesh.triangles");
         assert_eq!(with(&|m| m.vertices[1] = m.vertices[0]), "mesh.triangles");
-        let v = |x: f64| Vector3::new(1.0, x, 1.0);
-        assert_eq!(field(TriMesh::cuboid(v(-1.0))), "half");
-        assert_eq!(field(TriMesh::cuboid(v(f64::NAN))), "half");
-        assert_eq!(field(TriMesh::cylinder(0.0, 1.0, 8)), "radius");
-        assert_eq!(field(TriMesh::cylinder(1.0, f64::INFINITY, 8)), "length");
-        assert_eq!(field(TriMesh::cylinder(1.0, 1.0, 2)), "segments");
-        assert_eq!(field(TriMesh::cylinder(1.0, 1.0, MAX_SEGMENTS + 1)), "segments");
-        assert_eq!(field(TriMesh::disc_cutter(1.0, 0.1, 0.3, 1.0, 8)), "hub_radius");
-        assert_eq!(field(TriMesh::disc_cutter(1.0, 2.5, 0.0, 0.5, 8)), "tip_width");
-        assert_eq!(field(TriMesh::disc_cutter(1.0, 0.1, FRAC_PI_2, 0.5, 8)), "flank_half_angle");
-        assert_eq!(field(TriMesh::disc_cutter(1.0, 0.1, 1.5, 0.1, 8)), "flank_half_angle");
-        assert_eq!(field(TriMesh::disc_cutter(1.0, 0.1, -0.1, 0.5, 8)), "flank_half_angle");
-        assert_eq!(field(TriMesh::cone(0.0, 1.0, 8)), "half_angle");
-        assert_eq!(field(TriMesh::cone(FRAC_PI_2, 1.0, 8)), "half_angle");
-        assert_eq!(field(TriMesh::cone(0.3, -1.0, 8)), "height");
-        assert_eq!(field(TriMesh::revolve(&[(1.0, 0.0)], 8)), "profile");
-        assert_eq!(field(TriMesh::revolve(&[(-1.0, 0.0), (1.0, 1.0)], 8)), "profile");
-        assert_eq!(field(TriMesh::revolve(&[(0.0, 0.0), (1.0, 0.0), (1.0, 0.0)], 8)), "profile");
-        assert!(!TriMesh { vertices: vec![], triangles: vec![] }.is_closed());
-        assert!(!TriMesh::revolve(&[(0.0, 0.0), (1.0, 0.0)], 8).unwrap().is_closed());
+        let v = |y: f64| Vector3::new(1.0, y, 1.0);
+        let is = |r: Result<TriMesh, MeshError>, want| assert_eq!(field(r), want);
+        type M = TriMesh;
+        is(M::cuboid(v(-1.0)), "half");
+        is(M::cuboid(v(f64::NAN)), "half");
+        is(M::cylinder(0.0, 1.0, 8), "radius");
+        is(M::cylinder(1.0, f64::INFINITY, 8), "length");
+        is(M::cylinder(1.0, 1.0, 2), "segments");
+        is(M::cylinder(1.0, 1.0, MAX_SEGMENTS + 1), "segments");
+        is(M::disc_cutter(1.0, 0.1, 0.3, 1.0, 8), "hub_radius");
+        is(M::disc_cutter(1.0, 2.5, 0.0, 0.5, 8), "tip_width");
+        is(
+            M::disc_cutter(1.0, 0.1, FRAC_PI_2, 0.5, 8),
+            "flank_half_angle",
+        );
+        is(M::disc_cutter(1.0, 0.1, 1.5, 0.1, 8), "flank_half_angle");
+        is(M::disc_cutter(1.0, 0.1, -0.1, 0.5, 8), "flank_half_angle");
+        is(M::cone(0.0, 1.0, 8), "half_angle");
+        is(M::cone(FRAC_PI_2, 1.0, 8), "half_angle");
+        is(M::cone(0.3, -1.0, 8), "height");
+        is(M::revolve(&[(1.0, 0.0)], 8), "profile");
+        is(M::revolve(&[(-1.0, 0.0), (1.0, 1.0)], 8), "profile");
+        is(
+            M::revolve(&[(0.0, 0.0), (1.0, 0.0), (1.0, 0.0)], 8),
+            "profile",
+        );
+        let empty = M {
+            vertices: vec![],
+            triangles: vec![],
+        };
+        let open = M::revolve(&[(0.0, 0.0), (1.0, 0.0)], 8).unwrap();
+        assert!(!empty.is_closed() && !open.is_closed());
     }
 
     #[test]

@@ -237,7 +237,8 @@ fn validate(spec: &PackingSpec) -> Result<(Frame, usize), PackingError> {
     // Mean sphere volume for r uniform in [a, b]: (4/3) pi E[r^3], E[r^3] = (a+b)(a^2+b^2)/4.
     let mean_r3 = (r_min + r_max) * (r_min * r_min + r_max * r_max) / 4.0;
     let mean_vol = 4.0 / 3.0 * std::f64::consts::PI * mean_r3;
-    let n = (TARGET_FRACTION * spec.region.volume() / mean_vol).floor();
+    let tf = std::env::var("PHI0").ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(TARGET_FRACTION);
+    let n = (tf * spec.region.volume() / mean_vol).floor();
     if !(n <= MAX_PARTICLES as f64) {
         return Err(invalid("r_min", format!("implies {n:e} spheres, more than {MAX_PARTICLES}")));
     }
@@ -258,19 +259,24 @@ pub fn pack(spec: &PackingSpec) -> Result<Packing, PackingError> {
     let (frame, n) = validate(spec)?;
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let mut r: Vec<f64> = (0..n).map(|_| spec.r_min + (spec.r_max - spec.r_min) * rng.random::<f64>()).collect();
-    let mut x: Vec<V3> = r.iter().map(|&ri| frame.shape.random_center(&mut rng, ri)).collect();
+    let x: Vec<V3> = r.iter().map(|&ri| frame.shape.random_center(&mut rng, ri)).collect();
+    // Renumber in cell order so neighbours are close in memory (cache-bound otherwise).
+    let order = Grid::new(&x, 2.0 * spec.r_max, 2).items;
+    let mut x: Vec<V3> = order.iter().map(|&i| x[i as usize]).collect();
+    let mut r: Vec<f64> = order.iter().map(|&i| r[i as usize]).collect();
     relax(&frame.shape, &mut x, &mut r, spec.r_min);
 
     // Hard walls with a margin so world-frame rounding cannot poke a sphere out.
     let margin = 1e-7 * spec.r_min + 1e-14 * frame.scale;
     x.par_iter_mut().zip(r.par_iter()).for_each(|(xi, &ri)| *xi = frame.shape.clamp(xi, ri + margin));
     // One common factor removes every overlap; 1e-9 keeps exact touching safe.
-    let grid = Grid::new(&x, 2.0 * max_of(&r));
+    let r_max = max_of(&r);
+    let grid = Grid::new(&x, 2.0 * r_max, 2);
     let s_pairs = (0..n)
         .into_par_iter()
         .map(|i| {
             let mut s = 1.0f64;
-            grid.near(&x[i], |j| {
+            grid.within(&x[i], r[i] + r_max, |j| {
                 if j > i {
                     let (d, sum) = ((x[i] - x[j]).norm(), r[i] + r[j]);
                     if d < sum {
@@ -298,93 +304,118 @@ fn max_of(v: &[f64]) -> f64 {
 struct Stats {
     max_ov: f64,
     energy: f64,
-    rel_sum: f64,
-    contacts: usize,
+    /// Sums of overlap and of `ri + rj` over contacts: mean relative overlap.
+    ov_sum: f64,
+    rs_sum: f64,
     power: f64,
     ff: f64,
     vv: f64,
 }
 
+/// Sphere packed as (x, y, z, r): one neighbour costs one cache line.
+type Xr = [f64; 4];
+
+fn pos(q: &Xr) -> V3 {
+    V3::new(q[0], q[1], q[2])
+}
+
+fn envf(k: &str, d: f64) -> f64 {
+    std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(d)
+}
+
 /// FIRE minimisation of `sum(overlap^2)`, walls as soft contacts (penetration
-/// depth = `clamp(x) - x`). Shrinks all radii while the packing stays jammed.
+/// depth = `clamp(x) - x`). Once the energy stalls (jammed) all radii shrink by
+/// a common factor each step, tracking the mean overlap, until the overlaps go.
 fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
     let n = x.len();
-    let tol = TOL * r_min;
-    let skin = SKIN * r_min;
+    let tol = envf("TOL", TOL) * r_min;
+    let r_mean = r.iter().sum::<f64>() / n as f64;
+    let skin = envf("SKIN", 0.5) * r_mean;
+    let dtmax = envf("DTMAX", 1.0);
+    let (pat, gain, kappa, drop) = (envf("PAT", 100.0) as usize, envf("GAIN", 1.0), envf("KAPPA", 0.03), envf("DROP", 0.98));
+    let mut p: Vec<Xr> = x.iter().zip(r.iter()).map(|(c, &ri)| [c.x, c.y, c.z, ri]).collect();
     // Mass ~ surface area ~ number of contacts, so one time step suits all sizes.
     let inv_m: Vec<f64> = r.iter().map(|&ri| (r_min / ri) * (r_min / ri)).collect();
     let mut v = vec![V3::zeros(); n];
     let mut f = vec![V3::zeros(); n];
-    let (mut start, mut list) = verlet(x, r, skin);
-    let mut x_ref = x.to_vec();
+    let (mut start, mut list) = verlet(&p, skin);
+    let mut x_ref: Vec<V3> = x.to_vec();
     let (mut dt, mut alpha, mut n_pos) = (0.1f64, 0.1f64, 0usize);
-    let (mut best, mut stall) = (f64::INFINITY, 0usize);
-    let mut shrinks = 0; let mut rebuilds = 0;
+    let (mut best, mut stall, mut jammed) = (f64::INFINITY, 0usize, false);
+    let mut rebuilds = 0; let (mut tf, mut tu, mut tv) = (0.0, 0.0, 0.0);
     for it in 0..MAX_ITERS {
-        let st = forces(shape, x, r, &v, &start, &list, &mut f);
-        if it % 200 == 0 { eprintln!("DBG it={it} maxov={:.4} E={:.3e} mean_rel={:.2e} z={:.2} dt={dt:.3}", st.max_ov / r_min, st.energy, st.rel_sum / st.contacts.max(1) as f64, st.contacts as f64 / n as f64); }
+        let t0 = std::time::Instant::now();
+        let st = forces(shape, &p, &v, &start, &list, &mut f);
+        tf += t0.elapsed().as_secs_f64();
         if st.max_ov < tol {
-            eprintln!("DBG done it={it} shrinks={shrinks} rebuilds={rebuilds}");
-            return;
+            eprintln!("DBG done it={it} rebuilds={rebuilds} tf={tf:.3} tu={tu:.3} tv={tv:.3} nb/particle={:.1}", list.len() as f64 / n as f64);
+            break;
         }
-        // Jammed: the energy no longer falls, so shrink to the mean overlap.
-        let envf = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(d);
-        let (pat, gain, kappa, drop) = (envf("PAT", 100.0), envf("GAIN", 0.5), envf("KAPPA", 0.0), envf("DROP", 0.98));
-        if st.energy < drop * best {
+        let mean_rel = if st.rs_sum > 0.0 { st.ov_sum / st.rs_sum } else { 0.0 };
+        if jammed {
+            let s = 1.0 - kappa * mean_rel;
+            p.iter_mut().for_each(|q| q[3] *= s);
+        } else if st.energy < drop * best {
             (best, stall) = (st.energy, 0);
         } else {
             stall += 1;
-        }
-        if kappa > 0.0 && shrinks > 0 && st.contacts > 0 {
-            let s = 1.0 - kappa * st.rel_sum / st.contacts as f64;
-            r.iter_mut().for_each(|ri| *ri *= s);
-        }
-        if stall as f64 > pat && st.contacts > 0 {
-            let s = 1.0 - gain * st.rel_sum / st.contacts as f64;
-            r.iter_mut().for_each(|ri| *ri *= s);
-            (best, stall) = (f64::INFINITY, 0); shrinks += 1;
+            if stall > pat {
+                jammed = true;
+                let s = 1.0 - gain * mean_rel;
+                p.iter_mut().for_each(|q| q[3] *= s);
+            }
         }
         let uphill = st.power <= 0.0;
         let mix = if uphill || st.ff == 0.0 { 0.0 } else { alpha * (st.vv / st.ff).sqrt() };
         if uphill {
-            (dt, alpha, n_pos) = (dt * 0.5, 0.1, 0);
+            (dt, alpha, n_pos) = (dt * 0.5, envf("ALPHA0", 0.1), 0);
         } else {
             n_pos += 1;
-            if n_pos > 5 {
-                dt = (dt * 1.1).min(1.0);
-                alpha *= 0.99;
+            if n_pos > envf("NMIN", 5.0) as usize {
+                dt = (dt * 1.1).min(dtmax);
+                alpha *= envf("FALPHA", 0.99);
             }
         }
-        let moved = x
+        let t0 = std::time::Instant::now();
+        let moved = p
             .par_chunks_mut(CHUNK)
             .zip(v.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, (xc, vc))| {
+            .map(|(c, (pc, vc))| {
                 let mut m = 0.0f64;
-                for (k, (xi, vi)) in xc.iter_mut().zip(vc.iter_mut()).enumerate() {
+                for (k, (q, vi)) in pc.iter_mut().zip(vc.iter_mut()).enumerate() {
                     let i = c * CHUNK + k;
+                    let mut xi = pos(q);
                     if uphill {
-                        *xi -= *vi * (0.5 * dt);
+                        xi -= *vi * (0.5 * dt);
                         *vi = V3::zeros();
                     } else {
                         *vi = *vi * (1.0 - alpha) + f[i] * mix;
                     }
                     *vi += f[i] * (dt * inv_m[i]);
-                    *xi += *vi * dt;
-                    m = m.max((*xi - x_ref[i]).norm_squared());
+                    xi += *vi * dt;
+                    (q[0], q[1], q[2]) = (xi.x, xi.y, xi.z);
+                    m = m.max((xi - x_ref[i]).norm_squared());
                 }
                 m
             })
             .reduce(|| 0.0, f64::max);
+        tu += t0.elapsed().as_secs_f64();
         if moved > 0.25 * skin * skin {
-            (start, list) = verlet(x, r, skin);
-            x_ref.copy_from_slice(x); rebuilds += 1;
+            let t0 = std::time::Instant::now();
+            (start, list) = verlet(&p, skin);
+            tv += t0.elapsed().as_secs_f64();
+            rebuilds += 1;
+            x_ref.iter_mut().zip(&p).for_each(|(xr, q)| *xr = pos(q));
         }
+    }
+    for ((xi, ri), q) in x.iter_mut().zip(r.iter_mut()).zip(&p) {
+        (*xi, *ri) = (pos(q), q[3]);
     }
 }
 
 /// Soft-contact forces (units of length) into `f`, plus global statistics.
-fn forces(shape: &Shape, x: &[V3], r: &[f64], v: &[V3], start: &[usize], list: &[u32], f: &mut [V3]) -> Stats {
+fn forces(shape: &Shape, p: &[Xr], v: &[V3], start: &[usize], list: &[u32], f: &mut [V3]) -> Stats {
     let parts: Vec<Stats> = f
         .par_chunks_mut(CHUNK)
         .enumerate()
@@ -392,25 +423,28 @@ fn forces(shape: &Shape, x: &[V3], r: &[f64], v: &[V3], start: &[usize], list: &
             let mut st = Stats::default();
             for (k, fi) in fc.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
-                let wall = shape.clamp(&x[i], r[i]) - x[i];
-                let w = wall.norm();
-                let mut sum = wall;
-                st.max_ov = st.max_ov.max(w);
-                st.energy += w * w;
+                let (xi, ri) = (pos(&p[i]), p[i][3]);
+                let mut sum = shape.clamp(&xi, ri) - xi;
+                let w = sum.norm();
+                if w > 0.0 {
+                    st.max_ov = st.max_ov.max(w);
+                    st.energy += w * w;
+                    st.ov_sum += w;
+                    st.rs_sum += 2.0 * ri;
+                }
                 for &j in &list[start[i]..start[i + 1]] {
-                    let j = j as usize;
-                    let d = x[i] - x[j];
-                    let (d2, rs) = (d.norm_squared(), r[i] + r[j]);
+                    let q = &p[j as usize];
+                    let d = V3::new(xi.x - q[0], xi.y - q[1], xi.z - q[2]);
+                    let (d2, rs) = (d.norm_squared(), ri + q[3]);
                     if d2 < rs * rs {
                         let dist = d2.sqrt();
                         let ov = rs - dist;
                         // Coincident centres: separate along x, by index, deterministically.
-                        let dir = if dist > 1e-12 * rs { d / dist } else { V3::x() * if i < j { -1.0 } else { 1.0 } };
-                        sum += dir * ov;
+                        sum += if dist > 1e-12 * rs { d * (ov / dist) } else { V3::x() * if i < j as usize { -ov } else { ov } };
                         st.max_ov = st.max_ov.max(ov);
                         st.energy += ov * ov;
-                        st.rel_sum += ov / rs;
-                        st.contacts += 1;
+                        st.ov_sum += ov;
+                        st.rs_sum += rs;
                     }
                 }
                 *fi = sum;
@@ -424,8 +458,8 @@ fn forces(shape: &Shape, x: &[V3], r: &[f64], v: &[V3], start: &[usize], list: &
     parts.iter().fold(Stats::default(), |a, b| Stats {
         max_ov: a.max_ov.max(b.max_ov),
         energy: a.energy + b.energy,
-        rel_sum: a.rel_sum + b.rel_sum,
-        contacts: a.contacts + b.contacts,
+        ov_sum: a.ov_sum + b.ov_sum,
+        rs_sum: a.rs_sum + b.rs_sum,
         power: a.power + b.power,
         ff: a.ff + b.ff,
         vv: a.vv + b.vv,
@@ -433,16 +467,19 @@ fn forces(shape: &Shape, x: &[V3], r: &[f64], v: &[V3], start: &[usize], list: &
 }
 
 /// Full Verlet lists (both directions) in CSR form: pairs closer than `ri+rj+skin`.
-fn verlet(x: &[V3], r: &[f64], skin: f64) -> (Vec<usize>, Vec<u32>) {
-    let grid = Grid::new(x, 2.0 * max_of(r) + skin);
+fn verlet(p: &[Xr], skin: f64) -> (Vec<usize>, Vec<u32>) {
+    let x: Vec<V3> = p.iter().map(pos).collect();
+    let r_max = p.iter().map(|q| q[3]).fold(0.0, f64::max);
+    let grid = Grid::new(&x, envf("VCELL", 0.5) * (2.0 * r_max + skin), 8);
     let parts: Vec<(Vec<u32>, Vec<usize>)> = (0..x.len().div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let (mut nb, mut counts) = (Vec::new(), Vec::new());
             for i in c * CHUNK..((c + 1) * CHUNK).min(x.len()) {
                 let before = nb.len();
-                grid.near(&x[i], |j| {
-                    let cut = r[i] + r[j] + skin;
+                let ri = p[i][3];
+                grid.within(&x[i], ri + r_max + skin, |j| {
+                    let cut = ri + p[j][3] + skin;
                     if j != i && (x[i] - x[j]).norm_squared() < cut * cut {
                         nb.push(j as u32);
                     }
@@ -464,8 +501,8 @@ fn verlet(x: &[V3], r: &[f64], skin: f64) -> (Vec<usize>, Vec<u32>) {
     (start, list)
 }
 
-/// Uniform cell grid over the points' bounding box (cells at least `cell` wide),
-/// sorted by cell with a counting sort: deterministic and linear in N.
+/// Uniform cell grid over the points' bounding box (cells at least `cell` wide,
+/// at most `cap * N + 64` cells), filled by a counting sort: deterministic, linear in N.
 struct Grid {
     lo: V3,
     inv: f64,
@@ -475,7 +512,7 @@ struct Grid {
 }
 
 impl Grid {
-    fn new(points: &[V3], cell: f64) -> Grid {
+    fn new(points: &[V3], cell: f64, cap: usize) -> Grid {
         let (mut lo, mut hi) = (V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY));
         for p in points.iter().filter(|p| finite3(p)) {
             lo = lo.inf(p);
@@ -488,11 +525,10 @@ impl Grid {
         let mut cell = cell;
         let mut dims = [1usize; 3];
         if cell.is_finite() && cell > 0.0 && ext.iter().all(|e| e.is_finite()) {
-            // Cap the cell count near 2N so memory stays linear for sparse points.
-            let cap = 2.0 * points.len() as f64 + 64.0;
+            let max_cells = (cap * points.len() + 64) as f64;
             loop {
                 let d = ext.map(|e| (e / cell).floor().max(1.0));
-                if d.x * d.y * d.z <= cap {
+                if d.x * d.y * d.z <= max_cells {
                     dims = [d.x as usize, d.y as usize, d.z as usize];
                     break;
                 }
@@ -533,17 +569,16 @@ impl Grid {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// Calls `f(j)` for every point in the 27 cells around `p`, in a fixed order.
-    fn near(&self, p: &V3, mut f: impl FnMut(usize)) {
-        let c = self.coord(p);
-        let range = |k: usize| c[k].saturating_sub(1)..=(c[k] + 1).min(self.dims[k] - 1);
-        for z in range(2) {
-            for y in range(1) {
-                for x in range(0) {
-                    let id = self.index([x, y, z]);
-                    for &j in &self.items[self.start[id] as usize..self.start[id + 1] as usize] {
-                        f(j as usize);
-                    }
+    /// Calls `f(j)` for every point in the cells meeting the cube `p +- reach`,
+    /// in a fixed order (includes every point closer than `reach`).
+    fn within(&self, p: &V3, reach: f64, mut f: impl FnMut(usize)) {
+        let (a, b) = (self.coord(&p.add_scalar(-reach)), self.coord(&p.add_scalar(reach)));
+        for z in a[2]..=b[2] {
+            for y in a[1]..=b[1] {
+                let row = self.index([0, y, z]);
+                let (s, e) = (self.start[row + a[0]] as usize, self.start[row + b[0] + 1] as usize);
+                for &j in &self.items[s..e] {
+                    f(j as usize);
                 }
             }
         }
@@ -561,12 +596,13 @@ pub fn pairs_within_gap(centers: &[Vector3<f64>], radii: &[f64], gap: f64) -> Ve
     if centers.is_empty() || !(cut > 0.0) {
         return Vec::new();
     }
-    let grid = Grid::new(centers, cut);
+    let r_max = max_of(radii);
+    let grid = Grid::new(centers, cut, 2);
     let per: Vec<Vec<(u32, u32)>> = (0..centers.len())
         .into_par_iter()
         .map(|i| {
             let mut out = Vec::new();
-            grid.near(&centers[i], |j| {
+            grid.within(&centers[i], radii[i] + r_max + gap, |j| {
                 if j > i && (centers[i] - centers[j]).norm() - radii[i] - radii[j] < gap {
                     out.push((i as u32, j as u32));
                 }

@@ -141,10 +141,13 @@ impl Simulation {
         }
         self.timers.neighbours_s += secs(t);
 
+        // Shear increments use the velocity that moved the particles to x(t); at
+        // the very first step nothing has moved yet, so there is no increment.
+        let dt_slip = if self.step == 0 { 0.0 } else { dt };
         let t = Instant::now();
         let mut bond_strain = 0.0;
         if let Some(b) = &mut self.bonds {
-            let (breaks, strain) = b.compute(&self.particles, dt, check);
+            let (breaks, strain) = b.compute(&self.particles, dt_slip, check);
             bond_strain = strain;
             if breaks > 0 {
                 let first = b.events.len();
@@ -160,7 +163,7 @@ impl Simulation {
         let t = Instant::now();
         let mut contact_strain = 0.0;
         if let Some(c) = &mut self.contacts {
-            let s = c.compute(&self.particles, dt);
+            let s = c.compute(&self.particles, dt_slip);
             contact_strain = s.strain_j;
             self.energy.friction_j += s.friction_j;
             self.energy.damping_j += s.damping_j;
@@ -172,7 +175,7 @@ impl Simulation {
             self.particles.force.fill(Vec3::zeros());
             self.particles.torque.fill(Vec3::zeros());
             for tool in &mut self.tools {
-                let s = tool.compute(&mut self.particles, dt);
+                let s = tool.compute(&mut self.particles, dt_slip);
                 self.energy.tool_work_j += s.work_j;
                 self.energy.friction_j += s.friction_j;
                 self.energy.damping_j += s.damping_j;

@@ -180,6 +180,8 @@ impl Tool {
             for k in 0..group {
                 let t = self.candidates[start + k].1;
                 let Some(&(c, f, _)) = accepted.iter().find(|a| a.2 == t) else {
+                    let r_eff = if self.law.model == ContactModel::Linear { 0.5 * r } else { r };
+                    sums.friction_j += self.law.released_tangential_energy(&self.ft[start + k], r_eff);
                     self.ft[start + k] = Vec3::zeros();
                     continue;
                 };

@@ -5,10 +5,12 @@
 //! Architecture invariant: this crate depends on serde only; it knows nothing
 //! of the engine, HTTP or storage.
 pub mod error;
+pub mod job;
 pub mod result;
 pub mod scenario;
 pub mod validate;
 
 pub use error::{ApiError, ErrorBody, FieldError};
+pub use job::{ForceBatch, ForceHistory, Job, JobLinks, JobList, JobProgress, JobState, StreamEnd};
 pub use result::{EnergyReport, ForceSample, RunSummary, ToolSummary};
 pub use scenario::*;

@@ -1,1 +1,127 @@
-fn main() {}
+//! rockcut-server: the HTTP service, the local runner and the benchmark.
+//!
+//! Map: `api` (routes, handlers, errors) · `stream` (SSE) · `jobs` (queue,
+//! workers, cancel) · `store` (SQLite) · `execute` (one run into a directory) ·
+//! `snapshots` (MCAP, checkpoint encoding) · `vtk` · `input` (scenario parsing) ·
+//! `local_run` · `dashboard` · `openapi` · `bench`.
+use clap::{Parser, Subcommand};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+mod api;
+mod bench;
+mod dashboard;
+mod execute;
+mod input;
+mod jobs;
+mod local_run;
+mod openapi;
+mod snapshots;
+mod store;
+mod stream;
+mod vtk;
+
+#[derive(Parser)]
+#[command(name = "rockcut-server", version, about = "rockcut simulation service")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Settings of `serve`. Every flag can also come from the environment
+/// (`ROCKCUT_BIND`, `ROCKCUT_DATA`, ...), e.g. a systemd `EnvironmentFile`.
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on; port 0 picks a free port (the bound address is printed).
+    #[arg(long, env = "ROCKCUT_BIND", default_value = "127.0.0.1:8080")]
+    pub bind: SocketAddr,
+    /// Data directory: the SQLite store and one folder per job.
+    #[arg(long, env = "ROCKCUT_DATA", default_value = "./rockcut-data")]
+    pub data: PathBuf,
+    /// Jobs run at the same time.
+    #[arg(long, env = "ROCKCUT_JOBS", default_value_t = 1)]
+    pub jobs: usize,
+    /// Threads of each job's pool (default: all cores / jobs).
+    #[arg(long, env = "ROCKCUT_THREADS_PER_JOB")]
+    pub threads_per_job: Option<usize>,
+    /// Checkpoint a running job after this much wall time, s.
+    #[arg(long, env = "ROCKCUT_CHECKPOINT_INTERVAL_S", default_value_t = 30.0)]
+    pub checkpoint_interval_s: f64,
+    /// Also checkpoint every this many force intervals.
+    #[arg(long, env = "ROCKCUT_CHECKPOINT_EVERY_SAMPLES")]
+    pub checkpoint_every_samples: Option<u64>,
+    /// Largest accepted request body, bytes.
+    #[arg(long, env = "ROCKCUT_MAX_BODY_BYTES", default_value_t = 8 << 20)]
+    pub max_body_bytes: usize,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve the HTTP API, the dashboard and the job queue.
+    Serve(ServeArgs),
+    /// Run one scenario without HTTP; writes result.json, forces.csv, snapshots.mcap.
+    Run {
+        scenario: PathBuf,
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Run the bonded-block benchmark and print one JSON line.
+    Bench {
+        /// Use this packing (`x y z r` per line, metres) instead of generating one.
+        #[arg(long)]
+        packing: Option<PathBuf>,
+        #[arg(long, default_value_t = 40_000)]
+        particles: usize,
+        #[arg(long, default_value_t = 200)]
+        steps: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match try_main(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rockcut-server: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn try_main(cli: Cli) -> Result<(), String> {
+    match cli.command {
+        Command::Serve(args) => {
+            tracing_subscriber::fmt()
+                .with_env_filter(
+                    tracing_subscriber::EnvFilter::try_from_default_env()
+                        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                )
+                .with_writer(std::io::stderr)
+                .init();
+            api::serve(args)
+        }
+        Command::Run { scenario, out, threads, quiet } => {
+            local_run::run(&scenario, &out, threads.unwrap_or_else(default_threads), quiet)
+        }
+        Command::Bench { packing, particles, steps, threads } => {
+            let threads = threads.unwrap_or_else(default_threads);
+            let out = bench::run(&bench::BenchArgs { packing: packing.as_deref(), particles, steps, threads })?;
+            println!("{out}");
+            Ok(())
+        }
+    }
+}

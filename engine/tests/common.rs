@@ -1,0 +1,53 @@
+//! Small scenes shared by the verification tests.
+#![allow(dead_code)]
+use rockcut_proto::*;
+
+/// A bonded block of about `n` spheres (r in [1, 1.5] mm) with a random velocity field.
+pub fn bonded_block(n: usize, strength_pa: f64, v0: f64) -> Scenario {
+    let r_min: f64 = 0.001;
+    let mean_vol = 4.0 / 3.0 * std::f64::consts::PI * (1.25 * r_min).powi(3) * 1.04;
+    let side = (n as f64 * mean_vol / 0.645 / 2.0).cbrt();
+    Scenario {
+        version: SCENARIO_VERSION,
+        name: "test block".into(),
+        seed: 7,
+        scene: Scene::Generic(GenericScene {
+            rock: RockSpec {
+                region: RegionSpec::Box { min_m: [0.0; 3], max_m: [2.0 * side, side, side] },
+                radius_min_m: r_min,
+                radius_max_m: 1.5 * r_min,
+                density_kg_m3: 2700.0,
+                bond: Some(BondSpec {
+                    modulus_pa: 50e9,
+                    shear_stiffness_ratio: 0.3,
+                    tensile_strength_pa: strength_pa,
+                    shear_strength_pa: strength_pa,
+                    radius_factor: 1.0,
+                    gap_tolerance: 0.1,
+                }),
+                contact: Some(ContactSpec {
+                    model: ContactModel::Linear,
+                    young_modulus_pa: 50e9,
+                    poisson_ratio: 0.25,
+                    friction: 0.5,
+                    restitution: 1.0,
+                    shear_stiffness_ratio: 0.3,
+                }),
+            },
+            tools: vec![],
+            fixed_faces: vec![],
+            damping: DampingSpec::default(),
+            gravity_m_s2: [0.0; 3],
+            initial_velocity_m_s: v0,
+            domain: None,
+        }),
+        run: RunSpec {
+            duration_s: 1.0,
+            time_step: TimeStepSpec::default(),
+            force_interval_s: 1.0,
+            snapshot_interval_s: 0.0,
+            energy_interval_steps: 100,
+            energy_error_limit: 0.5,
+        },
+    }
+}

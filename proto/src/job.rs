@@ -1,0 +1,260 @@
+//! Jobs as the API shows them: state, progress, links, the force-stream events,
+//! and the one CSV form of the force history (shared by every writer of it, so
+//! `rockcut-server run` and `GET /v1/jobs/{id}/forces?format=csv` agree byte for byte).
+use crate::result::ForceSample;
+use serde::{Deserialize, Serialize};
+
+/// Where a job is in its life. `succeeded`, `failed` and `cancelled` are final.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobState {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobState {
+    pub const ALL: [JobState; 5] =
+        [JobState::Queued, JobState::Running, JobState::Succeeded, JobState::Failed, JobState::Cancelled];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobState::Queued => "queued",
+            JobState::Running => "running",
+            JobState::Succeeded => "succeeded",
+            JobState::Failed => "failed",
+            JobState::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<JobState> {
+        JobState::ALL.into_iter().find(|st| st.as_str() == s)
+    }
+
+    pub fn is_terminal(self) -> bool {
+        matches!(self, JobState::Succeeded | JobState::Failed | JobState::Cancelled)
+    }
+}
+
+impl std::fmt::Display for JobState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Where a running job stands. Times in seconds.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JobProgress {
+    /// step / total_steps, in [0, 1].
+    pub fraction: f64,
+    pub step: u64,
+    pub total_steps: u64,
+    pub simulated_time_s: f64,
+    /// Wall time spent running this job (all attempts together), s.
+    pub wall_time_s: f64,
+    /// Estimated wall time to the end, s; absent before the rate is known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta_s: Option<f64>,
+    /// Current relative energy-balance error.
+    pub energy_error: f64,
+    pub bonds_broken: usize,
+    /// Force samples recorded so far.
+    pub force_samples: u64,
+    /// Particle snapshots recorded so far.
+    pub snapshots: u64,
+}
+
+/// Paths of the job's resources, relative to the server root.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JobLinks {
+    #[serde(rename = "self")]
+    pub self_: String,
+    pub cancel: String,
+    pub forces: String,
+    pub forces_csv: String,
+    pub forces_stream: String,
+    pub result: String,
+    pub snapshots: String,
+}
+
+impl JobLinks {
+    pub fn for_id(id: u64) -> JobLinks {
+        let base = format!("/v1/jobs/{id}");
+        JobLinks {
+            cancel: format!("{base}/cancel"),
+            forces: format!("{base}/forces"),
+            forces_csv: format!("{base}/forces?format=csv"),
+            forces_stream: format!("{base}/forces/stream"),
+            result: format!("{base}/result"),
+            snapshots: format!("{base}/snapshots.mcap"),
+            self_: base,
+        }
+    }
+}
+
+/// A job as `GET /v1/jobs/{id}` returns it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Job {
+    pub id: u64,
+    /// The scenario's name.
+    pub name: String,
+    /// Scenario kind, e.g. `generic`.
+    pub kind: String,
+    pub state: JobState,
+    /// Higher runs first; equal priorities run in submission order.
+    pub priority: i32,
+    /// Unix times, s.
+    pub created_unix_s: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub started_unix_s: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub finished_unix_s: Option<f64>,
+    pub progress: JobProgress,
+    /// Why the job failed (state `failed`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Times the job was resumed from a checkpoint after a server restart.
+    #[serde(default)]
+    pub resumes: u32,
+    pub links: JobLinks,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct JobList {
+    pub jobs: Vec<Job>,
+}
+
+/// `GET /v1/jobs/{id}/forces` as JSON.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ForceHistory {
+    /// Index of `samples[0]` in the job's whole force history.
+    pub first: u64,
+    pub samples: Vec<ForceSample>,
+}
+
+/// Data of an SSE `forces` event: samples `first ..= first + samples.len() - 1`;
+/// the event id is the index of the last one.
+pub type ForceBatch = ForceHistory;
+
+/// Data of the final SSE `end` event.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StreamEnd {
+    pub state: JobState,
+    /// Total samples of the job.
+    pub samples: u64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// The header line of `forces.csv`, newline included.
+pub const FORCES_CSV_HEADER: &str = "time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm\n";
+
+/// One `forces.csv` row, newline included. Floats use Rust's `{}` for f64: the
+/// shortest text that reads back to the same bits. A tool name holding a comma,
+/// quote or line break is quoted RFC 4180 style.
+pub fn forces_csv_row(s: &ForceSample) -> String {
+    use std::fmt::Write;
+    let mut out = String::with_capacity(128);
+    let _ = write!(out, "{},", s.time_s);
+    if s.tool.contains([',', '"', '\n', '\r']) {
+        out.push('"');
+        out.push_str(&s.tool.replace('"', "\"\""));
+        out.push('"');
+    } else {
+        out.push_str(&s.tool);
+    }
+    for v in s.force_n.iter().chain(&s.torque_nm) {
+        let _ = write!(out, ",{v}");
+    }
+    out.push('\n');
+    out
+}
+
+/// The whole CSV of a list of samples, header included.
+pub fn forces_csv(samples: &[ForceSample]) -> String {
+    let mut out = String::from(FORCES_CSV_HEADER);
+    for s in samples {
+        out.push_str(&forces_csv_row(s));
+    }
+    out
+}
+
+/// Read one row written by [`forces_csv_row`] (without its newline).
+pub fn parse_forces_csv_row(line: &str) -> Result<ForceSample, String> {
+    let (time, rest) = line.split_once(',').ok_or("missing tool column")?;
+    let (tool, rest) = if let Some(q) = rest.strip_prefix('"') {
+        let mut name = String::new();
+        let mut chars = q.char_indices().peekable();
+        let mut end = None;
+        while let Some((i, c)) = chars.next() {
+            if c == '"' {
+                if let Some((_, '"')) = chars.peek() {
+                    name.push('"');
+                    chars.next();
+                } else {
+                    end = Some(i + 1);
+                    break;
+                }
+            } else {
+                name.push(c);
+            }
+        }
+        let end = end.ok_or("unterminated quoted tool name")?;
+        (name, q[end..].strip_prefix(',').ok_or("missing force columns")?)
+    } else {
+        let (t, r) = rest.split_once(',').ok_or("missing force columns")?;
+        (t.to_string(), r)
+    };
+    let num = |s: &str| s.parse::<f64>().map_err(|e| format!("bad number {s:?}: {e}"));
+    let v: Vec<f64> = rest.split(',').map(num).collect::<Result<_, _>>()?;
+    if v.len() != 6 {
+        return Err(format!("expected 6 force/torque columns, got {}", v.len()));
+    }
+    Ok(ForceSample {
+        time_s: num(time)?,
+        tool,
+        force_n: [v[0], v[1], v[2]],
+        torque_nm: [v[3], v[4], v[5]],
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(tool: &str, x: f64) -> ForceSample {
+        ForceSample { time_s: 1e-7 * x, tool: tool.into(), force_n: [x, -0.0, 1.0 / 3.0], torque_nm: [1e-300, 2.5e20, -x] }
+    }
+
+    #[test]
+    fn csv_round_trips_exactly() {
+        for s in [sample("pick", 0.1), sample("a,\"b\"", 7.0), sample("x", f64::MIN_POSITIVE)] {
+            let row = forces_csv_row(&s);
+            assert!(row.ends_with('\n'));
+            let back = parse_forces_csv_row(row.trim_end_matches('\n')).unwrap();
+            assert_eq!(back.tool, s.tool);
+            assert_eq!(back.time_s.to_bits(), s.time_s.to_bits());
+            for k in 0..3 {
+                assert_eq!(back.force_n[k].to_bits(), s.force_n[k].to_bits());
+                assert_eq!(back.torque_nm[k].to_bits(), s.torque_nm[k].to_bits());
+            }
+        }
+    }
+
+    #[test]
+    fn csv_shape() {
+        let csv = forces_csv(&[sample("t", 2.0)]);
+        assert_eq!(csv, "time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm\n0.0000002,t,2,-0,0.3333333333333333,1e-300,250000000000000000000,-2\n");
+    }
+
+    #[test]
+    fn states_parse() {
+        for s in JobState::ALL {
+            assert_eq!(JobState::parse(s.as_str()), Some(s));
+            assert_eq!(serde_json::to_string(&s).unwrap(), format!("\"{s}\""));
+        }
+        assert!(JobState::parse("done").is_none());
+    }
+}

@@ -1,0 +1,334 @@
+//! Running one scenario into a directory: `forces.csv`, `snapshots.mcap`,
+//! `result.json`, and `checkpoint.bin` while it runs. The one code path of both
+//! `rockcut-server run` and the server's jobs, so their outputs agree byte for byte.
+use crate::snapshots::{
+    decode_checkpoint, encode_checkpoint, write_atomic, CheckpointFile, Error, McapSink, RunFiles, RunMeta,
+    CHECKPOINT_FORMAT,
+};
+use rockcut_engine::{Observer, Progress, RunEnd, Simulation};
+use rockcut_proto::job::{forces_csv_row, FORCES_CSV_HEADER};
+use rockcut_proto::{ForceSample, JobProgress, RunSummary, Scenario};
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::time::Instant;
+
+/// How a run is executed.
+#[derive(Clone, Debug)]
+pub struct ExecConfig {
+    /// Threads of this run's rayon pool.
+    pub threads: usize,
+    /// Checkpoint when this much wall time passed since the last one, s.
+    pub checkpoint_every_s: Option<f64>,
+    /// Checkpoint every this many force intervals.
+    pub checkpoint_every_intervals: Option<u64>,
+}
+
+/// What the driver of a run hears and says. All optional.
+pub trait Hooks {
+    /// Samples `first ..` were appended to the force history.
+    fn forces(&mut self, _first: u64, _samples: &[ForceSample]) {}
+    fn progress(&mut self, _p: &JobProgress) {}
+    /// The run is built; `resumed_from` is the checkpoint's sample count when resumed.
+    fn started(&mut self, _total_steps: u64, _resumed_from: Option<u64>) {}
+    /// A checkpoint is on disk holding this many samples.
+    fn checkpointed(&mut self, _forces_count: u64, _p: &JobProgress) {}
+    fn cancel_requested(&self) -> bool {
+        false
+    }
+    fn shutdown_requested(&self) -> bool {
+        false
+    }
+}
+
+pub struct NoHooks;
+impl Hooks for NoHooks {}
+
+#[derive(Debug)]
+pub enum Outcome {
+    Succeeded(RunSummary),
+    Cancelled(RunSummary),
+    /// Stopped for shutdown with a checkpoint on disk; run it again with `resume`.
+    Interrupted,
+    Failed(String),
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Stop {
+    Cancel,
+    Shutdown,
+}
+
+struct Recorder<'a> {
+    files: &'a RunFiles,
+    cfg: &'a ExecConfig,
+    hooks: &'a mut (dyn Hooks + Send),
+    csv: BufWriter<File>,
+    forces_count: u64,
+    forces_bytes: u64,
+    pending: Vec<ForceSample>,
+    mcap: McapSink,
+    snapshots: u64,
+    wall_base: f64,
+    t0: Instant,
+    step0: u64,
+    last_ckpt: Instant,
+    intervals_since_ckpt: u64,
+    progress: JobProgress,
+    err: Option<Error>,
+    stop: Option<Stop>,
+}
+
+impl Recorder<'_> {
+    fn wall(&self) -> f64 {
+        self.wall_base + self.t0.elapsed().as_secs_f64()
+    }
+
+    fn try_io(&mut self, r: Result<(), Error>) {
+        if let (Err(e), None) = (r, &self.err) {
+            self.err = Some(e);
+        }
+    }
+
+    fn flush_pending(&mut self, step: u64) {
+        if self.pending.is_empty() {
+            return;
+        }
+        let pending = std::mem::take(&mut self.pending);
+        let r = self.mcap.forces(step, &pending);
+        self.try_io(r);
+    }
+
+    fn checkpoint(&mut self, sim: &Simulation) -> Result<(), Error> {
+        self.csv.flush()?;
+        self.csv.get_ref().sync_data()?;
+        let cf = CheckpointFile {
+            format: CHECKPOINT_FORMAT,
+            sim: sim.checkpoint(),
+            forces_count: self.forces_count,
+            forces_bytes: self.forces_bytes,
+            snapshots: self.snapshots,
+            wall_time_s: self.wall(),
+            mcap_sequence: self.mcap.sequence.wrapping_add(1),
+        };
+        let bytes = encode_checkpoint(&cf)?;
+        self.mcap.checkpoint(sim.time_s, sim.step, &bytes)?;
+        self.mcap.sync()?;
+        write_atomic(&self.files.checkpoint(), &bytes)?;
+        self.last_ckpt = Instant::now();
+        self.intervals_since_ckpt = 0;
+        self.progress.wall_time_s = cf.wall_time_s;
+        let p = self.progress.clone();
+        self.hooks.checkpointed(self.forces_count, &p);
+        Ok(())
+    }
+
+    fn checkpoint_due(&self) -> bool {
+        self.cfg.checkpoint_every_s.is_some_and(|s| self.last_ckpt.elapsed().as_secs_f64() >= s)
+            || self.cfg.checkpoint_every_intervals.is_some_and(|n| self.intervals_since_ckpt >= n.max(1))
+    }
+}
+
+impl Observer for Recorder<'_> {
+    fn forces(&mut self, samples: &[ForceSample]) {
+        let first = self.forces_count;
+        let mut text = String::new();
+        for s in samples {
+            text.push_str(&forces_csv_row(s));
+        }
+        let r = self.csv.write_all(text.as_bytes()).map_err(Error::from);
+        self.try_io(r);
+        self.forces_bytes += text.len() as u64;
+        self.forces_count += samples.len() as u64;
+        self.intervals_since_ckpt += 1;
+        self.pending.extend_from_slice(samples);
+        self.progress.force_samples = self.forces_count;
+        self.hooks.forces(first, samples);
+    }
+
+    fn progress(&mut self, p: &Progress) {
+        let wall = self.wall();
+        let done = p.step.saturating_sub(self.step0);
+        let rate = if done > 0 { self.t0.elapsed().as_secs_f64() / done as f64 } else { f64::NAN };
+        self.progress = JobProgress {
+            fraction: if p.total_steps > 0 { p.step as f64 / p.total_steps as f64 } else { 0.0 },
+            step: p.step,
+            total_steps: p.total_steps,
+            simulated_time_s: p.time_s,
+            wall_time_s: wall,
+            eta_s: rate.is_finite().then(|| rate * p.total_steps.saturating_sub(p.step) as f64),
+            energy_error: p.energy_error,
+            bonds_broken: p.bonds_broken,
+            force_samples: self.forces_count,
+            snapshots: self.snapshots,
+        };
+        let snapshot = self.progress.clone();
+        self.hooks.progress(&snapshot);
+    }
+
+    fn snapshot(&mut self, sim: &Simulation) {
+        self.flush_pending(sim.step);
+        let r = self.mcap.snapshot(sim);
+        self.try_io(r);
+        self.snapshots += 1;
+        self.progress.snapshots = self.snapshots;
+    }
+
+    fn should_stop(&mut self, sim: &Simulation) -> bool {
+        self.flush_pending(sim.step);
+        if self.err.is_some() {
+            return true;
+        }
+        if self.hooks.cancel_requested() {
+            self.stop = Some(Stop::Cancel);
+            return true;
+        }
+        let shutdown = self.hooks.shutdown_requested();
+        if shutdown || self.checkpoint_due() {
+            let r = self.checkpoint(sim);
+            self.try_io(r);
+            if shutdown {
+                self.stop = Some(Stop::Shutdown);
+                return true;
+            }
+        }
+        self.err.is_some()
+    }
+}
+
+/// Run `scenario` into `files.dir`. With `resume`, continue from `checkpoint.bin`
+/// when there is one (a finished run found on disk is reported, not run again).
+pub fn execute(
+    scenario: &Scenario,
+    files: &RunFiles,
+    cfg: &ExecConfig,
+    resume: bool,
+    hooks: &mut (dyn Hooks + Send),
+) -> Outcome {
+    let pool = match rayon::ThreadPoolBuilder::new().num_threads(cfg.threads.max(1)).build() {
+        Ok(p) => p,
+        Err(e) => return Outcome::Failed(format!("cannot start the worker pool: {e}")),
+    };
+    pool.install(|| match run_in_pool(scenario, files, cfg, resume, hooks) {
+        Ok(o) => o,
+        Err(e) => Outcome::Failed(e.to_string()),
+    })
+}
+
+fn finished_on_disk(files: &RunFiles) -> Option<RunSummary> {
+    if files.checkpoint().exists() || !files.mcap().exists() {
+        return None;
+    }
+    serde_json::from_slice(&std::fs::read(files.result()).ok()?).ok()
+}
+
+fn run_in_pool(
+    scenario: &Scenario,
+    files: &RunFiles,
+    cfg: &ExecConfig,
+    resume: bool,
+    hooks: &mut (dyn Hooks + Send),
+) -> Result<Outcome, Error> {
+    std::fs::create_dir_all(&files.dir)?;
+    if resume {
+        if let Some(s) = finished_on_disk(files) {
+            return Ok(Outcome::Succeeded(s));
+        }
+    }
+    let t0 = Instant::now();
+    let mut built = match rockcut_engine::build(scenario) {
+        Ok(b) => b,
+        Err(e) => return Ok(Outcome::Failed(format!("cannot build the scene: {e}"))),
+    };
+    let meta = RunMeta::of(scenario, &built);
+    let saved = if resume && files.checkpoint().exists() {
+        match std::fs::read(files.checkpoint()).map_err(Error::from).and_then(|b| decode_checkpoint(&b)) {
+            Ok(c) => Some(c),
+            Err(e) => {
+                tracing::warn!("{}: unreadable checkpoint ({e}); starting over", files.checkpoint().display());
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let (csv, mcap, forces_count, forces_bytes, snapshots, wall_base, resumed) = match saved {
+        Some(c) => {
+            let (count, bytes, snaps, wall) = (c.forces_count, c.forces_bytes, c.snapshots, c.wall_time_s);
+            let step = c.sim.step;
+            built.sim.restore(c.sim)?;
+            let mut f = OpenOptions::new().write(true).open(files.forces_csv())?;
+            f.set_len(bytes)?;
+            f.seek(SeekFrom::End(0))?;
+            let mcap = McapSink::recover(&files.mcap_partial(), &meta, step, c.mcap_sequence)?;
+            (f, mcap, count, bytes, snaps, wall, Some(count))
+        }
+        None => {
+            for p in [files.checkpoint(), files.result(), files.mcap()] {
+                let _ = std::fs::remove_file(p);
+            }
+            let mut f = File::create(files.forces_csv())?;
+            f.write_all(FORCES_CSV_HEADER.as_bytes())?;
+            let mcap = McapSink::create(&files.mcap_partial(), &meta)?;
+            (f, mcap, 0, FORCES_CSV_HEADER.len() as u64, 0, 0.0, None)
+        }
+    };
+    hooks.started(built.plan.total_steps, resumed);
+    let kind = scenario.scene.kind();
+    let mut sim = built.sim;
+    let mut rec = Recorder {
+        files,
+        cfg,
+        hooks,
+        csv: BufWriter::new(csv),
+        forces_count,
+        forces_bytes,
+        pending: Vec::new(),
+        mcap,
+        snapshots,
+        wall_base,
+        t0,
+        step0: sim.step,
+        last_ckpt: Instant::now(),
+        intervals_since_ckpt: 0,
+        progress: JobProgress {
+            step: sim.step,
+            total_steps: built.plan.total_steps,
+            fraction: sim.step as f64 / built.plan.total_steps.max(1) as f64,
+            simulated_time_s: sim.time_s,
+            wall_time_s: wall_base,
+            force_samples: forces_count,
+            snapshots,
+            ..Default::default()
+        },
+        err: None,
+        stop: None,
+    };
+    let end = sim.run(&built.plan, &mut rec);
+    rec.flush_pending(sim.step);
+    if let Some(e) = rec.err.take() {
+        return Err(e);
+    }
+    if end.is_ok() && rec.stop == Some(Stop::Shutdown) {
+        return Ok(Outcome::Interrupted);
+    }
+    rec.csv.flush()?;
+    rec.csv.get_ref().sync_data()?;
+    let wall = rec.wall();
+    let Recorder { mcap, .. } = rec;
+    let stop = rec.stop;
+    mcap.finish(&files.mcap_partial(), &files.mcap())?;
+    let outcome = match end {
+        Err(e) => Outcome::Failed(e.to_string()),
+        Ok(end) => {
+            let summary = sim.summary(kind, wall);
+            write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?)?;
+            if end == RunEnd::Stopped && stop == Some(Stop::Cancel) {
+                Outcome::Cancelled(summary)
+            } else {
+                Outcome::Succeeded(summary)
+            }
+        }
+    };
+    let _ = std::fs::remove_file(files.checkpoint());
+    Ok(outcome)
+}

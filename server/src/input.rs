@@ -1,0 +1,71 @@
+//! Reading a submitted scenario: JSON syntax and shape (with the JSON path of the
+//! offending value), then [`Scenario::validate`]. Building the scene (which can
+//! take a while) happens later, on the worker.
+use rockcut_proto::{FieldError, Scenario};
+
+/// Parse and validate. The error names the JSON path (`.` for the whole document).
+pub fn parse_scenario(bytes: &[u8]) -> Result<Scenario, FieldError> {
+    let de = &mut serde_json::Deserializer::from_slice(bytes);
+    let scenario: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        let msg = inner.to_string();
+        FieldError::new(field_of(&path, &msg), msg)
+    })?;
+    scenario.validate()?;
+    Ok(scenario)
+}
+
+/// The path of the value to blame: for a missing field, the field itself.
+fn field_of(path: &str, msg: &str) -> String {
+    let missing = msg.strip_prefix("missing field `").and_then(|r| r.split('`').next());
+    match (path, missing) {
+        (".", Some(f)) => f.to_string(),
+        (p, Some(f)) => format!("{p}.{f}"),
+        (p, None) => p.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn example() -> serde_json::Value {
+        serde_json::from_str(include_str!("../../scenarios/small-cut.json")).unwrap()
+    }
+
+    fn field(v: &serde_json::Value) -> String {
+        parse_scenario(v.to_string().as_bytes()).unwrap_err().field
+    }
+
+    #[test]
+    fn example_parses() {
+        parse_scenario(example().to_string().as_bytes()).unwrap();
+    }
+
+    #[test]
+    fn errors_name_their_field() {
+        let mut v = example();
+        v["scene"]["rock"]["radius_min_m"] = serde_json::json!(-1.0);
+        assert_eq!(field(&v), "scene.rock.radius_min_m");
+
+        let mut v = example();
+        v["run"]["duration_s"] = serde_json::json!("long");
+        assert_eq!(field(&v), "run.duration_s");
+
+        let mut v = example();
+        v["run"].as_object_mut().unwrap().remove("force_interval_s");
+        assert_eq!(field(&v), "run.force_interval_s");
+
+        let mut v = example();
+        v["scene"]["tools"][0]["contact"]["friction"] = serde_json::json!(-3);
+        assert_eq!(field(&v), "scene.tools[0].contact.friction");
+
+        let mut v = example();
+        v["version"] = serde_json::json!(99);
+        assert_eq!(field(&v), "version");
+
+        let e = parse_scenario(b"{ not json").unwrap_err();
+        assert_eq!(e.field, ".");
+    }
+}

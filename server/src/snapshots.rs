@@ -1,0 +1,407 @@
+//! The MCAP file of a run (zstd chunks) and the checkpoint encoding.
+//!
+//! Channels: `/particles` (`foxglove.PointCloud`, JSON, one message per snapshot:
+//! x, y, z, radius, speed, damage, vx, vy, vz as float32), `/tools/{name}/pose`
+//! (`foxglove.PoseInFrame`, at every snapshot), `/forces` (`rockcut.ForceSample`,
+//! JSON, one message per sample) and `/checkpoints` (postcard [`CheckpointFile`]).
+//! Tool meshes are attachments `tools/{name}.stl` (binary STL, tool frame). The
+//! metadata record `rockcut` holds the scenario, the version, the scene info and
+//! the settings used. Every message has log_time = simulated time in ns and
+//! publish_time = the step it was recorded at.
+//!
+//! Crash safety: a run writes `snapshots.mcap.partial` and renames it to
+//! `snapshots.mcap` when finished. At every checkpoint the current chunk is closed
+//! and the file fsynced, so everything up to the checkpoint is readable from the
+//! partial file. Resuming rebuilds the partial file: the messages with
+//! publish_time ≤ the checkpoint's step are copied into a fresh file (fresh
+//! header, metadata, attachments), which then replaces the old one atomically and
+//! receives the rest of the run. Nothing is duplicated, nothing before the
+//! checkpoint is lost.
+use base64::Engine as _;
+use mcap::records::MessageHeader;
+use mcap::sans_io::LinearReaderOptions;
+use rockcut_engine::checkpoint::Checkpoint;
+use rockcut_engine::Simulation;
+use rockcut_proto::ForceSample;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufReader, BufWriter};
+use std::path::{Path, PathBuf};
+
+pub const TOPIC_PARTICLES: &str = "/particles";
+pub const TOPIC_FORCES: &str = "/forces";
+pub const TOPIC_CHECKPOINTS: &str = "/checkpoints";
+/// Bytes per point: nine float32 fields.
+const STRIDE: usize = 36;
+const FIELDS: [&str; 9] = ["x", "y", "z", "radius", "speed", "damage", "vx", "vy", "vz"];
+
+pub fn tool_topic(name: &str) -> String {
+    format!("/tools/{name}/pose")
+}
+
+pub type Error = Box<dyn std::error::Error + Send + Sync>;
+
+/// Everything a resumed run needs besides the scene: the engine state and how far
+/// every output had got when it was taken.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CheckpointFile {
+    pub format: u32,
+    pub sim: Checkpoint,
+    /// Samples in, and byte length of, `forces.csv` at this step.
+    pub forces_count: u64,
+    pub forces_bytes: u64,
+    pub snapshots: u64,
+    pub wall_time_s: f64,
+    pub mcap_sequence: u32,
+}
+
+pub const CHECKPOINT_FORMAT: u32 = 1;
+
+pub fn encode_checkpoint(c: &CheckpointFile) -> Result<Vec<u8>, Error> {
+    Ok(postcard::to_allocvec(c)?)
+}
+
+pub fn decode_checkpoint(bytes: &[u8]) -> Result<CheckpointFile, Error> {
+    let c: CheckpointFile = postcard::from_bytes(bytes)?;
+    if c.format != CHECKPOINT_FORMAT {
+        return Err(format!("checkpoint format {} is not {CHECKPOINT_FORMAT}", c.format).into());
+    }
+    Ok(c)
+}
+
+/// What the MCAP header records: fixed for a job, rewritten identically on resume.
+#[derive(Clone, Debug)]
+pub struct RunMeta {
+    pub scenario_json: String,
+    pub scene_info_json: String,
+    pub settings_json: String,
+    /// (tool name, binary STL in the tool frame)
+    pub tool_meshes: Vec<(String, Vec<u8>)>,
+}
+
+impl RunMeta {
+    pub fn of(scenario: &rockcut_proto::Scenario, built: &rockcut_engine::BuiltScene) -> RunMeta {
+        let s = &built.sim.settings;
+        let settings = json!({
+            "dt_s": s.dt,
+            "gravity_m_s2": [s.gravity.x, s.gravity.y, s.gravity.z],
+            "local_damping": s.local_damping,
+            "skin_m": s.skin,
+            "energy_interval_steps": s.energy_interval,
+            "energy_error_limit": s.energy_error_limit,
+            "max_speed_m_s": s.max_speed,
+            "domain_m": s.domain.map(|(lo, hi)| [[lo.x, lo.y, lo.z], [hi.x, hi.y, hi.z]]),
+            "plan": built.plan,
+        });
+        RunMeta {
+            scenario_json: serde_json::to_string(scenario).unwrap_or_default(),
+            scene_info_json: serde_json::to_string(&built.info).unwrap_or_default(),
+            settings_json: settings.to_string(),
+            tool_meshes: built.sim.tools.iter().map(|t| (t.name.clone(), t.mesh.to_stl_binary())).collect(),
+        }
+    }
+}
+
+struct Channels {
+    particles: u16,
+    forces: u16,
+    checkpoints: u16,
+    tools: BTreeMap<String, u16>,
+}
+
+/// The MCAP writer of one run.
+pub struct McapSink {
+    w: mcap::Writer<BufWriter<File>>,
+    file: File,
+    ch: Channels,
+    pub sequence: u32,
+}
+
+fn stamp(time_s: f64) -> serde_json::Value {
+    let ns = sim_ns(time_s);
+    json!({ "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 })
+}
+
+fn sim_ns(time_s: f64) -> u64 {
+    (time_s * 1e9).round().max(0.0) as u64
+}
+
+impl McapSink {
+    /// A new file at `path` with the header, metadata, attachments and channels.
+    pub fn create(path: &Path, meta: &RunMeta) -> Result<McapSink, Error> {
+        let file = File::create(path)?;
+        let sync = file.try_clone()?;
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .profile("")
+            .library(format!("rockcut {}", env!("CARGO_PKG_VERSION")));
+        let mut w = opts.create(BufWriter::new(file))?;
+        let mut md = BTreeMap::new();
+        md.insert("scenario".to_string(), meta.scenario_json.clone());
+        md.insert("rockcut_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
+        md.insert("scene_info".to_string(), meta.scene_info_json.clone());
+        md.insert("settings".to_string(), meta.settings_json.clone());
+        w.write_metadata(&mcap::records::Metadata { name: "rockcut".into(), metadata: md })?;
+        for (name, stl) in &meta.tool_meshes {
+            w.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: format!("tools/{name}.stl"),
+                media_type: "model/stl".into(),
+                data: stl.as_slice().into(),
+            })?;
+        }
+        let schema = |w: &mut mcap::Writer<_>, name: &str, text: &str| w.add_schema(name, "jsonschema", text.as_bytes());
+        let pc = schema(&mut w, "foxglove.PointCloud", include_str!("schemas/PointCloud.json"))?;
+        let pose = schema(&mut w, "foxglove.PoseInFrame", include_str!("schemas/PoseInFrame.json"))?;
+        let fs = schema(&mut w, "rockcut.ForceSample", include_str!("schemas/ForceSample.json"))?;
+        let none = BTreeMap::new();
+        let particles = w.add_channel(pc, TOPIC_PARTICLES, "json", &none)?;
+        let forces = w.add_channel(fs, TOPIC_FORCES, "json", &none)?;
+        let mut ck_md = BTreeMap::new();
+        ck_md.insert("format".to_string(), format!("rockcut CheckpointFile v{CHECKPOINT_FORMAT}, postcard"));
+        let checkpoints = w.add_channel(0, TOPIC_CHECKPOINTS, "postcard", &ck_md)?;
+        let mut tools = BTreeMap::new();
+        for (name, _) in &meta.tool_meshes {
+            tools.insert(tool_topic(name), w.add_channel(pose, &tool_topic(name), "json", &none)?);
+        }
+        Ok(McapSink { w, file: sync, ch: Channels { particles, forces, checkpoints, tools }, sequence: 0 })
+    }
+
+    /// Rebuild `partial` keeping the messages recorded up to `upto_step` (see the
+    /// module doc), and go on writing to it.
+    pub fn recover(partial: &Path, meta: &RunMeta, upto_step: u64, sequence: u32) -> Result<McapSink, Error> {
+        let tmp = partial.with_extension("rebuild");
+        let mut sink = McapSink::create(&tmp, meta)?;
+        if partial.exists() {
+            for m in read_messages(partial)? {
+                let Ok(m) = m else { break };
+                if m.publish_time > upto_step {
+                    continue;
+                }
+                let id = match m.channel.topic.as_str() {
+                    TOPIC_PARTICLES => Some(sink.ch.particles),
+                    TOPIC_FORCES => Some(sink.ch.forces),
+                    TOPIC_CHECKPOINTS => Some(sink.ch.checkpoints),
+                    t => sink.ch.tools.get(t).copied(),
+                };
+                if let Some(id) = id {
+                    sink.w.write_to_known_channel(
+                        &MessageHeader { channel_id: id, sequence: m.sequence, log_time: m.log_time, publish_time: m.publish_time },
+                        &m.data,
+                    )?;
+                }
+            }
+        }
+        sink.sequence = sequence;
+        sink.sync()?;
+        std::fs::rename(&tmp, partial)?;
+        Ok(sink)
+    }
+
+    fn put(&mut self, channel_id: u16, time_s: f64, step: u64, data: &[u8]) -> Result<(), Error> {
+        self.sequence = self.sequence.wrapping_add(1);
+        let h = MessageHeader { channel_id, sequence: self.sequence, log_time: sim_ns(time_s), publish_time: step };
+        Ok(self.w.write_to_known_channel(&h, data)?)
+    }
+
+    pub fn forces(&mut self, step: u64, samples: &[ForceSample]) -> Result<(), Error> {
+        for s in samples {
+            let data = serde_json::to_vec(s)?;
+            self.put(self.ch.forces, s.time_s, step, &data)?;
+        }
+        Ok(())
+    }
+
+    /// The particle cloud and the tool poses at this step.
+    pub fn snapshot(&mut self, sim: &Simulation) -> Result<(), Error> {
+        let data = point_cloud_json(sim);
+        self.put(self.ch.particles, sim.time_s, sim.step, &data)?;
+        for t in &sim.tools {
+            let q = t.rotation.quaternion();
+            let msg = json!({
+                "timestamp": stamp(sim.time_s),
+                "frame_id": "world",
+                "pose": {
+                    "position": { "x": t.position.x, "y": t.position.y, "z": t.position.z },
+                    "orientation": { "x": q.i, "y": q.j, "z": q.k, "w": q.w },
+                },
+            });
+            if let Some(&id) = self.ch.tools.get(&tool_topic(&t.name)) {
+                self.put(id, sim.time_s, sim.step, msg.to_string().as_bytes())?;
+            }
+        }
+        Ok(())
+    }
+
+    pub fn checkpoint(&mut self, time_s: f64, step: u64, bytes: &[u8]) -> Result<(), Error> {
+        self.put(self.ch.checkpoints, time_s, step, bytes)
+    }
+
+    /// Close the current chunk and fsync: all written so far survives a crash.
+    pub fn sync(&mut self) -> Result<(), Error> {
+        self.w.flush()?;
+        self.file.sync_data()?;
+        Ok(())
+    }
+
+    /// Write the summary and footer, then move the file to `final_path`.
+    pub fn finish(mut self, partial: &Path, final_path: &Path) -> Result<(), Error> {
+        self.w.finish()?;
+        drop(self.w);
+        self.file.sync_all()?;
+        std::fs::rename(partial, final_path)?;
+        Ok(())
+    }
+}
+
+/// The messages of a finished or partial MCAP file, in file order; iteration ends
+/// with an error at a truncation.
+pub fn read_messages(path: &Path) -> Result<impl Iterator<Item = mcap::McapResult<mcap::Message<'static>>>, Error> {
+    let f = BufReader::new(File::open(path)?);
+    Ok(mcap::io::MessageReader::new_with_options(f, LinearReaderOptions::default().with_skip_end_magic(true)))
+}
+
+/// The foxglove.PointCloud JSON of the active particles.
+pub fn point_cloud_json(sim: &Simulation) -> Vec<u8> {
+    let p = &sim.particles;
+    let n = p.len();
+    let damage = sim.bonds.as_ref().map(|b| b.damage(n));
+    let mut data = Vec::with_capacity(n * STRIDE);
+    for i in 0..n {
+        if !p.is_active(i) {
+            continue;
+        }
+        let (x, v) = (p.pos[i], p.vel[i]);
+        let d = damage.as_ref().map_or(0.0, |d| d[i]);
+        for f in [x.x, x.y, x.z, p.radius[i], v.norm(), d, v.x, v.y, v.z] {
+            data.extend_from_slice(&(f as f32).to_le_bytes());
+        }
+    }
+    let fields: Vec<_> =
+        FIELDS.iter().enumerate().map(|(k, name)| json!({ "name": name, "offset": 4 * k, "type": 7 })).collect();
+    json!({
+        "timestamp": stamp(sim.time_s),
+        "frame_id": "world",
+        "pose": { "position": { "x": 0.0, "y": 0.0, "z": 0.0 }, "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 } },
+        "point_stride": STRIDE,
+        "fields": fields,
+        "data": base64::engine::general_purpose::STANDARD.encode(&data),
+    })
+    .to_string()
+    .into_bytes()
+}
+
+/// One snapshot read back: per point, every field of [`FIELDS`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PointSet {
+    pub time_s: f64,
+    pub pos: Vec<[f32; 3]>,
+    pub radius: Vec<f32>,
+    pub vel: Vec<[f32; 3]>,
+    pub damage: Vec<f32>,
+}
+
+pub fn decode_point_cloud(data: &[u8], log_time: u64) -> Result<PointSet, Error> {
+    #[derive(Deserialize)]
+    struct Field {
+        name: String,
+        offset: usize,
+        #[serde(rename = "type")]
+        ty: u8,
+    }
+    #[derive(Deserialize)]
+    struct Cloud {
+        point_stride: usize,
+        fields: Vec<Field>,
+        data: String,
+    }
+    let c: Cloud = serde_json::from_slice(data)?;
+    let bytes = base64::engine::general_purpose::STANDARD.decode(c.data.as_bytes())?;
+    let off = |name: &str| -> Result<usize, Error> {
+        let f = c.fields.iter().find(|f| f.name == name).ok_or_else(|| format!("point cloud lacks field {name}"))?;
+        if f.ty != 7 || f.offset + 4 > c.point_stride {
+            return Err(format!("field {name}: expected float32 within the stride").into());
+        }
+        Ok(f.offset)
+    };
+    let o: Vec<usize> = FIELDS.iter().map(|f| off(f)).collect::<Result<_, _>>()?;
+    if c.point_stride == 0 || bytes.len() % c.point_stride != 0 {
+        return Err("point data is not a whole number of points".into());
+    }
+    let mut out = PointSet { time_s: log_time as f64 * 1e-9, ..Default::default() };
+    for pt in bytes.chunks_exact(c.point_stride) {
+        let g = |k: usize| f32::from_le_bytes(pt[o[k]..o[k] + 4].try_into().unwrap());
+        out.pos.push([g(0), g(1), g(2)]);
+        out.radius.push(g(3));
+        out.damage.push(g(5));
+        out.vel.push([g(6), g(7), g(8)]);
+    }
+    Ok(out)
+}
+
+/// Snapshot `k` (0-based) of the MCAP at `path`, if it has that many.
+pub fn read_snapshot(path: &Path, k: u64) -> Result<Option<PointSet>, Error> {
+    let mut seen = 0;
+    for m in read_messages(path)? {
+        let Ok(m) = m else { break };
+        if m.channel.topic == TOPIC_PARTICLES {
+            if seen == k {
+                return decode_point_cloud(&m.data, m.log_time).map(Some);
+            }
+            seen += 1;
+        }
+    }
+    Ok(None)
+}
+
+/// The files of one run in its directory.
+#[derive(Clone, Debug)]
+pub struct RunFiles {
+    pub dir: PathBuf,
+}
+
+impl RunFiles {
+    pub fn new(dir: impl Into<PathBuf>) -> RunFiles {
+        RunFiles { dir: dir.into() }
+    }
+    pub fn forces_csv(&self) -> PathBuf {
+        self.dir.join("forces.csv")
+    }
+    pub fn mcap(&self) -> PathBuf {
+        self.dir.join("snapshots.mcap")
+    }
+    pub fn mcap_partial(&self) -> PathBuf {
+        self.dir.join("snapshots.mcap.partial")
+    }
+    pub fn checkpoint(&self) -> PathBuf {
+        self.dir.join("checkpoint.bin")
+    }
+    pub fn result(&self) -> PathBuf {
+        self.dir.join("result.json")
+    }
+    /// The MCAP to read now: the finished file, else the partial one of a running job.
+    pub fn mcap_for_reading(&self) -> Option<PathBuf> {
+        [self.mcap(), self.mcap_partial()].into_iter().find(|p| p.exists())
+    }
+}
+
+/// Write `bytes` to `path` atomically (temp file, fsync, rename, fsync the directory).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let tmp = path.with_extension("tmp");
+    {
+        let mut f = File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    if let Some(dir) = path.parent() {
+        if let Ok(d) = File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+    Ok(())
+}

@@ -1,1 +1,306 @@
-fn main() {}
+//! rockcut: the command-line client of rockcut-server (proto and HTTP only).
+//!
+//! Exit codes: 0 success · 1 the server refused or something failed · 2 bad
+//! usage · 3 the server cannot be reached · 4 the job ended failed or cancelled.
+use clap::{Parser, Subcommand};
+use http::{follow_forces, Api, CliError, Result, StreamEvent};
+use indicatif::{ProgressBar, ProgressStyle};
+use rockcut_proto::job::{forces_csv_row, FORCES_CSV_HEADER};
+use rockcut_proto::{ForceHistory, ForceSample, Job, JobList, JobState};
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+mod http;
+mod plot;
+
+#[derive(Parser)]
+#[command(name = "rockcut", version, about = "Client of the rockcut simulation server")]
+struct Cli {
+    /// Server base URL.
+    #[arg(long, global = true, env = "ROCKCUT_SERVER", default_value = "http://127.0.0.1:8080")]
+    server: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Submit a scenario file; prints the job id.
+    Submit {
+        file: PathBuf,
+        /// Higher runs first.
+        #[arg(long, default_value_t = 0)]
+        priority: i32,
+        /// Then watch it to its end (exit 4 unless it succeeds).
+        #[arg(long)]
+        follow: bool,
+    },
+    /// List jobs, newest first.
+    List {
+        /// Only jobs in this state (queued, running, succeeded, failed, cancelled).
+        #[arg(long)]
+        state: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show one job.
+    Status {
+        id: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Progress bar of a job until it ends (exit 4 unless it succeeds).
+    Watch { id: u64 },
+    /// Print the force history.
+    Forces {
+        id: u64,
+        /// Keep printing samples as they arrive (SSE), to the end of the job.
+        #[arg(long)]
+        follow: bool,
+        /// CSV (`time_s,tool,fx_n,...`) instead of a table.
+        #[arg(long)]
+        csv: bool,
+    },
+    /// Cancel a queued or running job.
+    Cancel { id: u64 },
+    /// Download the job's MCAP file, or its snapshots as VTK files.
+    Download {
+        id: u64,
+        /// Where to write the MCAP file.
+        #[arg(short, long, required_unless_present = "vtk")]
+        output: Option<PathBuf>,
+        /// Write every snapshot as DIR/snapshot-K.vtu.
+        #[arg(long, value_name = "DIR")]
+        vtk: Option<PathBuf>,
+    },
+    /// Plot the force history to a PNG (fx red, fy green, fz blue against time).
+    Plot {
+        id: u64,
+        #[arg(short, long, default_value = "forces.png")]
+        output: PathBuf,
+        #[arg(long, default_value_t = 1200)]
+        width: u32,
+        #[arg(long, default_value_t = 700)]
+        height: u32,
+    },
+    /// Print the JSON Schema of a scenario.
+    Schema,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("rockcut: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+fn other(e: impl std::fmt::Display) -> CliError {
+    CliError::Other(e.to_string())
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let api = Api::new(&cli.server)?;
+    match cli.command {
+        Command::Submit { file, priority, follow } => {
+            let body = std::fs::read(&file).map_err(|e| other(format!("{}: {e}", file.display())))?;
+            let job: Job = api.post_json(&format!("/v1/jobs?priority={priority}"), body)?;
+            println!("{}", job.id);
+            eprintln!("submitted job {} ({})", job.id, job.state);
+            if follow {
+                watch(&api, job.id)?;
+            }
+            Ok(())
+        }
+        Command::List { state, json } => {
+            let path = match &state {
+                Some(s) => format!("/v1/jobs?state={s}"),
+                None => "/v1/jobs".into(),
+            };
+            let list: JobList = api.json(&path)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&list).map_err(other)?);
+            } else {
+                println!("{:>6}  {:<10} {:>6}  {:>9}  name", "id", "state", "done", "wall_s");
+                for j in &list.jobs {
+                    println!(
+                        "{:>6}  {:<10} {:>5.1}%  {:>9.2}  {}",
+                        j.id,
+                        j.state.as_str(),
+                        100.0 * j.progress.fraction,
+                        j.progress.wall_time_s,
+                        j.name
+                    );
+                }
+            }
+            Ok(())
+        }
+        Command::Status { id, json } => {
+            let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&j).map_err(other)?);
+            } else {
+                print_status(&j);
+            }
+            Ok(())
+        }
+        Command::Watch { id } => watch(&api, id),
+        Command::Forces { id, follow, csv } => forces(&api, id, follow, csv),
+        Command::Cancel { id } => {
+            let j: Job = api.post_json(&format!("/v1/jobs/{id}/cancel"), Vec::new())?;
+            eprintln!("job {id}: {}", if j.state == JobState::Running { "cancel requested" } else { j.state.as_str() });
+            Ok(())
+        }
+        Command::Download { id, output, vtk } => download(&api, id, output, vtk),
+        Command::Plot { id, output, width, height } => {
+            let h: ForceHistory = api.json(&format!("/v1/jobs/{id}/forces"))?;
+            plot::plot_forces(&h.samples, &output, (width.max(64), height.max(64))).map_err(other)?;
+            eprintln!("wrote {} ({} samples)", output.display(), h.samples.len());
+            Ok(())
+        }
+        Command::Schema => {
+            let v: serde_json::Value = api.json("/v1/schema/scenario")?;
+            println!("{}", serde_json::to_string_pretty(&v).map_err(other)?);
+            Ok(())
+        }
+    }
+}
+
+fn print_status(j: &Job) {
+    let p = &j.progress;
+    println!("job {}  {}  ({})", j.id, j.state, j.name);
+    println!("  progress     {:.1}%  step {}/{}", 100.0 * p.fraction, p.step, p.total_steps);
+    println!("  simulated    {:.6e} s", p.simulated_time_s);
+    println!("  wall         {:.2} s{}", p.wall_time_s, p.eta_s.map(|e| format!("  ETA {e:.1} s")).unwrap_or_default());
+    println!("  energy error {:.3e}", p.energy_error);
+    println!("  bonds broken {}", p.bonds_broken);
+    println!("  samples      {}   snapshots {}", p.force_samples, p.snapshots);
+    if j.resumes > 0 {
+        println!("  resumed      {} time(s)", j.resumes);
+    }
+    if let Some(e) = &j.error {
+        println!("  error        {e}");
+    }
+}
+
+fn ended(j: &Job) -> Result<()> {
+    match j.state {
+        JobState::Succeeded => {
+            eprintln!("job {} succeeded: {} steps, {:.2} s wall", j.id, j.progress.step, j.progress.wall_time_s);
+            Ok(())
+        }
+        s => Err(CliError::JobEnded(format!(
+            "job {} {s}{}",
+            j.id,
+            j.error.as_deref().map(|e| format!(": {e}")).unwrap_or_default()
+        ))),
+    }
+}
+
+fn watch(api: &Api, id: u64) -> Result<()> {
+    let bar = ProgressBar::new(1000);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {percent:>3}% {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    loop {
+        let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
+        let p = &j.progress;
+        bar.set_position((p.fraction * 1000.0).round() as u64);
+        let latest: ForceHistory = api.json(&format!("/v1/jobs/{id}/forces?tail=1"))?;
+        let f = latest
+            .samples
+            .last()
+            .map(|s| format!("  {} F=({:.3e}, {:.3e}, {:.3e}) N", s.tool, s.force_n[0], s.force_n[1], s.force_n[2]))
+            .unwrap_or_default();
+        let eta = p.eta_s.map(|e| format!("ETA {e:.1}s")).unwrap_or_else(|| "ETA ?".into());
+        bar.set_message(format!("{} step {}/{} {eta}{f}", j.state, p.step, p.total_steps));
+        if j.state.is_terminal() {
+            bar.finish_and_clear();
+            return ended(&j);
+        }
+        std::thread::sleep(Duration::from_millis(300));
+    }
+}
+
+fn table_row(s: &ForceSample) -> String {
+    format!(
+        "{:>14.6e} {:<12} {:>13.5e} {:>13.5e} {:>13.5e} {:>13.5e} {:>13.5e} {:>13.5e}\n",
+        s.time_s, s.tool, s.force_n[0], s.force_n[1], s.force_n[2], s.torque_nm[0], s.torque_nm[1], s.torque_nm[2]
+    )
+}
+
+fn forces(api: &Api, id: u64, follow: bool, csv: bool) -> Result<()> {
+    let out = std::io::stdout();
+    let mut out = out.lock();
+    let w = |out: &mut std::io::StdoutLock, s: &str| out.write_all(s.as_bytes()).map_err(other);
+    let header = if csv {
+        FORCES_CSV_HEADER.to_string()
+    } else {
+        format!("{:>14} {:<12} {:>13} {:>13} {:>13} {:>13} {:>13} {:>13}\n", "time_s", "tool", "fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm")
+    };
+    if !follow {
+        if csv {
+            return w(&mut out, &api.text(&format!("/v1/jobs/{id}/forces?format=csv"))?);
+        }
+        let h: ForceHistory = api.json(&format!("/v1/jobs/{id}/forces"))?;
+        w(&mut out, &header)?;
+        for s in &h.samples {
+            w(&mut out, &table_row(s))?;
+        }
+        return Ok(());
+    }
+    w(&mut out, &header)?;
+    let mut end = None;
+    follow_forces(api, id, |ev| {
+        match ev {
+            StreamEvent::Forces(b) => {
+                for s in &b.samples {
+                    w(&mut out, &if csv { forces_csv_row(s) } else { table_row(s) })?;
+                }
+                out.flush().map_err(other)?;
+            }
+            StreamEvent::End(e) => end = Some(e.clone()),
+        }
+        Ok(())
+    })?;
+    match end {
+        Some(e) if e.state != JobState::Succeeded => Err(CliError::JobEnded(format!(
+            "job {id} {}{}",
+            e.state,
+            e.error.map(|m| format!(": {m}")).unwrap_or_default()
+        ))),
+        _ => Ok(()),
+    }
+}
+
+fn download(api: &Api, id: u64, output: Option<PathBuf>, vtk: Option<PathBuf>) -> Result<()> {
+    if let Some(path) = output {
+        let mut resp = api.get_long(&format!("/v1/jobs/{id}/snapshots.mcap"), None)?;
+        let tmp = path.with_extension("part");
+        let mut f = std::fs::File::create(&tmp).map_err(|e| other(format!("{}: {e}", tmp.display())))?;
+        let n = resp.copy_to(&mut f).map_err(|e| other(format!("download: {e}")))?;
+        f.sync_all().map_err(other)?;
+        std::fs::rename(&tmp, &path).map_err(|e| other(format!("{}: {e}", path.display())))?;
+        eprintln!("wrote {} ({n} bytes)", path.display());
+    }
+    if let Some(dir) = vtk {
+        let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
+        std::fs::create_dir_all(&dir).map_err(|e| other(format!("{}: {e}", dir.display())))?;
+        let n = j.progress.snapshots;
+        if n == 0 {
+            return Err(other(format!("job {id} has no snapshots yet")));
+        }
+        for k in 0..n {
+            let text = api.text(&format!("/v1/jobs/{id}/snapshots/{k}.vtu"))?;
+            let p = dir.join(format!("snapshot-{k:04}.vtu"));
+            std::fs::write(&p, text).map_err(|e| other(format!("{}: {e}", p.display())))?;
+        }
+        eprintln!("wrote {n} snapshot(s) to {}", dir.display());
+    }
+    Ok(())
+}

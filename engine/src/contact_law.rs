@@ -99,6 +99,13 @@ impl ContactLaw {
         }
     }
 
+    /// Factor (< 1) by which viscous damping shrinks the stable step of an
+    /// oscillator under central differences: √(1 + ζ²) − ζ, ζ = damping / 2.
+    pub fn damping_step_factor(&self) -> f64 {
+        let z = 0.5 * self.damping;
+        (1.0 + z * z).sqrt() - z
+    }
+
     /// Largest stiffness this law can reach for a body of radius r (secant at an
     /// overlap of 1 % of r for Hertz), N/m, for the time-step estimate.
     pub fn stiffness_bound(&self, r_eff: f64) -> f64 {
@@ -109,6 +116,10 @@ impl ContactLaw {
     }
 }
 
+/// Restitution below this is raised to it: the damping constant is then ~15,
+/// i.e. 7.5 × critical for the linear law.
+pub const MIN_RESTITUTION: f64 = 0.005;
+
 /// Damping constant that gives the normal restitution `e` for this model, with
 /// the compressive-only clamp the law applies. Solves the dimensionless impact
 /// x'' = −x^p − c x^((p−1)/2) x' (p = 1 linear, 3/2 Hertz, whose rebound ratio is
@@ -117,6 +128,8 @@ pub fn damping_for_restitution(model: ContactModel, e: f64) -> f64 {
     if e >= 1.0 {
         return 0.0;
     }
+    // e → 0 needs unbounded damping, which no explicit step survives.
+    let e = e.max(MIN_RESTITUTION);
     let p = match model {
         ContactModel::Linear => 1.0,
         ContactModel::HertzMindlin => 1.5,

@@ -20,7 +20,7 @@ type V3 = Vector3<f64>;
 
 /// Solid fraction the spheres are drawn for. Above the jamming fraction of a
 /// walled polydisperse packing, so relaxation jams instead of leaving gaps.
-pub const TARGET_FRACTION: f64 = 0.645;
+pub const TARGET_FRACTION: f64 = 0.65;
 /// Largest accepted `r_max / r_min`: the cell grid is sized by `r_max`.
 pub const MAX_RADIUS_RATIO: f64 = 8.0;
 /// Largest number of spheres [`pack`] creates (memory is ~250 bytes per sphere).
@@ -28,8 +28,15 @@ pub const MAX_PARTICLES: usize = 20_000_000;
 
 /// Relaxation stops when the largest overlap is below `TOL * r_min`.
 const TOL: f64 = 0.002;
-/// Verlet skin in units of `r_min`: lists are rebuilt once a sphere moved `SKIN/2`.
-const SKIN: f64 = 0.3;
+/// Verlet skin in mean radii: lists are rebuilt once a sphere moved `SKIN/2`.
+const SKIN: f64 = 0.5;
+/// FIRE: largest time step (contact stiffness 1, smallest mass 1) and mixing.
+const DT_MAX: f64 = 0.7;
+const FIRE_ALPHA: f64 = 0.1;
+/// Jammed once the energy fell less than 2% in this many steps.
+const PATIENCE: usize = 100;
+/// When jammed, radii shrink per step by this times the mean relative overlap.
+const SHRINK_RATE: f64 = 0.03;
 /// Iteration cap; the final shrink guarantees an overlap-free result anyway.
 const MAX_ITERS: usize = 20_000;
 /// Work unit for rayon; fixed so that chunked float sums are scheduling-independent.
@@ -127,14 +134,6 @@ fn clamp1(x: f64, lo: f64, hi: f64) -> f64 {
 }
 
 impl Shape {
-    /// Local bounding box, used to lay out the cell grid.
-    fn bounds(&self) -> (V3, V3) {
-        match *self {
-            Shape::Box { ext } => (V3::zeros(), ext),
-            Shape::Cyl { radius, length } => (V3::new(-radius, -radius, 0.0), V3::new(radius, radius, length)),
-        }
-    }
-
     /// Nearest centre to `p` for which a sphere of radius `r` lies inside.
     fn clamp(&self, p: &V3, r: f64) -> V3 {
         match *self {
@@ -237,8 +236,7 @@ fn validate(spec: &PackingSpec) -> Result<(Frame, usize), PackingError> {
     // Mean sphere volume for r uniform in [a, b]: (4/3) pi E[r^3], E[r^3] = (a+b)(a^2+b^2)/4.
     let mean_r3 = (r_min + r_max) * (r_min * r_min + r_max * r_max) / 4.0;
     let mean_vol = 4.0 / 3.0 * std::f64::consts::PI * mean_r3;
-    let tf = std::env::var("PHI0").ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(TARGET_FRACTION);
-    let n = (tf * spec.region.volume() / mean_vol).floor();
+    let n = (TARGET_FRACTION * spec.region.volume() / mean_vol).floor();
     if !(n <= MAX_PARTICLES as f64) {
         return Err(invalid("r_min", format!("implies {n:e} spheres, more than {MAX_PARTICLES}")));
     }
@@ -258,7 +256,7 @@ fn validate(spec: &PackingSpec) -> Result<(Frame, usize), PackingError> {
 pub fn pack(spec: &PackingSpec) -> Result<Packing, PackingError> {
     let (frame, n) = validate(spec)?;
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
-    let mut r: Vec<f64> = (0..n).map(|_| spec.r_min + (spec.r_max - spec.r_min) * rng.random::<f64>()).collect();
+    let r: Vec<f64> = (0..n).map(|_| spec.r_min + (spec.r_max - spec.r_min) * rng.random::<f64>()).collect();
     let x: Vec<V3> = r.iter().map(|&ri| frame.shape.random_center(&mut rng, ri)).collect();
     // Renumber in cell order so neighbours are close in memory (cache-bound otherwise).
     let order = Grid::new(&x, 2.0 * spec.r_max, 2).items;
@@ -319,20 +317,15 @@ fn pos(q: &Xr) -> V3 {
     V3::new(q[0], q[1], q[2])
 }
 
-fn envf(k: &str, d: f64) -> f64 {
-    std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok()).unwrap_or(d)
-}
-
 /// FIRE minimisation of `sum(overlap^2)`, walls as soft contacts (penetration
 /// depth = `clamp(x) - x`). Once the energy stalls (jammed) all radii shrink by
 /// a common factor each step, tracking the mean overlap, until the overlaps go.
+/// Waiting for the stall at the initial over-compression is what makes the
+/// packing dense: the rearrangements there raise the jamming fraction.
 fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
     let n = x.len();
-    let tol = envf("TOL", TOL) * r_min;
-    let r_mean = r.iter().sum::<f64>() / n as f64;
-    let skin = envf("SKIN", 0.5) * r_mean;
-    let dtmax = envf("DTMAX", 1.0);
-    let (pat, gain, kappa, drop) = (envf("PAT", 100.0) as usize, envf("GAIN", 1.0), envf("KAPPA", 0.03), envf("DROP", 0.98));
+    let tol = TOL * r_min;
+    let skin = SKIN * r.iter().sum::<f64>() / n as f64;
     let mut p: Vec<Xr> = x.iter().zip(r.iter()).map(|(c, &ri)| [c.x, c.y, c.z, ri]).collect();
     // Mass ~ surface area ~ number of contacts, so one time step suits all sizes.
     let inv_m: Vec<f64> = r.iter().map(|&ri| (r_min / ri) * (r_min / ri)).collect();
@@ -340,43 +333,39 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
     let mut f = vec![V3::zeros(); n];
     let (mut start, mut list) = verlet(&p, skin);
     let mut x_ref: Vec<V3> = x.to_vec();
-    let (mut dt, mut alpha, mut n_pos) = (0.1f64, 0.1f64, 0usize);
+    let (mut dt, mut alpha, mut n_pos) = (0.1f64, FIRE_ALPHA, 0usize);
     let (mut best, mut stall, mut jammed) = (f64::INFINITY, 0usize, false);
-    let mut rebuilds = 0; let (mut tf, mut tu, mut tv) = (0.0, 0.0, 0.0);
-    for it in 0..MAX_ITERS {
-        let t0 = std::time::Instant::now();
+    for _ in 0..MAX_ITERS {
         let st = forces(shape, &p, &v, &start, &list, &mut f);
-        tf += t0.elapsed().as_secs_f64();
         if st.max_ov < tol {
-            eprintln!("DBG done it={it} rebuilds={rebuilds} tf={tf:.3} tu={tu:.3} tv={tv:.3} nb/particle={:.1}", list.len() as f64 / n as f64);
             break;
         }
         let mean_rel = if st.rs_sum > 0.0 { st.ov_sum / st.rs_sum } else { 0.0 };
         if jammed {
-            let s = 1.0 - kappa * mean_rel;
+            let s = 1.0 - SHRINK_RATE * mean_rel;
             p.iter_mut().for_each(|q| q[3] *= s);
-        } else if st.energy < drop * best {
+        } else if st.energy < 0.98 * best {
             (best, stall) = (st.energy, 0);
         } else {
             stall += 1;
-            if stall > pat {
+            if stall > PATIENCE {
+                // The first shrink removes the mean overlap at once.
                 jammed = true;
-                let s = 1.0 - gain * mean_rel;
-                p.iter_mut().for_each(|q| q[3] *= s);
+                p.iter_mut().for_each(|q| q[3] *= 1.0 - mean_rel);
             }
         }
+        // FIRE (Bitzek et al. 2006): steer the velocity along the force; stop when uphill.
         let uphill = st.power <= 0.0;
         let mix = if uphill || st.ff == 0.0 { 0.0 } else { alpha * (st.vv / st.ff).sqrt() };
         if uphill {
-            (dt, alpha, n_pos) = (dt * 0.5, envf("ALPHA0", 0.1), 0);
+            (dt, alpha, n_pos) = (dt * 0.5, FIRE_ALPHA, 0);
         } else {
             n_pos += 1;
-            if n_pos > envf("NMIN", 5.0) as usize {
-                dt = (dt * 1.1).min(dtmax);
-                alpha *= envf("FALPHA", 0.99);
+            if n_pos > 5 {
+                dt = (dt * 1.1).min(DT_MAX);
+                alpha *= 0.99;
             }
         }
-        let t0 = std::time::Instant::now();
         let moved = p
             .par_chunks_mut(CHUNK)
             .zip(v.par_chunks_mut(CHUNK))
@@ -400,12 +389,9 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
                 m
             })
             .reduce(|| 0.0, f64::max);
-        tu += t0.elapsed().as_secs_f64();
+        // Radii only shrink, so the lists stay valid until something moved skin/2.
         if moved > 0.25 * skin * skin {
-            let t0 = std::time::Instant::now();
             (start, list) = verlet(&p, skin);
-            tv += t0.elapsed().as_secs_f64();
-            rebuilds += 1;
             x_ref.iter_mut().zip(&p).for_each(|(xr, q)| *xr = pos(q));
         }
     }
@@ -470,7 +456,7 @@ fn forces(shape: &Shape, p: &[Xr], v: &[V3], start: &[usize], list: &[u32], f: &
 fn verlet(p: &[Xr], skin: f64) -> (Vec<usize>, Vec<u32>) {
     let x: Vec<V3> = p.iter().map(pos).collect();
     let r_max = p.iter().map(|q| q[3]).fold(0.0, f64::max);
-    let grid = Grid::new(&x, envf("VCELL", 0.5) * (2.0 * r_max + skin), 8);
+    let grid = Grid::new(&x, 0.5 * (2.0 * r_max + skin), 8);
     let parts: Vec<(Vec<u32>, Vec<usize>)> = (0..x.len().div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {

@@ -124,7 +124,7 @@ fn tool_mesh(shape: &ToolShape, field: &str) -> Result<TriMesh, EngineError> {
     }
 }
 
-fn tool_of(spec: &ToolSpec, field: &str, rock: Option<&ContactSpec>) -> Result<Tool, EngineError> {
+pub fn tool_of(spec: &ToolSpec, field: &str, rock: Option<&ContactSpec>) -> Result<Tool, EngineError> {
     let mesh = tool_mesh(&spec.shape, field)?;
     let c = &spec.contact;
     let stiffness_modulus = match c.model {

@@ -6,7 +6,8 @@
 //! Bonds enter with their kn and kt. Dynamic contacts (not known in advance) are
 //! assumed at `ASSUMED_CONTACTS` neighbours of the particle's own size, or at its
 //! bond count if larger; tools add one contact of their own stiffness. Hertz
-//! contacts enter with their secant stiffness at an overlap of 1 % of R*.
+//! contacts enter with their secant stiffness at an overlap of 1 % of R*. Viscous
+//! contact damping shrinks the step by √(1 + ζ²) − ζ.
 use crate::bonds::Bonds;
 use crate::contact_law::ContactLaw;
 use crate::particles::{Motion, Particles};
@@ -28,6 +29,11 @@ pub fn critical_step(
     tool_laws: &[ContactLaw],
 ) -> CriticalStep {
     let mut best = CriticalStep { dt_s: f64::INFINITY, particle: 0 };
+    let damping_factor = contact
+        .into_iter()
+        .chain(tool_laws)
+        .map(|l| l.damping_step_factor())
+        .fold(1.0, f64::min);
     for i in 0..p.len() {
         if p.motion[i] != Motion::Free {
             continue;
@@ -57,7 +63,7 @@ pub fn critical_step(
         }
         let w2 = 2.0 * kt_sum * p.inv_mass[i] + kr_sum * p.inv_inertia[i];
         if w2 > 0.0 {
-            let dt = 2.0 / w2.sqrt();
+            let dt = 2.0 / w2.sqrt() * damping_factor;
             if dt < best.dt_s {
                 best = CriticalStep { dt_s: dt, particle: i };
             }

@@ -1,0 +1,366 @@
+//! The HTTP API: every route in [`app`], thin handlers, one [`AppError`] that
+//! answers with the proto error shape `{ "error": { "code", "message", "field" } }`.
+use crate::input::parse_scenario;
+use crate::jobs::{Jobs, JobsConfig, JobsError};
+use crate::store::Store;
+use crate::{dashboard, openapi, snapshots, stream, vtk, ServeArgs};
+use axum::body::{Body, Bytes};
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{DefaultBodyLimit, Path, Query, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use rockcut_proto::job::forces_csv;
+use rockcut_proto::{ApiError, FieldError, ForceHistory, JobList, JobState};
+use serde::Deserialize;
+use std::sync::Arc;
+
+#[derive(Clone)]
+pub struct AppState {
+    pub jobs: Arc<Jobs>,
+    pub max_body_bytes: usize,
+}
+
+pub fn app(state: AppState) -> Router {
+    let limit = state.max_body_bytes;
+    Router::new()
+        .route("/", get(dashboard::page))
+        .route("/healthz", get(healthz))
+        .route("/metrics", get(metrics))
+        .route("/openapi.json", get(openapi_json))
+        .route("/v1/schema/scenario", get(scenario_schema))
+        .route("/v1/jobs", post(submit).get(list))
+        .route("/v1/jobs/{id}", get(job))
+        .route("/v1/jobs/{id}/cancel", post(cancel))
+        .route("/v1/jobs/{id}/forces", get(forces))
+        .route("/v1/jobs/{id}/forces/stream", get(forces_stream))
+        .route("/v1/jobs/{id}/result", get(result))
+        .route("/v1/jobs/{id}/snapshots.mcap", get(mcap))
+        .route("/v1/jobs/{id}/snapshots/{file}", get(vtu))
+        .fallback(not_found)
+        .layer(DefaultBodyLimit::max(limit))
+        .with_state(state)
+}
+
+/// Every failure of a handler. Internal errors are logged; the client gets a generic message.
+#[derive(Debug)]
+pub enum AppError {
+    NotFound(String),
+    Invalid(FieldError),
+    BadRequest(String, Option<String>),
+    Conflict(&'static str, String),
+    TooLarge(String),
+    Internal(String),
+}
+
+impl IntoResponse for AppError {
+    fn into_response(self) -> Response {
+        let (status, body) = match self {
+            AppError::NotFound(m) => (StatusCode::NOT_FOUND, ApiError::new("not_found", m, None)),
+            AppError::Invalid(e) => (
+                StatusCode::UNPROCESSABLE_ENTITY,
+                ApiError::new("invalid_scenario", format!("{}: {}", e.field, e.reason), Some(e.field)),
+            ),
+            AppError::BadRequest(m, field) => (StatusCode::BAD_REQUEST, ApiError::new("bad_request", m, field)),
+            AppError::Conflict(code, m) => (StatusCode::CONFLICT, ApiError::new(code, m, None)),
+            AppError::TooLarge(m) => (StatusCode::PAYLOAD_TOO_LARGE, ApiError::new("payload_too_large", m, None)),
+            AppError::Internal(m) => {
+                tracing::error!("internal error: {m}");
+                (StatusCode::INTERNAL_SERVER_ERROR, ApiError::new("internal", "internal server error", None))
+            }
+        };
+        (status, Json(body)).into_response()
+    }
+}
+
+impl From<JobsError> for AppError {
+    fn from(e: JobsError) -> Self {
+        match e {
+            JobsError::NotFound(id) => AppError::NotFound(format!("no job {id}")),
+            e @ JobsError::NotCancellable(..) => AppError::Conflict("not_cancellable", e.to_string()),
+            e => AppError::Internal(e.to_string()),
+        }
+    }
+}
+
+type ApiResult<T> = Result<T, AppError>;
+
+async fn not_found() -> AppError {
+    AppError::NotFound("no such route".into())
+}
+
+fn job_id(s: &str) -> ApiResult<u64> {
+    s.parse().map_err(|_| AppError::NotFound(format!("no job {s:?}")))
+}
+
+/// Run store work off the async threads.
+async fn blocking<T: Send + 'static>(f: impl FnOnce() -> ApiResult<T> + Send + 'static) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f).await.map_err(|e| AppError::Internal(e.to_string()))?
+}
+
+async fn healthz() -> Json<serde_json::Value> {
+    Json(serde_json::json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }))
+}
+
+async fn openapi_json() -> Json<serde_json::Value> {
+    Json(openapi::document())
+}
+
+async fn scenario_schema() -> Json<serde_json::Value> {
+    Json(openapi::scenario_schema())
+}
+
+#[derive(Deserialize)]
+struct SubmitQuery {
+    #[serde(default)]
+    priority: i32,
+}
+
+async fn submit(
+    State(st): State<AppState>,
+    q: Result<Query<SubmitQuery>, axum::extract::rejection::QueryRejection>,
+    body: Result<Bytes, BytesRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q.map_err(|e| AppError::BadRequest(e.body_text(), Some("priority".into())))?;
+    let body = body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            AppError::TooLarge(format!("the scenario exceeds the limit of {} bytes", st.max_body_bytes))
+        } else {
+            AppError::BadRequest(e.body_text(), None)
+        }
+    })?;
+    let scenario = parse_scenario(&body).map_err(AppError::Invalid)?;
+    let jobs = st.jobs.clone();
+    let job = blocking(move || Ok(jobs.submit(&scenario, q.priority)?)).await?;
+    let mut resp = (StatusCode::CREATED, Json(&job)).into_response();
+    if let Ok(v) = HeaderValue::from_str(&job.links.self_) {
+        resp.headers_mut().insert(header::LOCATION, v);
+    }
+    Ok(resp)
+}
+
+#[derive(Deserialize)]
+struct ListQuery {
+    state: Option<String>,
+    limit: Option<u32>,
+}
+
+async fn list(State(st): State<AppState>, Query(q): Query<ListQuery>) -> ApiResult<Json<JobList>> {
+    let state = match q.state.as_deref() {
+        None | Some("") => None,
+        Some(s) => Some(JobState::parse(s).ok_or_else(|| {
+            AppError::BadRequest(
+                format!("unknown state {s:?}; use queued, running, succeeded, failed or cancelled"),
+                Some("state".into()),
+            )
+        })?),
+    };
+    let jobs = st.jobs.clone();
+    let limit = q.limit.unwrap_or(100).min(10_000);
+    Ok(Json(JobList { jobs: blocking(move || Ok(jobs.list(state, limit)?)).await? }))
+}
+
+async fn job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let id = job_id(&id)?;
+    let jobs = st.jobs.clone();
+    Ok(Json(blocking(move || Ok(jobs.get(id)?)).await?).into_response())
+}
+
+async fn cancel(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let id = job_id(&id)?;
+    let jobs = st.jobs.clone();
+    Ok(Json(blocking(move || Ok(jobs.cancel(id)?)).await?).into_response())
+}
+
+async fn live(st: &AppState, id: &str) -> ApiResult<Arc<crate::jobs::LiveJob>> {
+    let id = job_id(id)?;
+    let jobs = st.jobs.clone();
+    blocking(move || jobs.live(id)?.ok_or_else(|| AppError::NotFound(format!("no job {id}")))).await
+}
+
+#[derive(Deserialize)]
+struct ForcesQuery {
+    format: Option<String>,
+    /// Only samples at or after this simulated time, s.
+    from: Option<f64>,
+    /// Only the last `tail` samples (after `from`).
+    tail: Option<usize>,
+}
+
+async fn forces(State(st): State<AppState>, Path(id): Path<String>, Query(q): Query<ForcesQuery>) -> ApiResult<Response> {
+    let job = live(&st, &id).await?;
+    let csv = match q.format.as_deref() {
+        None | Some("json") => false,
+        Some("csv") => true,
+        Some(f) => return Err(AppError::BadRequest(format!("unknown format {f:?}; use json or csv"), Some("format".into()))),
+    };
+    let all = job.forces();
+    let mut first = match q.from {
+        Some(t) => all.partition_point(|s| s.time_s < t),
+        None => 0,
+    };
+    if let Some(n) = q.tail {
+        first = first.max(all.len().saturating_sub(n));
+    }
+    let slice = &all[first..];
+    if csv {
+        let body = forces_csv(slice);
+        Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response())
+    } else {
+        Ok(Json(ForceHistory { first: first as u64, samples: slice.to_vec() }).into_response())
+    }
+}
+
+#[derive(Deserialize)]
+struct StreamQuery {
+    /// Resume after this sample index (like `Last-Event-ID`).
+    after: Option<u64>,
+}
+
+async fn forces_stream(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<StreamQuery>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let job = live(&st, &id).await?;
+    let last = match headers.get("last-event-id") {
+        Some(v) => Some(v.to_str().ok().and_then(|s| s.trim().parse::<u64>().ok()).ok_or_else(|| {
+            AppError::BadRequest("Last-Event-ID must be a sample index".into(), Some("Last-Event-ID".into()))
+        })?),
+        None => q.after,
+    };
+    Ok(stream::force_stream(job, last.map_or(0, |n| n + 1)).into_response())
+}
+
+async fn result(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let id = job_id(&id)?;
+    let jobs = st.jobs.clone();
+    let row = blocking(move || jobs.store.get(id).map_err(|e| AppError::Internal(e.to_string()))).await?;
+    let row = row.ok_or_else(|| AppError::NotFound(format!("no job {id}")))?;
+    match row.result_json {
+        Some(r) => Ok(([(header::CONTENT_TYPE, "application/json")], r).into_response()),
+        None => Err(AppError::Conflict("not_ready", format!("job {id} is {} and has no result", row.state))),
+    }
+}
+
+async fn mcap(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let job = live(&st, &id).await?;
+    let path = st.jobs.job_dir(job.id).mcap();
+    let file = match tokio::fs::File::open(&path).await {
+        Ok(f) => f,
+        Err(_) => {
+            return Err(AppError::Conflict(
+                "not_ready",
+                format!("job {} is {}; its MCAP file is written when it ends", job.id, job.status().state),
+            ))
+        }
+    };
+    let len = file.metadata().await.map(|m| m.len()).map_err(|e| AppError::Internal(e.to_string()))?;
+    let body = Body::from_stream(tokio_util::io::ReaderStream::new(file));
+    Ok((
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_LENGTH, len.to_string()),
+            (header::CONTENT_DISPOSITION, format!("attachment; filename=\"job-{}.mcap\"", job.id)),
+        ],
+        body,
+    )
+        .into_response())
+}
+
+async fn vtu(State(st): State<AppState>, Path((id, file)): Path<(String, String)>) -> ApiResult<Response> {
+    let job = live(&st, &id).await?;
+    let k: u64 = file
+        .strip_suffix(".vtu")
+        .and_then(|k| k.parse().ok())
+        .ok_or_else(|| AppError::NotFound(format!("no snapshot {file:?}; ask for K.vtu")))?;
+    let files = st.jobs.job_dir(job.id);
+    let points = blocking(move || {
+        let Some(path) = files.mcap_for_reading() else { return Ok(None) };
+        snapshots::read_snapshot(&path, k).map_err(|e| AppError::Internal(e.to_string()))
+    })
+    .await?;
+    let points = points.ok_or_else(|| AppError::NotFound(format!("job {} has no snapshot {k}", job.id)))?;
+    Ok(([(header::CONTENT_TYPE, "application/xml")], vtk::to_vtu(&points)).into_response())
+}
+
+async fn metrics(State(st): State<AppState>) -> ApiResult<Response> {
+    let jobs = st.jobs.clone();
+    let text = blocking(move || {
+        use std::fmt::Write;
+        let counts = jobs.store.counts_by_state().map_err(|e| AppError::Internal(e.to_string()))?;
+        let mut s = String::new();
+        let _ = writeln!(s, "# HELP rockcut_jobs Jobs by state.\n# TYPE rockcut_jobs gauge");
+        for (state, n) in counts {
+            let _ = writeln!(s, "rockcut_jobs{{state=\"{state}\"}} {n}");
+        }
+        let _ = writeln!(s, "# HELP rockcut_queue_length Jobs waiting for a worker.\n# TYPE rockcut_queue_length gauge");
+        let _ = writeln!(s, "rockcut_queue_length {}", jobs.queue_len());
+        let _ = writeln!(s, "# HELP rockcut_steps_per_second Time steps per second of all running jobs.\n# TYPE rockcut_steps_per_second gauge");
+        let _ = writeln!(s, "rockcut_steps_per_second {}", jobs.steps_per_s());
+        let _ = writeln!(s, "# HELP rockcut_steps_total Time steps computed since the server started.\n# TYPE rockcut_steps_total counter");
+        let _ = writeln!(s, "rockcut_steps_total {}", jobs.steps_total.load(std::sync::atomic::Ordering::Relaxed));
+        Ok(s)
+    })
+    .await?;
+    Ok(([(header::CONTENT_TYPE, "text/plain; version=0.0.4")], text).into_response())
+}
+
+/// Serve until SIGINT or SIGTERM, then checkpoint the running jobs and stop.
+pub fn serve(args: ServeArgs) -> Result<(), String> {
+    std::fs::create_dir_all(args.data.join("jobs")).map_err(|e| format!("{}: {e}", args.data.display()))?;
+    let store = Store::open(&args.data.join("rockcut.sqlite")).map_err(|e| format!("store: {e}"))?;
+    let cores = crate::default_threads();
+    let workers = args.jobs.max(1);
+    let cfg = JobsConfig {
+        workers,
+        exec: crate::execute::ExecConfig {
+            threads: args.threads_per_job.unwrap_or((cores / workers).max(1)),
+            checkpoint_every_s: Some(args.checkpoint_interval_s).filter(|s| *s > 0.0),
+            checkpoint_every_intervals: args.checkpoint_every_samples,
+        },
+    };
+    tracing::info!("{workers} concurrent job(s), {} thread(s) each, data in {}", cfg.exec.threads, args.data.display());
+    let jobs = Jobs::start(Arc::new(store), args.data.clone(), cfg).map_err(|e| e.to_string())?;
+    let state = AppState { jobs: jobs.clone(), max_body_bytes: args.max_body_bytes };
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .map_err(|e| e.to_string())?;
+    let served: Result<(), String> = rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(args.bind).await.map_err(|e| format!("bind {}: {e}", args.bind))?;
+        let addr = listener.local_addr().map_err(|e| e.to_string())?;
+        println!("rockcut-server listening on http://{addr}");
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        tokio::select! {
+            r = axum::serve(listener, app(state)) => r.map_err(|e| e.to_string()),
+            _ = shutdown_signal() => Ok(()),
+        }
+    });
+    rt.shutdown_timeout(std::time::Duration::from_secs(1));
+    tracing::info!("shutting down: checkpointing running jobs");
+    jobs.shutdown();
+    served
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+}

@@ -1,0 +1,9 @@
+//! `GET /`: the dashboard, one static page (no external resources): the job list
+//! and a live force plot of the chosen job, fed by the SSE stream.
+use axum::response::Html;
+
+pub const HTML: &str = include_str!("dashboard.html");
+
+pub async fn page() -> Html<&'static str> {
+    Html(HTML)
+}

@@ -35,7 +35,11 @@ impl std::fmt::Display for CliError {
                 let e = &error.error;
                 match &e.field {
                     Some(field) if !e.message.starts_with(field.as_str()) => {
-                        write!(f, "server refused ({status} {}): {field}: {}", e.code, e.message)
+                        write!(
+                            f,
+                            "server refused ({status} {}): {field}: {}",
+                            e.code, e.message
+                        )
                     }
                     _ => write!(f, "server refused ({status} {}): {}", e.code, e.message),
                 }
@@ -65,7 +69,9 @@ impl Api {
     pub fn new(base: &str) -> Result<Api> {
         let base = base.trim_end_matches('/').to_string();
         if !(base.starts_with("http://") || base.starts_with("https://")) {
-            return Err(CliError::Other(format!("--server must be an http:// or https:// URL, got {base:?}")));
+            return Err(CliError::Other(format!(
+                "--server must be an http:// or https:// URL, got {base:?}"
+            )));
         }
         let build = |t: Option<Duration>| {
             reqwest::blocking::Client::builder()
@@ -74,7 +80,11 @@ impl Api {
                 .build()
                 .map_err(|e| CliError::Other(e.to_string()))
         };
-        Ok(Api { quick: build(Some(Duration::from_secs(60)))?, long: build(None)?, base })
+        Ok(Api {
+            quick: build(Some(Duration::from_secs(60)))?,
+            long: build(None)?,
+            base,
+        })
     }
 
     fn url(&self, path: &str) -> String {
@@ -90,7 +100,10 @@ impl Api {
         let error = serde_json::from_str::<ApiError>(&text).unwrap_or_else(|_| {
             ApiError::new("http_error", format!("{} {}", status, text.trim()), None)
         });
-        Err(CliError::Api { status: status.as_u16(), error })
+        Err(CliError::Api {
+            status: status.as_u16(),
+            error,
+        })
     }
 
     pub fn get(&self, path: &str) -> Result<reqwest::blocking::Response> {
@@ -98,7 +111,11 @@ impl Api {
     }
 
     /// A GET without a total time limit (downloads, streams).
-    pub fn get_long(&self, path: &str, last_event_id: Option<u64>) -> Result<reqwest::blocking::Response> {
+    pub fn get_long(
+        &self,
+        path: &str,
+        last_event_id: Option<u64>,
+    ) -> Result<reqwest::blocking::Response> {
         let mut req = self.long.get(self.url(path));
         if let Some(id) = last_event_id {
             req = req.header("Last-Event-ID", id.to_string());
@@ -108,7 +125,8 @@ impl Api {
 
     pub fn json<T: DeserializeOwned>(&self, path: &str) -> Result<T> {
         let text = self.get(path)?.text().map_err(transport)?;
-        serde_json::from_str(&text).map_err(|e| CliError::Other(format!("unexpected answer from {path}: {e}")))
+        serde_json::from_str(&text)
+            .map_err(|e| CliError::Other(format!("unexpected answer from {path}: {e}")))
     }
 
     pub fn text(&self, path: &str) -> Result<String> {
@@ -124,7 +142,8 @@ impl Api {
             .send()
             .map_err(transport)?;
         let text = Self::check(resp)?.text().map_err(transport)?;
-        serde_json::from_str(&text).map_err(|e| CliError::Other(format!("unexpected answer from {path}: {e}")))
+        serde_json::from_str(&text)
+            .map_err(|e| CliError::Other(format!("unexpected answer from {path}: {e}")))
     }
 }
 
@@ -136,7 +155,11 @@ pub enum StreamEvent {
 
 /// Follow `/v1/jobs/{id}/forces/stream` to its end, reconnecting after a dropped
 /// connection with `Last-Event-ID` so no sample is missed or repeated.
-pub fn follow_forces(api: &Api, id: u64, mut on_event: impl FnMut(&StreamEvent) -> Result<()>) -> Result<()> {
+pub fn follow_forces(
+    api: &Api,
+    id: u64,
+    mut on_event: impl FnMut(&StreamEvent) -> Result<()>,
+) -> Result<()> {
     let path = format!("/v1/jobs/{id}/forces/stream");
     let mut last: Option<u64> = None;
     let mut failures = 0;
@@ -165,10 +188,12 @@ pub fn follow_forces(api: &Api, id: u64, mut on_event: impl FnMut(&StreamEvent) 
                 if !data.is_empty() {
                     let ev = match event.as_str() {
                         "forces" => StreamEvent::Forces(
-                            serde_json::from_str(&data).map_err(|e| CliError::Other(format!("bad stream event: {e}")))?,
+                            serde_json::from_str(&data)
+                                .map_err(|e| CliError::Other(format!("bad stream event: {e}")))?,
                         ),
                         "end" => StreamEvent::End(
-                            serde_json::from_str(&data).map_err(|e| CliError::Other(format!("bad stream event: {e}")))?,
+                            serde_json::from_str(&data)
+                                .map_err(|e| CliError::Other(format!("bad stream event: {e}")))?,
                         ),
                         _ => StreamEvent::Forces(ForceBatch::default()),
                     };

@@ -16,10 +16,19 @@ mod http;
 mod plot;
 
 #[derive(Parser)]
-#[command(name = "rockcut", version, about = "Client of the rockcut simulation server")]
+#[command(
+    name = "rockcut",
+    version,
+    about = "Client of the rockcut simulation server"
+)]
 struct Cli {
     /// Server base URL.
-    #[arg(long, global = true, env = "ROCKCUT_SERVER", default_value = "http://127.0.0.1:8080")]
+    #[arg(
+        long,
+        global = true,
+        env = "ROCKCUT_SERVER",
+        default_value = "http://127.0.0.1:8080"
+    )]
     server: String,
     #[command(subcommand)]
     command: Command,
@@ -107,8 +116,13 @@ fn other(e: impl std::fmt::Display) -> CliError {
 fn run(cli: Cli) -> Result<()> {
     let api = Api::new(&cli.server)?;
     match cli.command {
-        Command::Submit { file, priority, follow } => {
-            let body = std::fs::read(&file).map_err(|e| other(format!("{}: {e}", file.display())))?;
+        Command::Submit {
+            file,
+            priority,
+            follow,
+        } => {
+            let body =
+                std::fs::read(&file).map_err(|e| other(format!("{}: {e}", file.display())))?;
             let job: Job = api.post_json(&format!("/v1/jobs?priority={priority}"), body)?;
             println!("{}", job.id);
             eprintln!("submitted job {} ({})", job.id, job.state);
@@ -126,7 +140,10 @@ fn run(cli: Cli) -> Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&list).map_err(other)?);
             } else {
-                println!("{:>6}  {:<10} {:>6}  {:>9}  name", "id", "state", "done", "wall_s");
+                println!(
+                    "{:>6}  {:<10} {:>6}  {:>9}  name",
+                    "id", "state", "done", "wall_s"
+                );
                 for j in &list.jobs {
                     println!(
                         "{:>6}  {:<10} {:>5.1}%  {:>9.2}  {}",
@@ -153,13 +170,26 @@ fn run(cli: Cli) -> Result<()> {
         Command::Forces { id, follow, csv } => forces(&api, id, follow, csv),
         Command::Cancel { id } => {
             let j: Job = api.post_json(&format!("/v1/jobs/{id}/cancel"), Vec::new())?;
-            eprintln!("job {id}: {}", if j.state == JobState::Running { "cancel requested" } else { j.state.as_str() });
+            eprintln!(
+                "job {id}: {}",
+                if j.state == JobState::Running {
+                    "cancel requested"
+                } else {
+                    j.state.as_str()
+                }
+            );
             Ok(())
         }
         Command::Download { id, output, vtk } => download(&api, id, output, vtk),
-        Command::Plot { id, output, width, height } => {
+        Command::Plot {
+            id,
+            output,
+            width,
+            height,
+        } => {
             let h: ForceHistory = api.json(&format!("/v1/jobs/{id}/forces"))?;
-            plot::plot_forces(&h.samples, &output, (width.max(64), height.max(64))).map_err(other)?;
+            plot::plot_forces(&h.samples, &output, (width.max(64), height.max(64)))
+                .map_err(other)?;
             eprintln!("wrote {} ({} samples)", output.display(), h.samples.len());
             Ok(())
         }
@@ -174,12 +204,26 @@ fn run(cli: Cli) -> Result<()> {
 fn print_status(j: &Job) {
     let p = &j.progress;
     println!("job {}  {}  ({})", j.id, j.state, j.name);
-    println!("  progress     {:.1}%  step {}/{}", 100.0 * p.fraction, p.step, p.total_steps);
+    println!(
+        "  progress     {:.1}%  step {}/{}",
+        100.0 * p.fraction,
+        p.step,
+        p.total_steps
+    );
     println!("  simulated    {:.6e} s", p.simulated_time_s);
-    println!("  wall         {:.2} s{}", p.wall_time_s, p.eta_s.map(|e| format!("  ETA {e:.1} s")).unwrap_or_default());
+    println!(
+        "  wall         {:.2} s{}",
+        p.wall_time_s,
+        p.eta_s
+            .map(|e| format!("  ETA {e:.1} s"))
+            .unwrap_or_default()
+    );
     println!("  energy error {:.3e}", p.energy_error);
     println!("  bonds broken {}", p.bonds_broken);
-    println!("  samples      {}   snapshots {}", p.force_samples, p.snapshots);
+    println!(
+        "  samples      {}   snapshots {}",
+        p.force_samples, p.snapshots
+    );
     if j.resumes > 0 {
         println!("  resumed      {} time(s)", j.resumes);
     }
@@ -191,13 +235,19 @@ fn print_status(j: &Job) {
 fn ended(j: &Job) -> Result<()> {
     match j.state {
         JobState::Succeeded => {
-            eprintln!("job {} succeeded: {} steps, {:.2} s wall", j.id, j.progress.step, j.progress.wall_time_s);
+            eprintln!(
+                "job {} succeeded: {} steps, {:.2} s wall",
+                j.id, j.progress.step, j.progress.wall_time_s
+            );
             Ok(())
         }
         s => Err(CliError::JobEnded(format!(
             "job {} {s}{}",
             j.id,
-            j.error.as_deref().map(|e| format!(": {e}")).unwrap_or_default()
+            j.error
+                .as_deref()
+                .map(|e| format!(": {e}"))
+                .unwrap_or_default()
         ))),
     }
 }
@@ -205,7 +255,8 @@ fn ended(j: &Job) -> Result<()> {
 fn watch(api: &Api, id: u64) -> Result<()> {
     let bar = ProgressBar::new(1000);
     bar.set_style(
-        ProgressStyle::with_template("{bar:40} {percent:>3}% {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{bar:40} {percent:>3}% {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     loop {
         let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
@@ -215,10 +266,21 @@ fn watch(api: &Api, id: u64) -> Result<()> {
         let f = latest
             .samples
             .last()
-            .map(|s| format!("  {} F=({:.3e}, {:.3e}, {:.3e}) N", s.tool, s.force_n[0], s.force_n[1], s.force_n[2]))
+            .map(|s| {
+                format!(
+                    "  {} F=({:.3e}, {:.3e}, {:.3e}) N",
+                    s.tool, s.force_n[0], s.force_n[1], s.force_n[2]
+                )
+            })
             .unwrap_or_default();
-        let eta = p.eta_s.map(|e| format!("ETA {e:.1}s")).unwrap_or_else(|| "ETA ?".into());
-        bar.set_message(format!("{} step {}/{} {eta}{f}", j.state, p.step, p.total_steps));
+        let eta = p
+            .eta_s
+            .map(|e| format!("ETA {e:.1}s"))
+            .unwrap_or_else(|| "ETA ?".into());
+        bar.set_message(format!(
+            "{} step {}/{} {eta}{f}",
+            j.state, p.step, p.total_steps
+        ));
         if j.state.is_terminal() {
             bar.finish_and_clear();
             return ended(&j);
@@ -230,7 +292,14 @@ fn watch(api: &Api, id: u64) -> Result<()> {
 fn table_row(s: &ForceSample) -> String {
     format!(
         "{:>14.6e} {:<12} {:>13.5e} {:>13.5e} {:>13.5e} {:>13.5e} {:>13.5e} {:>13.5e}\n",
-        s.time_s, s.tool, s.force_n[0], s.force_n[1], s.force_n[2], s.torque_nm[0], s.torque_nm[1], s.torque_nm[2]
+        s.time_s,
+        s.tool,
+        s.force_n[0],
+        s.force_n[1],
+        s.force_n[2],
+        s.torque_nm[0],
+        s.torque_nm[1],
+        s.torque_nm[2]
     )
 }
 
@@ -241,11 +310,17 @@ fn forces(api: &Api, id: u64, follow: bool, csv: bool) -> Result<()> {
     let header = if csv {
         FORCES_CSV_HEADER.to_string()
     } else {
-        format!("{:>14} {:<12} {:>13} {:>13} {:>13} {:>13} {:>13} {:>13}\n", "time_s", "tool", "fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm")
+        format!(
+            "{:>14} {:<12} {:>13} {:>13} {:>13} {:>13} {:>13} {:>13}\n",
+            "time_s", "tool", "fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"
+        )
     };
     if !follow {
         if csv {
-            return w(&mut out, &api.text(&format!("/v1/jobs/{id}/forces?format=csv"))?);
+            return w(
+                &mut out,
+                &api.text(&format!("/v1/jobs/{id}/forces?format=csv"))?,
+            );
         }
         let h: ForceHistory = api.json(&format!("/v1/jobs/{id}/forces"))?;
         w(&mut out, &header)?;
@@ -260,7 +335,10 @@ fn forces(api: &Api, id: u64, follow: bool, csv: bool) -> Result<()> {
         match ev {
             StreamEvent::Forces(b) => {
                 for s in &b.samples {
-                    w(&mut out, &if csv { forces_csv_row(s) } else { table_row(s) })?;
+                    w(
+                        &mut out,
+                        &if csv { forces_csv_row(s) } else { table_row(s) },
+                    )?;
                 }
                 out.flush().map_err(other)?;
             }
@@ -282,8 +360,11 @@ fn download(api: &Api, id: u64, output: Option<PathBuf>, vtk: Option<PathBuf>) -
     if let Some(path) = output {
         let mut resp = api.get_long(&format!("/v1/jobs/{id}/snapshots.mcap"), None)?;
         let tmp = path.with_extension("part");
-        let mut f = std::fs::File::create(&tmp).map_err(|e| other(format!("{}: {e}", tmp.display())))?;
-        let n = resp.copy_to(&mut f).map_err(|e| other(format!("download: {e}")))?;
+        let mut f =
+            std::fs::File::create(&tmp).map_err(|e| other(format!("{}: {e}", tmp.display())))?;
+        let n = resp
+            .copy_to(&mut f)
+            .map_err(|e| other(format!("download: {e}")))?;
         f.sync_all().map_err(other)?;
         std::fs::rename(&tmp, &path).map_err(|e| other(format!("{}: {e}", path.display())))?;
         eprintln!("wrote {} ({n} bytes)", path.display());

@@ -10,7 +10,11 @@ pub fn plot_forces(samples: &[ForceSample], out: &Path, size: (u32, u32)) -> Res
         return Err("the job has no force samples yet".into());
     }
     let err = |e: &dyn std::fmt::Display| format!("plot {}: {e}", out.display());
-    let (t0, t1) = samples.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| (a.min(s.time_s), b.max(s.time_s)));
+    let (t0, t1) = samples
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
+            (a.min(s.time_s), b.max(s.time_s))
+        });
     let (lo, hi) = samples
         .iter()
         .flat_map(|s| s.force_n)
@@ -25,9 +29,14 @@ pub fn plot_forces(samples: &[ForceSample], out: &Path, size: (u32, u32)) -> Res
         .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))
         .map_err(|e| err(&e))?;
     chart
-        .draw_series(std::iter::once(Rectangle::new([(t0, lo - pad), (t1, hi + pad)], BLACK.stroke_width(1))))
+        .draw_series(std::iter::once(Rectangle::new(
+            [(t0, lo - pad), (t1, hi + pad)],
+            BLACK.stroke_width(1),
+        )))
         .map_err(|e| err(&e))?;
-    chart.draw_series(LineSeries::new([(t0, 0.0), (t1, 0.0)], BLACK.mix(0.3))).map_err(|e| err(&e))?;
+    chart
+        .draw_series(LineSeries::new([(t0, 0.0), (t1, 0.0)], BLACK.mix(0.3)))
+        .map_err(|e| err(&e))?;
     let mut tools: Vec<&str> = samples.iter().map(|s| s.tool.as_str()).collect();
     tools.dedup();
     tools.sort_unstable();
@@ -35,8 +44,13 @@ pub fn plot_forces(samples: &[ForceSample], out: &Path, size: (u32, u32)) -> Res
     for (k, tool) in tools.iter().enumerate() {
         let alpha = 1.0 - 0.5 * (k as f64 / tools.len().max(1) as f64);
         for (c, colour) in [RED, GREEN, BLUE].into_iter().enumerate() {
-            let pts = samples.iter().filter(|s| s.tool == *tool).map(|s| (s.time_s, s.force_n[c]));
-            chart.draw_series(LineSeries::new(pts, colour.mix(alpha).stroke_width(2))).map_err(|e| err(&e))?;
+            let pts = samples
+                .iter()
+                .filter(|s| s.tool == *tool)
+                .map(|s| (s.time_s, s.force_n[c]));
+            chart
+                .draw_series(LineSeries::new(pts, colour.mix(alpha).stroke_width(2)))
+                .map_err(|e| err(&e))?;
         }
     }
     root.present().map_err(|e| err(&e))?;

@@ -152,7 +152,11 @@ impl Bonds {
                 if self.broke[b] == 0 {
                     continue;
                 }
-                let mode = if self.broke[b] == 1 { BreakMode::Tension } else { BreakMode::Shear };
+                let mode = if self.broke[b] == 1 {
+                    BreakMode::Tension
+                } else {
+                    BreakMode::Shear
+                };
                 self.broke[b] = 0;
                 let bp = self.params[b];
                 let mid = (p.pos[bp.i as usize] + p.pos[bp.j as usize]) * 0.5;
@@ -214,7 +218,10 @@ impl Bonds {
                 if row.is_empty() {
                     return 0.0;
                 }
-                let broken = row.iter().filter(|&&e| !self.intact[(e >> 1) as usize]).count();
+                let broken = row
+                    .iter()
+                    .filter(|&&e| !self.intact[(e >> 1) as usize])
+                    .count();
                 broken as f64 / row.len() as f64
             })
             .collect()
@@ -222,7 +229,11 @@ impl Bonds {
 
     /// Number of intact bonds on particle i.
     pub fn intact_on(&self, i: usize) -> usize {
-        self.adjacency.row(i).iter().filter(|&&e| self.intact[(e >> 1) as usize]).count()
+        self.adjacency
+            .row(i)
+            .iter()
+            .filter(|&&e| self.intact[(e >> 1) as usize])
+            .count()
     }
 }
 
@@ -256,7 +267,10 @@ pub fn bond_law(b: &BondParams, p: &Particles, ut: &mut Vec3, dt: f64) -> BondOu
         return BondOutcome::Broken(BreakMode::Shear);
     }
     *ut = u;
-    BondOutcome::Intact(PairSlot { force: n * f_n + ft, n_cross_ft: n.cross(&ft) })
+    BondOutcome::Intact(PairSlot {
+        force: n * f_n + ft,
+        n_cross_ft: n.cross(&ft),
+    })
 }
 
 /// ½ kn un² + ½ kt |ut|², J.

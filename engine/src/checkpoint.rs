@@ -53,7 +53,10 @@ impl Simulation {
             bond_ut: self.bonds.as_ref().map_or(Vec::new(), |b| b.ut.clone()),
             bond_intact: self.bonds.as_ref().map_or(Vec::new(), |b| b.intact.clone()),
             bond_events: self.bonds.as_ref().map_or(Vec::new(), |b| b.events.clone()),
-            contact_pairs: self.contacts.as_ref().map_or(Vec::new(), |c| c.pairs.clone()),
+            contact_pairs: self
+                .contacts
+                .as_ref()
+                .map_or(Vec::new(), |c| c.pairs.clone()),
             contact_ft: self.contacts.as_ref().map_or(Vec::new(), |c| c.ft.clone()),
             tools: self
                 .tools
@@ -77,7 +80,11 @@ impl Simulation {
     /// Overwrite the state of this (freshly built) simulation with `c`.
     pub fn restore(&mut self, c: Checkpoint) -> Result<(), EngineError> {
         let n = self.particles.len();
-        let bad = |what: &str| Err(EngineError::Checkpoint(format!("{what} does not match this scene")));
+        let bad = |what: &str| {
+            Err(EngineError::Checkpoint(format!(
+                "{what} does not match this scene"
+            )))
+        };
         if c.pos.len() != n || c.vel.len() != n || c.omega.len() != n || c.motion.len() != n {
             return bad("particle count");
         }
@@ -88,12 +95,20 @@ impl Simulation {
         if c.bond_ut.len() != nb || c.bond_intact.len() != nb {
             return bad("bond count");
         }
-        if c.contact_pairs.len() != c.contact_ft.len() || c.contact_pairs.iter().any(|&(i, j)| i as usize >= n || j as usize >= n) {
+        if c.contact_pairs.len() != c.contact_ft.len()
+            || c.contact_pairs
+                .iter()
+                .any(|&(i, j)| i as usize >= n || j as usize >= n)
+        {
             return bad("contact list");
         }
         for (t, s) in self.tools.iter().zip(&c.tools) {
             let nt = t.mesh.triangles.len() as u32;
-            if s.candidates.len() != s.ft.len() || s.candidates.iter().any(|&(i, k)| i as usize >= n || k >= nt) {
+            if s.candidates.len() != s.ft.len()
+                || s.candidates
+                    .iter()
+                    .any(|&(i, k)| i as usize >= n || k >= nt)
+            {
                 return bad("tool candidate list");
             }
         }

@@ -54,7 +54,12 @@ impl ContactLaw {
         let (f_el, k_n, k_t, e_el) = match self.model {
             ContactModel::Linear => {
                 let kn = self.stiffness_modulus * 2.0 * g.r_eff;
-                (kn * delta, kn, self.shear_ratio * kn, 0.5 * kn * delta * delta)
+                (
+                    kn * delta,
+                    kn,
+                    self.shear_ratio * kn,
+                    0.5 * kn * delta * delta,
+                )
             }
             ContactModel::HertzMindlin => {
                 let a = (g.r_eff * delta).sqrt(); // contact radius
@@ -65,7 +70,9 @@ impl ContactLaw {
         };
         let c = match self.model {
             ContactModel::Linear => self.damping * (g.m_eff * k_n).sqrt(),
-            ContactModel::HertzMindlin => self.damping * (g.m_eff * k_n).sqrt() * delta.sqrt().sqrt(),
+            ContactModel::HertzMindlin => {
+                self.damping * (g.m_eff * k_n).sqrt() * delta.sqrt().sqrt()
+            }
         };
         let f_n = (f_el - c * vn).max(0.0);
         let damping_j = -(f_n - f_el) * vn * dt;
@@ -79,12 +86,27 @@ impl ContactLaw {
         if t2 > limit * limit {
             let tn = t2.sqrt();
             // The spring holds `limit`; the rest of the trial stretch is slip, at force `limit`.
-            friction_j = if k_t > 0.0 { limit * (tn - limit) / k_t } else { 0.0 };
+            friction_j = if k_t > 0.0 {
+                limit * (tn - limit) / k_t
+            } else {
+                0.0
+            };
             t *= limit / tn;
         }
         *ft = t;
-        let strain_j = e_el + if k_t > 0.0 { t.norm_squared() / (2.0 * k_t) } else { 0.0 };
-        ContactOutcome { force: t - n * f_n, ft: t, strain_j, friction_j, damping_j }
+        let strain_j = e_el
+            + if k_t > 0.0 {
+                t.norm_squared() / (2.0 * k_t)
+            } else {
+                0.0
+            };
+        ContactOutcome {
+            force: t - n * f_n,
+            ft: t,
+            strain_j,
+            friction_j,
+            damping_j,
+        }
     }
 
     /// Energy held by a tangential spring that is let go (the contact opened), J.
@@ -93,7 +115,11 @@ impl ContactLaw {
         match self.model {
             ContactModel::Linear => {
                 let kt = self.shear_ratio * self.stiffness_modulus * 2.0 * r_eff;
-                if kt > 0.0 { ft.norm_squared() / (2.0 * kt) } else { 0.0 }
+                if kt > 0.0 {
+                    ft.norm_squared() / (2.0 * kt)
+                } else {
+                    0.0
+                }
             }
             ContactModel::HertzMindlin => 0.0,
         }
@@ -110,8 +136,12 @@ impl ContactLaw {
     /// overlap of 1 % of r for Hertz), N/m, for the time-step estimate.
     pub fn stiffness_bound(&self, r_eff: f64) -> f64 {
         match self.model {
-            ContactModel::Linear => self.stiffness_modulus * 2.0 * r_eff * self.shear_ratio.max(1.0),
-            ContactModel::HertzMindlin => 2.0 * self.stiffness_modulus * (r_eff * 0.01 * r_eff).sqrt(),
+            ContactModel::Linear => {
+                self.stiffness_modulus * 2.0 * r_eff * self.shear_ratio.max(1.0)
+            }
+            ContactModel::HertzMindlin => {
+                2.0 * self.stiffness_modulus * (r_eff * 0.01 * r_eff).sqrt()
+            }
         }
     }
 }
@@ -196,7 +226,11 @@ mod tests {
         for model in [ContactModel::Linear, ContactModel::HertzMindlin] {
             for e in [0.05, 0.3, 0.5, 0.8, 0.98] {
                 let c = damping_for_restitution(model, e);
-                let p = if model == ContactModel::Linear { 1.0 } else { 1.5 };
+                let p = if model == ContactModel::Linear {
+                    1.0
+                } else {
+                    1.5
+                };
                 assert!((rebound(p, c) - e).abs() < 1e-6, "{model:?} e={e}");
             }
         }

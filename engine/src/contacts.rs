@@ -46,8 +46,13 @@ impl Contacts {
     /// Replace the list with `verlet` minus intact-bonded pairs, carrying the
     /// history of pairs that persist.
     pub fn rebuild(&mut self, verlet: &[(u32, u32)], bonds: Option<&Bonds>) {
-        let mut old: Vec<((u32, u32), Vec3)> =
-            self.pairs.iter().copied().zip(self.ft.iter().copied()).filter(|(_, f)| *f != Vec3::zeros()).collect();
+        let mut old: Vec<((u32, u32), Vec3)> = self
+            .pairs
+            .iter()
+            .copied()
+            .zip(self.ft.iter().copied())
+            .filter(|(_, f)| *f != Vec3::zeros())
+            .collect();
         old.sort_unstable_by_key(|(p, _)| *p);
         let bonded = |i: u32, j: u32| -> bool {
             bonds.is_some_and(|b| {
@@ -67,7 +72,11 @@ impl Contacts {
             while k < old.len() && old[k].0 < (i, j) {
                 k += 1;
             }
-            let f = if k < old.len() && old[k].0 == (i, j) { old[k].1 } else { Vec3::zeros() };
+            let f = if k < old.len() && old[k].0 == (i, j) {
+                old[k].1
+            } else {
+                Vec3::zeros()
+            };
             self.pairs.push((i, j));
             self.ft.push(f);
         }
@@ -89,7 +98,8 @@ impl Contacts {
         if self.adjacency_stale {
             self.adjacency = Adjacency::build(p.len(), self.pairs.iter().copied());
             self.slots.resize(m, PairSlot::default());
-            self.sums.resize(m.div_ceil(CHUNK), ContactChunkSums::default());
+            self.sums
+                .resize(m.div_ceil(CHUNK), ContactChunkSums::default());
             self.adjacency_stale = false;
         }
         let law = self.law;
@@ -110,7 +120,8 @@ impl Contacts {
                     let reach = ri + rj;
                     if dist2 >= reach * reach || !p.is_active(i) || !p.is_active(j) {
                         if ft[k] != Vec3::zeros() {
-                            sums.friction_j += law.released_tangential_energy(&ft[k], ri * rj / reach);
+                            sums.friction_j +=
+                                law.released_tangential_energy(&ft[k], ri * rj / reach);
                         }
                         ft[k] = Vec3::zeros();
                         slots[k] = PairSlot::default();
@@ -127,7 +138,10 @@ impl Contacts {
                         vrel: p.vel[j] - p.vel[i] - (p.omega[i] * ri + p.omega[j] * rj).cross(&n),
                     };
                     let out = law.apply(&g, &mut ft[k], dt);
-                    slots[k] = PairSlot { force: out.force, n_cross_ft: n.cross(&out.ft) };
+                    slots[k] = PairSlot {
+                        force: out.force,
+                        n_cross_ft: n.cross(&out.ft),
+                    };
                     sums.strain_j += out.strain_j;
                     sums.friction_j += out.friction_j;
                     sums.damping_j += out.damping_j;
@@ -161,11 +175,18 @@ impl Contacts {
 
     /// Number of pairs currently touching.
     pub fn touching(&self) -> usize {
-        self.slots.iter().filter(|s| s.force != Vec3::zeros()).count()
+        self.slots
+            .iter()
+            .filter(|s| s.force != Vec3::zeros())
+            .count()
     }
 
     /// Number of touching contacts on each particle.
     pub fn touching_on(&self, i: usize) -> usize {
-        self.adjacency.row(i).iter().filter(|&&e| self.slots[(e >> 1) as usize].force != Vec3::zeros()).count()
+        self.adjacency
+            .row(i)
+            .iter()
+            .filter(|&&e| self.slots[(e >> 1) as usize].force != Vec3::zeros())
+            .count()
     }
 }

@@ -22,14 +22,23 @@ pub struct EnergyLedger {
 
 impl EnergyLedger {
     /// Close the books at a check step with the stored energies measured now.
-    pub fn check(&mut self, kinetic_j: f64, bond_strain_j: f64, contact_strain_j: f64) -> &EnergyReport {
+    pub fn check(
+        &mut self,
+        kinetic_j: f64,
+        bond_strain_j: f64,
+        contact_strain_j: f64,
+    ) -> &EnergyReport {
         let stored = kinetic_j + bond_strain_j + contact_strain_j;
         let e0 = *self.initial_j.get_or_insert(stored);
         let work = self.tool_work_j + self.boundary_work_j + self.gravity_work_j;
         let lost = self.damping_j + self.friction_j + self.removed_j + self.break_released_j;
         let imbalance = stored - e0 - work + lost;
         let scale = e0.abs().max(stored.abs()).max(work.abs()).max(lost.abs());
-        let error = if scale > 0.0 { imbalance.abs() / scale } else { 0.0 };
+        let error = if scale > 0.0 {
+            imbalance.abs() / scale
+        } else {
+            0.0
+        };
         self.worst_error = self.worst_error.max(error);
         self.last = EnergyReport {
             kinetic_j,

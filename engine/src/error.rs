@@ -9,7 +9,12 @@ pub enum EngineError {
     Invalid { field: String, reason: String },
     /// The run became numerically unstable and was stopped.
     #[error("unstable at step {step} (t = {time_s:.6e} s), particle {particle}: {cause}")]
-    Unstable { step: u64, time_s: f64, particle: usize, cause: String },
+    Unstable {
+        step: u64,
+        time_s: f64,
+        particle: usize,
+        cause: String,
+    },
     /// A checkpoint that does not belong to this scene.
     #[error("checkpoint: {0}")]
     Checkpoint(String),
@@ -17,12 +22,18 @@ pub enum EngineError {
 
 impl EngineError {
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        EngineError::Invalid { field: field.into(), reason: reason.into() }
+        EngineError::Invalid {
+            field: field.into(),
+            reason: reason.into(),
+        }
     }
 }
 
 impl From<rockcut_proto::FieldError> for EngineError {
     fn from(e: rockcut_proto::FieldError) -> Self {
-        EngineError::Invalid { field: e.field, reason: e.reason }
+        EngineError::Invalid {
+            field: e.field,
+            reason: e.reason,
+        }
     }
 }

@@ -190,7 +190,7 @@ mod tests {
     const TRI: [[f64; 3]; 3] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
 
     fn unit_tri(p: Vector3<f64>) -> (Vector3<f64>, Feature) {
-        let [a, b, c] = TRI.map(|x| Vector3::from(x));
+        let [a, b, c] = TRI.map(Vector3::from);
         closest_point_on_triangle(&p, &a, &b, &c)
     }
 

@@ -45,12 +45,17 @@ fn local_damping(f: &Vec3, v: &Vec3, alpha: f64) -> Vec3 {
     )
 }
 
-pub fn integrate(p: &mut Particles, cfg: &Integration, sums: &mut Vec<IntegrateSums>) -> IntegrateSums {
+pub fn integrate(
+    p: &mut Particles,
+    cfg: &Integration,
+    sums: &mut Vec<IntegrateSums>,
+) -> IntegrateSums {
     let n = p.len();
     sums.resize(n.div_ceil(CHUNK), IntegrateSums::default());
     let dt = cfg.dt;
     let (ext_f, ext_t) = (&p.force, &p.torque);
-    let (radius, mass, inv_mass, inv_inertia, motion) = (&p.radius, &p.mass, &p.inv_mass, &p.inv_inertia, &p.motion);
+    let (radius, mass, inv_mass, inv_inertia, motion) =
+        (&p.radius, &p.mass, &p.inv_mass, &p.inv_inertia, &p.motion);
     p.pos
         .par_chunks_mut(CHUNK)
         .zip(p.vel.par_chunks_mut(CHUNK))
@@ -114,7 +119,13 @@ pub fn integrate(p: &mut Particles, cfg: &Integration, sums: &mut Vec<IntegrateS
                 }
                 if let Some((lo, hi)) = cfg.domain {
                     let x = pos[k];
-                    if x.x < lo.x || x.y < lo.y || x.z < lo.z || x.x > hi.x || x.y > hi.y || x.z > hi.z {
+                    if x.x < lo.x
+                        || x.y < lo.y
+                        || x.z < lo.z
+                        || x.x > hi.x
+                        || x.y > hi.y
+                        || x.z > hi.z
+                    {
                         s.escaped += 1;
                     }
                 }

@@ -73,7 +73,8 @@ fn is_degenerate(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> bool {
         .iter()
         .map(|e| e.norm_squared())
         .fold(0.0, f64::max);
-    !((b - a).cross(&(c - a)).norm() > DEGENERATE_REL * l2)
+    let twice_area = (b - a).cross(&(c - a)).norm();
+    twice_area.is_nan() || twice_area <= DEGENERATE_REL * l2
 }
 
 type Aabb = (Vector3<f64>, Vector3<f64>);

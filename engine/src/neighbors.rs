@@ -25,7 +25,9 @@ pub struct CellGrid {
 impl CellGrid {
     /// Bin the active particles; `reach` is the largest centre distance of interest.
     pub fn build(p: &Particles, reach: f64) -> CellGrid {
-        let active: Vec<u32> = (0..p.len() as u32).filter(|&i| p.is_active(i as usize)).collect();
+        let active: Vec<u32> = (0..p.len() as u32)
+            .filter(|&i| p.is_active(i as usize))
+            .collect();
         let mut lo = Vec3::repeat(f64::INFINITY);
         let mut hi = Vec3::repeat(f64::NEG_INFINITY);
         for &i in &active {
@@ -37,15 +39,26 @@ impl CellGrid {
             hi = Vec3::zeros();
         }
         let extent = (hi - lo).max();
-        let cell = reach.max(extent / MAX_CELLS_PER_AXIS as f64).max(f64::MIN_POSITIVE);
+        let cell = reach
+            .max(extent / MAX_CELLS_PER_AXIS as f64)
+            .max(f64::MIN_POSITIVE);
         let mut dims = [1usize; 3];
         for k in 0..3 {
             dims[k] = (((hi[k] - lo[k]) / cell).floor() as usize + 1).min(MAX_CELLS_PER_AXIS);
         }
-        let mut grid = CellGrid { origin: lo, cell, dims, start: Vec::new(), items: Vec::new() };
+        let mut grid = CellGrid {
+            origin: lo,
+            cell,
+            dims,
+            start: Vec::new(),
+            items: Vec::new(),
+        };
         let ncell = dims[0] * dims[1] * dims[2];
         let mut count = vec![0u32; ncell + 1];
-        let cells: Vec<u32> = active.iter().map(|&i| grid.cell_of(&p.pos[i as usize]) as u32).collect();
+        let cells: Vec<u32> = active
+            .iter()
+            .map(|&i| grid.cell_of(&p.pos[i as usize]) as u32)
+            .collect();
         for &c in &cells {
             count[c as usize + 1] += 1;
         }
@@ -67,7 +80,11 @@ impl CellGrid {
         let mut c = [0usize; 3];
         for k in 0..3 {
             let f = ((x[k] - self.origin[k]) / self.cell).floor();
-            c[k] = if f > 0.0 { (f as usize).min(self.dims[k] - 1) } else { 0 };
+            c[k] = if f > 0.0 {
+                (f as usize).min(self.dims[k] - 1)
+            } else {
+                0
+            };
         }
         c
     }
@@ -140,7 +157,11 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut p = Particles::default();
         for _ in 0..n {
-            let x = Vec3::new(rng.random::<f64>(), rng.random::<f64>(), rng.random::<f64>()) * size;
+            let x = Vec3::new(
+                rng.random::<f64>(),
+                rng.random::<f64>(),
+                rng.random::<f64>(),
+            ) * size;
             p.push(x, rng.random_range(rmin..=rmax), 0, 1000.0);
         }
         p
@@ -167,7 +188,11 @@ mod tests {
         let grid = CellGrid::build(&p, 2.0 * p.max_radius() + skin);
         let fast = verlet_pairs(&p, &grid, skin);
         let slow = brute(&p, skin);
-        assert!(slow.len() > 3000, "test scene too sparse: {} pairs", slow.len());
+        assert!(
+            slow.len() > 3000,
+            "test scene too sparse: {} pairs",
+            slow.len()
+        );
         assert_eq!(fast, slow);
     }
 

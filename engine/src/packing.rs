@@ -2,11 +2,12 @@
 //!
 //! Method (soft-sphere collective rearrangement): draw radii and put centres
 //! uniformly at random at a solid fraction above jamming ([`TARGET_FRACTION`]),
-//! then minimise the overlap energy `sum(overlap^2)` with FIRE (Jacobi forces:
-//! every sphere sums its own neighbour list in a fixed order, so the result does
-//! not depend on rayon's scheduling). While the packing stays jammed the radii are
-//! shrunk by a common factor. Finally centres are clamped inside the walls and
-//! all radii are scaled by the one factor that removes every remaining overlap.
+//! then minimise the overlap energy `sum(overlap^2)` with FIRE. Forces are Jacobi
+//! style: every sphere sums its own neighbour list in a fixed order, so nothing
+//! depends on rayon's scheduling. Once the packing is jammed, all radii shrink by
+//! a common factor each step until the overlaps are gone. Finally centres are
+//! clamped inside the walls and the radii scaled by the one factor that removes
+//! every remaining overlap.
 //!
 //! Only `+ - * / sqrt` feed the output (no libm transcendental), so the result is
 //! bit-identical across runs, thread counts and IEEE-754 machines.
@@ -15,40 +16,49 @@ use nalgebra::Vector3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use std::f64::consts::PI;
 
 type V3 = Vector3<f64>;
 
-/// Solid fraction the spheres are drawn for. Above the jamming fraction of a
-/// walled polydisperse packing, so relaxation jams instead of leaving gaps.
+/// Solid fraction the spheres are drawn for: above the jamming fraction of a
+/// walled packing (~0.61-0.64), so relaxation jams instead of leaving gaps.
 pub const TARGET_FRACTION: f64 = 0.65;
-/// Largest accepted `r_max / r_min`: the cell grid is sized by `r_max`.
+/// Largest accepted `r_max / r_min`.
 pub const MAX_RADIUS_RATIO: f64 = 8.0;
-/// Largest number of spheres [`pack`] creates (memory is ~250 bytes per sphere).
+/// Largest number of spheres [`pack`] creates (it needs ~250 bytes per sphere).
 pub const MAX_PARTICLES: usize = 20_000_000;
 
 /// Relaxation stops when the largest overlap is below `TOL * r_min`.
 const TOL: f64 = 0.002;
-/// Verlet skin in mean radii: lists are rebuilt once a sphere moved `SKIN/2`.
+/// Verlet skin in mean radii: lists are rebuilt once a sphere moved `SKIN / 2`.
 const SKIN: f64 = 0.5;
 /// FIRE: largest time step (contact stiffness 1, smallest mass 1) and mixing.
 const DT_MAX: f64 = 0.7;
 const FIRE_ALPHA: f64 = 0.1;
-/// Jammed once the energy fell less than 2% in this many steps.
+/// Jammed once the energy fell by less than 2% in this many steps.
 const PATIENCE: usize = 100;
 /// When jammed, radii shrink per step by this times the mean relative overlap.
 const SHRINK_RATE: f64 = 0.03;
 /// Iteration cap; the final shrink guarantees an overlap-free result anyway.
 const MAX_ITERS: usize = 20_000;
-/// Work unit for rayon; fixed so that chunked float sums are scheduling-independent.
+/// Rayon work unit; fixed, so chunked float sums do not depend on the thread count.
 const CHUNK: usize = 512;
 
 /// Region to fill. All lengths in metres.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Region {
-    Box { min: Vector3<f64>, max: Vector3<f64> },
+    Box {
+        min: Vector3<f64>,
+        max: Vector3<f64>,
+    },
     /// Circular cylinder: base centre, unit axis direction, radius, length along axis.
     /// A non-unit axis is normalised.
-    Cylinder { base: Vector3<f64>, axis: Vector3<f64>, radius: f64, length: f64 },
+    Cylinder {
+        base: Vector3<f64>,
+        axis: Vector3<f64>,
+        radius: f64,
+        length: f64,
+    },
 }
 
 impl Region {
@@ -56,33 +66,31 @@ impl Region {
     pub fn volume(&self) -> f64 {
         match self {
             Region::Box { min, max } => (max - min).iter().product(),
-            Region::Cylinder { radius, length, .. } => std::f64::consts::PI * radius * radius * length,
+            Region::Cylinder { radius, length, .. } => PI * radius * radius * length,
         }
     }
 
-    /// True when the sphere (centre `c`, radius `r` >= 0, metres) lies wholly inside.
+    /// True when the sphere (centre `c`, radius `r >= 0`, metres) lies wholly inside.
     pub fn contains_sphere(&self, c: &Vector3<f64>, r: f64) -> bool {
-        if !(r >= 0.0) {
-            return false;
-        }
         match self {
+            _ if !(r >= 0.0) => false,
             Region::Box { min, max } => (0..3).all(|k| c[k] - r >= min[k] && c[k] + r <= max[k]),
-            Region::Cylinder { base, axis, radius, length } => {
-                let n = axis.norm();
-                if !(n > 0.0) || !(r <= *radius) {
-                    return false;
-                }
-                let a = axis / n;
+            Region::Cylinder {
+                base,
+                axis,
+                radius,
+                length,
+            } => {
+                let a = axis / axis.norm();
                 let d = c - base;
-                let t = d.dot(&a);
-                let rho = radius - r;
-                t - r >= 0.0 && t + r <= *length && (d - a * t).norm_squared() <= rho * rho
+                let (t, rho) = (d.dot(&a), radius - r);
+                rho >= 0.0 && t >= r && t + r <= *length && (d - a * t).norm_squared() <= rho * rho
             }
         }
     }
 }
 
-/// What to pack: radii uniform in `[r_min, r_max]` (metres), seeded ChaCha8.
+/// What to pack: radii uniform in `[r_min, r_max]` (metres) from a seeded ChaCha8.
 #[derive(Clone, Debug)]
 pub struct PackingSpec {
     pub region: Region,
@@ -105,24 +113,12 @@ pub enum PackingError {
     Invalid { field: &'static str, reason: String },
 }
 
-fn invalid(field: &'static str, reason: impl Into<String>) -> PackingError {
-    PackingError::Invalid { field, reason: reason.into() }
-}
-
-/// The region in a local frame: `world = origin + x e0 + y e1 + z e2`.
-/// Box: `[0, ext]`; cylinder: disk of `radius` around the z axis, `z in [0, length]`.
+/// The region in a local frame, `world = origin + x e0 + y e1 + z e2`.
+/// Box: `[0, ext]`; cylinder: disk of `radius` about the z axis, `0 <= z <= length`.
 #[derive(Clone, Copy, Debug)]
 enum Shape {
     Box { ext: V3 },
     Cyl { radius: f64, length: f64 },
-}
-
-struct Frame {
-    origin: V3,
-    e: [V3; 3],
-    shape: Shape,
-    /// Largest world coordinate magnitude, for the rounding margin.
-    scale: f64,
 }
 
 fn clamp1(x: f64, lo: f64, hi: f64) -> f64 {
@@ -134,14 +130,17 @@ fn clamp1(x: f64, lo: f64, hi: f64) -> f64 {
 }
 
 impl Shape {
-    /// Nearest centre to `p` for which a sphere of radius `r` lies inside.
+    /// Nearest centre to `p` at which a sphere of radius `r` lies inside.
     fn clamp(&self, p: &V3, r: f64) -> V3 {
         match *self {
-            Shape::Box { ext } => V3::new(clamp1(p.x, r, ext.x - r), clamp1(p.y, r, ext.y - r), clamp1(p.z, r, ext.z - r)),
+            Shape::Box { ext } => V3::from_fn(|k, _| clamp1(p[k], r, ext[k] - r)),
             Shape::Cyl { radius, length } => {
-                let rho_max = (radius - r).max(0.0);
-                let rho2 = p.x * p.x + p.y * p.y;
-                let s = if rho2 > rho_max * rho_max { rho_max / rho2.sqrt() } else { 1.0 };
+                let (rho, rho2) = ((radius - r).max(0.0), p.x * p.x + p.y * p.y);
+                let s = if rho2 > rho * rho {
+                    rho / rho2.sqrt()
+                } else {
+                    1.0
+                };
                 V3::new(p.x * s, p.y * s, clamp1(p.z, r, length - r))
             }
         }
@@ -151,17 +150,11 @@ impl Shape {
     fn random_center(&self, rng: &mut ChaCha8Rng, r: f64) -> V3 {
         let mut span = |lo: f64, hi: f64| lo + (hi - lo).max(0.0) * rng.random::<f64>();
         match *self {
-            Shape::Box { ext } => {
-                let x = span(r, ext.x - r);
-                let y = span(r, ext.y - r);
-                V3::new(x, y, span(r, ext.z - r))
-            }
+            Shape::Box { ext } => ext.map(|e| span(r, e - r)),
             Shape::Cyl { radius, length } => {
-                let z = span(r, length - r);
-                let rho = (radius - r).max(0.0);
+                let (z, rho) = (span(r, length - r), (radius - r).max(0.0));
                 loop {
-                    let x = 2.0 * rng.random::<f64>() - 1.0;
-                    let y = 2.0 * rng.random::<f64>() - 1.0;
+                    let (x, y) = (span(-1.0, 1.0), span(-1.0, 1.0));
                     if x * x + y * y <= 1.0 {
                         return V3::new(x * rho, y * rho, z);
                     }
@@ -171,126 +164,142 @@ impl Shape {
     }
 }
 
+/// The first failing `(ok, field, reason)` check as an error.
+fn first_failure(checks: &[(bool, &'static str, &str)]) -> Result<(), PackingError> {
+    match checks.iter().find(|c| !c.0) {
+        Some(&(_, field, why)) => Err(PackingError::Invalid {
+            field,
+            reason: why.into(),
+        }),
+        None => Ok(()),
+    }
+}
+
 fn finite3(v: &V3) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
-/// Validates the spec and returns the local frame and the number of spheres.
-fn validate(spec: &PackingSpec) -> Result<(Frame, usize), PackingError> {
+/// Validates the spec; returns the local frame (origin, axes, shape), a rounding
+/// margin for the walls (m) and the number of spheres.
+fn validate(spec: &PackingSpec) -> Result<(V3, [V3; 3], Shape, f64, usize), PackingError> {
     let (r_min, r_max) = (spec.r_min, spec.r_max);
-    if !(r_min.is_finite() && r_min > 0.0) {
-        return Err(invalid("r_min", format!("must be finite and > 0, got {r_min}")));
-    }
-    if !(r_max.is_finite() && r_max >= r_min) {
-        return Err(invalid("r_max", format!("must be finite and >= r_min, got {r_max}")));
-    }
-    if r_max > MAX_RADIUS_RATIO * r_min {
-        return Err(invalid("r_max", format!("r_max / r_min = {} exceeds {MAX_RADIUS_RATIO}", r_max / r_min)));
-    }
-    let frame = match &spec.region {
+    let pos = |v: f64| v.is_finite() && v > 0.0;
+    let fits = "too small for even one sphere of radius r_max";
+    let (max_ok, ratio_ok) = (
+        pos(r_max) && r_max >= r_min,
+        r_max <= MAX_RADIUS_RATIO * r_min,
+    );
+    first_failure(&[
+        (pos(r_min), "r_min", "must be finite and > 0"),
+        (max_ok, "r_max", "must be finite and >= r_min"),
+        (ratio_ok, "r_max", "r_max / r_min must not exceed 8"),
+    ])?;
+    let (origin, e, shape, scale) = match &spec.region {
         Region::Box { min, max } => {
-            if !finite3(min) {
-                return Err(invalid("region.min", "must be finite"));
-            }
-            if !finite3(max) {
-                return Err(invalid("region.max", "must be finite"));
-            }
             let ext = max - min;
-            if !ext.iter().all(|&e| e > 0.0) {
-                return Err(invalid("region.max", "must exceed region.min on every axis"));
-            }
-            if !ext.iter().all(|&e| e >= 2.0 * r_max) {
-                return Err(invalid("region", "a side is shorter than 2 r_max: no sphere fits"));
-            }
-            let scale = min.amax().max(max.amax());
-            Frame { origin: *min, e: [V3::x(), V3::y(), V3::z()], shape: Shape::Box { ext }, scale }
+            let (size_ok, fit_ok) = (ext.min() > 0.0, ext.min() >= 2.0 * r_max);
+            first_failure(&[
+                (finite3(min), "region.min", "must be finite"),
+                (finite3(max), "region.max", "must be finite"),
+                (size_ok, "region.max", "must exceed min on every axis"),
+                (fit_ok, "region", fits),
+            ])?;
+            let axes = [V3::x(), V3::y(), V3::z()];
+            (*min, axes, Shape::Box { ext }, min.amax().max(max.amax()))
         }
-        Region::Cylinder { base, axis, radius, length } => {
-            if !finite3(base) {
-                return Err(invalid("region.base", "must be finite"));
-            }
-            let n = axis.norm();
-            if !(finite3(axis) && n.is_finite() && n > 0.0) {
-                return Err(invalid("region.axis", "must be finite and non-zero"));
-            }
-            if !(radius.is_finite() && *radius > 0.0) {
-                return Err(invalid("region.radius", format!("must be finite and > 0, got {radius}")));
-            }
-            if !(length.is_finite() && *length > 0.0) {
-                return Err(invalid("region.length", format!("must be finite and > 0, got {length}")));
-            }
-            if *radius < r_max {
-                return Err(invalid("region.radius", "smaller than r_max: no sphere fits"));
-            }
-            if *length < 2.0 * r_max {
-                return Err(invalid("region.length", "shorter than 2 r_max: no sphere fits"));
-            }
+        Region::Cylinder {
+            base,
+            axis,
+            radius,
+            length,
+        } => {
+            let (radius, length, n) = (*radius, *length, axis.norm());
+            first_failure(&[
+                (finite3(base), "region.base", "must be finite"),
+                (pos(n), "region.axis", "must be finite and non-zero"),
+                (pos(radius), "region.radius", "must be finite and > 0"),
+                (pos(length), "region.length", "must be finite and > 0"),
+                (radius >= r_max, "region.radius", fits),
+                (length >= 2.0 * r_max, "region.length", fits),
+            ])?;
+            // Orthonormal axes from arithmetic and sqrt only (reproducible).
             let a = axis / n;
             let h = if a.x.abs() < 0.9 { V3::x() } else { V3::y() };
             let u = (h - a * h.dot(&a)).normalize();
-            let v = a.cross(&u);
             let scale = base.amax() + radius + length;
-            Frame { origin: *base, e: [u, v, a], shape: Shape::Cyl { radius: *radius, length: *length }, scale }
+            (
+                *base,
+                [u, a.cross(&u), a],
+                Shape::Cyl { radius, length },
+                scale,
+            )
         }
     };
     // Mean sphere volume for r uniform in [a, b]: (4/3) pi E[r^3], E[r^3] = (a+b)(a^2+b^2)/4.
-    let mean_r3 = (r_min + r_max) * (r_min * r_min + r_max * r_max) / 4.0;
-    let mean_vol = 4.0 / 3.0 * std::f64::consts::PI * mean_r3;
+    let mean_vol = PI / 3.0 * (r_min + r_max) * (r_min * r_min + r_max * r_max);
     let n = (TARGET_FRACTION * spec.region.volume() / mean_vol).floor();
-    if !(n <= MAX_PARTICLES as f64) {
-        return Err(invalid("r_min", format!("implies {n:e} spheres, more than {MAX_PARTICLES}")));
-    }
-    if n < 1.0 {
-        return Err(invalid("region", "too small for even one sphere"));
-    }
-    Ok((frame, n as usize))
+    let why = "implies more than 20 million spheres";
+    first_failure(&[(n <= MAX_PARTICLES as f64, "r_min", why)])?;
+    // Centres are clamped this far inside, so world-frame rounding cannot poke out.
+    let margin = 1e-7 * r_min + 1e-14 * scale;
+    // The fit checks guarantee room for one sphere.
+    Ok((origin, e, shape, margin, n.max(1.0) as usize))
 }
 
 /// Fills `spec.region` with a dense random packing.
 ///
-/// The number of spheres is `floor(TARGET_FRACTION * V / v_mean)`, `V` the region
-/// volume and `v_mean = (4/3) pi E[r^3]` the mean volume of a radius uniform in
-/// `[r_min, r_max]`. Radii are drawn from `ChaCha8Rng::seed_from_u64(seed)`, then
-/// all multiplied by one common factor `s < 1` (typically 0.98-0.99) that removes
-/// the last overlaps, so the radius ratio is kept exactly. Spheres may touch.
+/// The number of spheres is `floor(TARGET_FRACTION * V / v_mean)` (at least 1), `V`
+/// the region volume and `v_mean = (4/3) pi E[r^3]` the mean volume of a radius
+/// uniform in `[r_min, r_max]`. Radii come from `ChaCha8Rng::seed_from_u64(seed)`,
+/// then all are multiplied by one common factor `s < 1` (typically 0.98-0.99; the
+/// packing jams below `TARGET_FRACTION`), so the radius ratio is kept exactly.
+/// Spheres may touch. Expect a solid fraction of ~0.61 for 5,000 spheres of ratio
+/// 1.5 in a cube, ~0.62 for 40,000; walls cost density, bulk is ~0.64.
 pub fn pack(spec: &PackingSpec) -> Result<Packing, PackingError> {
-    let (frame, n) = validate(spec)?;
+    let (origin, e, shape, margin, n) = validate(spec)?;
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
-    let r: Vec<f64> = (0..n).map(|_| spec.r_min + (spec.r_max - spec.r_min) * rng.random::<f64>()).collect();
-    let x: Vec<V3> = r.iter().map(|&ri| frame.shape.random_center(&mut rng, ri)).collect();
+    let (r_min, dr) = (spec.r_min, spec.r_max - spec.r_min);
+    let r: Vec<f64> = (0..n).map(|_| r_min + dr * rng.random::<f64>()).collect();
+    let x: Vec<V3> = r
+        .iter()
+        .map(|&ri| shape.random_center(&mut rng, ri))
+        .collect();
     // Renumber in cell order so neighbours are close in memory (cache-bound otherwise).
     let order = Grid::new(&x, 2.0 * spec.r_max, 2).items;
     let mut x: Vec<V3> = order.iter().map(|&i| x[i as usize]).collect();
     let mut r: Vec<f64> = order.iter().map(|&i| r[i as usize]).collect();
-    relax(&frame.shape, &mut x, &mut r, spec.r_min);
+    relax(&shape, &mut x, &mut r, r_min);
 
-    // Hard walls with a margin so world-frame rounding cannot poke a sphere out.
-    let margin = 1e-7 * spec.r_min + 1e-14 * frame.scale;
-    x.par_iter_mut().zip(r.par_iter()).for_each(|(xi, &ri)| *xi = frame.shape.clamp(xi, ri + margin));
-    // One common factor removes every overlap; 1e-9 keeps exact touching safe.
+    // Hard walls, then one common factor removes every overlap (1e-9: touching stays safe).
+    x.iter_mut()
+        .zip(&r)
+        .for_each(|(xi, &ri)| *xi = shape.clamp(xi, ri + margin));
     let r_max = max_of(&r);
     let grid = Grid::new(&x, 2.0 * r_max, 2);
-    let s_pairs = (0..n)
+    let s = (0..n)
         .into_par_iter()
         .map(|i| {
             let mut s = 1.0f64;
             grid.within(&x[i], r[i] + r_max, |j| {
-                if j > i {
-                    let (d, sum) = ((x[i] - x[j]).norm(), r[i] + r[j]);
-                    if d < sum {
-                        s = s.min(d / sum);
-                    }
+                let (d, sum) = ((x[i] - x[j]).norm(), r[i] + r[j]);
+                if j > i && d < sum {
+                    s = s.min(d / sum);
                 }
             });
             s
         })
         .reduce(|| 1.0, f64::min);
-    let s = s_pairs * (1.0 - 1e-9);
-    r.iter_mut().for_each(|ri| *ri *= s);
-
-    let centers: Vec<V3> = x.iter().map(|p| frame.origin + frame.e[0] * p.x + frame.e[1] * p.y + frame.e[2] * p.z).collect();
-    let vol: f64 = r.iter().map(|&ri| 4.0 / 3.0 * std::f64::consts::PI * ri * ri * ri).sum();
-    Ok(Packing { centers, radii: r, solid_fraction: vol / spec.region.volume() })
+    r.iter_mut().for_each(|ri| *ri *= s * (1.0 - 1e-9));
+    let centers = x
+        .iter()
+        .map(|p| origin + e[0] * p.x + e[1] * p.y + e[2] * p.z)
+        .collect();
+    let vol: f64 = r.iter().map(|&ri| 4.0 / 3.0 * PI * ri * ri * ri).sum();
+    Ok(Packing {
+        centers,
+        radii: r,
+        solid_fraction: vol / spec.region.volume(),
+    })
 }
 
 fn max_of(v: &[f64]) -> f64 {
@@ -302,12 +311,27 @@ fn max_of(v: &[f64]) -> f64 {
 struct Stats {
     max_ov: f64,
     energy: f64,
-    /// Sums of overlap and of `ri + rj` over contacts: mean relative overlap.
+    /// Sums of overlap and of `ri + rj` over contacts: the mean relative overlap.
     ov_sum: f64,
     rs_sum: f64,
+    /// FIRE: F.v, F.F, v.v.
     power: f64,
     ff: f64,
     vv: f64,
+}
+
+impl Stats {
+    fn merge(self, o: Stats) -> Stats {
+        Stats {
+            max_ov: self.max_ov.max(o.max_ov),
+            energy: self.energy + o.energy,
+            ov_sum: self.ov_sum + o.ov_sum,
+            rs_sum: self.rs_sum + o.rs_sum,
+            power: self.power + o.power,
+            ff: self.ff + o.ff,
+            vv: self.vv + o.vv,
+        }
+    }
 }
 
 /// Sphere packed as (x, y, z, r): one neighbour costs one cache line.
@@ -318,29 +342,35 @@ fn pos(q: &Xr) -> V3 {
 }
 
 /// FIRE minimisation of `sum(overlap^2)`, walls as soft contacts (penetration
-/// depth = `clamp(x) - x`). Once the energy stalls (jammed) all radii shrink by
-/// a common factor each step, tracking the mean overlap, until the overlaps go.
+/// `clamp(x) - x`). Once the energy stalls (jammed), all radii shrink each step by
+/// a common factor tracking the mean overlap until the largest is below `TOL`.
 /// Waiting for the stall at the initial over-compression is what makes the
-/// packing dense: the rearrangements there raise the jamming fraction.
+/// packing dense: the slow rearrangements there raise the jamming fraction.
 fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
     let n = x.len();
-    let tol = TOL * r_min;
     let skin = SKIN * r.iter().sum::<f64>() / n as f64;
-    let mut p: Vec<Xr> = x.iter().zip(r.iter()).map(|(c, &ri)| [c.x, c.y, c.z, ri]).collect();
+    let mut p: Vec<Xr> = x
+        .iter()
+        .zip(r.iter())
+        .map(|(c, &ri)| [c.x, c.y, c.z, ri])
+        .collect();
     // Mass ~ surface area ~ number of contacts, so one time step suits all sizes.
     let inv_m: Vec<f64> = r.iter().map(|&ri| (r_min / ri) * (r_min / ri)).collect();
-    let mut v = vec![V3::zeros(); n];
-    let mut f = vec![V3::zeros(); n];
+    let (mut v, mut f) = (vec![V3::zeros(); n], vec![V3::zeros(); n]);
     let (mut start, mut list) = verlet(&p, skin);
     let mut x_ref: Vec<V3> = x.to_vec();
     let (mut dt, mut alpha, mut n_pos) = (0.1f64, FIRE_ALPHA, 0usize);
     let (mut best, mut stall, mut jammed) = (f64::INFINITY, 0usize, false);
     for _ in 0..MAX_ITERS {
         let st = forces(shape, &p, &v, &start, &list, &mut f);
-        if st.max_ov < tol {
+        if st.max_ov < TOL * r_min {
             break;
         }
-        let mean_rel = if st.rs_sum > 0.0 { st.ov_sum / st.rs_sum } else { 0.0 };
+        let mean_rel = if st.rs_sum > 0.0 {
+            st.ov_sum / st.rs_sum
+        } else {
+            0.0
+        };
         if jammed {
             let s = 1.0 - SHRINK_RATE * mean_rel;
             p.iter_mut().for_each(|q| q[3] *= s);
@@ -348,22 +378,25 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
             (best, stall) = (st.energy, 0);
         } else {
             stall += 1;
-            if stall > PATIENCE {
-                // The first shrink removes the mean overlap at once.
-                jammed = true;
+            // Jammed: the first shrink removes the mean overlap at once.
+            jammed = stall > PATIENCE;
+            if jammed {
                 p.iter_mut().for_each(|q| q[3] *= 1.0 - mean_rel);
             }
         }
         // FIRE (Bitzek et al. 2006): steer the velocity along the force; stop when uphill.
         let uphill = st.power <= 0.0;
-        let mix = if uphill || st.ff == 0.0 { 0.0 } else { alpha * (st.vv / st.ff).sqrt() };
+        let mix = if uphill || st.ff == 0.0 {
+            0.0
+        } else {
+            alpha * (st.vv / st.ff).sqrt()
+        };
         if uphill {
             (dt, alpha, n_pos) = (dt * 0.5, FIRE_ALPHA, 0);
         } else {
             n_pos += 1;
             if n_pos > 5 {
-                dt = (dt * 1.1).min(DT_MAX);
-                alpha *= 0.99;
+                (dt, alpha) = ((dt * 1.1).min(DT_MAX), alpha * 0.99);
             }
         }
         let moved = p
@@ -378,10 +411,8 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
                     if uphill {
                         xi -= *vi * (0.5 * dt);
                         *vi = V3::zeros();
-                    } else {
-                        *vi = *vi * (1.0 - alpha) + f[i] * mix;
                     }
-                    *vi += f[i] * (dt * inv_m[i]);
+                    *vi = *vi * (1.0 - alpha) + f[i] * mix + f[i] * (dt * inv_m[i]);
                     xi += *vi * dt;
                     (q[0], q[1], q[2]) = (xi.x, xi.y, xi.z);
                     m = m.max((xi - x_ref[i]).norm_squared());
@@ -389,7 +420,7 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
                 m
             })
             .reduce(|| 0.0, f64::max);
-        // Radii only shrink, so the lists stay valid until something moved skin/2.
+        // Radii only shrink, so the lists stay valid until a sphere moved skin/2.
         if moved > 0.25 * skin * skin {
             (start, list) = verlet(&p, skin);
             x_ref.iter_mut().zip(&p).for_each(|(xr, q)| *xr = pos(q));
@@ -400,7 +431,7 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
     }
 }
 
-/// Soft-contact forces (units of length) into `f`, plus global statistics.
+/// Soft-contact forces (overlap vectors, m) into `f`, plus global statistics.
 fn forces(shape: &Shape, p: &[Xr], v: &[V3], start: &[usize], list: &[u32], f: &mut [V3]) -> Stats {
     let parts: Vec<Stats> = f
         .par_chunks_mut(CHUNK)
@@ -425,8 +456,13 @@ fn forces(shape: &Shape, p: &[Xr], v: &[V3], start: &[usize], list: &[u32], f: &
                     if d2 < rs * rs {
                         let dist = d2.sqrt();
                         let ov = rs - dist;
-                        // Coincident centres: separate along x, by index, deterministically.
-                        sum += if dist > 1e-12 * rs { d * (ov / dist) } else { V3::x() * if i < j as usize { -ov } else { ov } };
+                        // Coincident centres: part along x, by index, deterministically.
+                        let dir = if i < j as usize { -ov } else { ov };
+                        sum += if dist > 1e-12 * rs {
+                            d * (ov / dist)
+                        } else {
+                            V3::x() * dir
+                        };
                         st.max_ov = st.max_ov.max(ov);
                         st.energy += ov * ov;
                         st.ov_sum += ov;
@@ -441,29 +477,21 @@ fn forces(shape: &Shape, p: &[Xr], v: &[V3], start: &[usize], list: &[u32], f: &
             st
         })
         .collect();
-    parts.iter().fold(Stats::default(), |a, b| Stats {
-        max_ov: a.max_ov.max(b.max_ov),
-        energy: a.energy + b.energy,
-        ov_sum: a.ov_sum + b.ov_sum,
-        rs_sum: a.rs_sum + b.rs_sum,
-        power: a.power + b.power,
-        ff: a.ff + b.ff,
-        vv: a.vv + b.vv,
-    })
+    parts.into_iter().fold(Stats::default(), Stats::merge)
 }
 
-/// Full Verlet lists (both directions) in CSR form: pairs closer than `ri+rj+skin`.
+/// Full Verlet lists (both directions) in CSR form: pairs closer than `ri + rj + skin`.
 fn verlet(p: &[Xr], skin: f64) -> (Vec<usize>, Vec<u32>) {
     let x: Vec<V3> = p.iter().map(pos).collect();
     let r_max = p.iter().map(|q| q[3]).fold(0.0, f64::max);
+    // Cells of half the largest cutoff: small spheres then scan far less volume.
     let grid = Grid::new(&x, 0.5 * (2.0 * r_max + skin), 8);
     let parts: Vec<(Vec<u32>, Vec<usize>)> = (0..x.len().div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let (mut nb, mut counts) = (Vec::new(), Vec::new());
             for i in c * CHUNK..((c + 1) * CHUNK).min(x.len()) {
-                let before = nb.len();
-                let ri = p[i][3];
+                let (before, ri) = (nb.len(), p[i][3]);
                 grid.within(&x[i], ri + r_max + skin, |j| {
                     let cut = ri + p[j][3] + skin;
                     if j != i && (x[i] - x[j]).norm_squared() < cut * cut {
@@ -475,8 +503,7 @@ fn verlet(p: &[Xr], skin: f64) -> (Vec<usize>, Vec<u32>) {
             (nb, counts)
         })
         .collect();
-    let mut start = Vec::with_capacity(x.len() + 1);
-    start.push(0);
+    let mut start = vec![0];
     let mut list = Vec::with_capacity(parts.iter().map(|p| p.0.len()).sum());
     for (nb, counts) in parts {
         for c in counts {
@@ -487,8 +514,8 @@ fn verlet(p: &[Xr], skin: f64) -> (Vec<usize>, Vec<u32>) {
     (start, list)
 }
 
-/// Uniform cell grid over the points' bounding box (cells at least `cell` wide,
-/// at most `cap * N + 64` cells), filled by a counting sort: deterministic, linear in N.
+/// Uniform cell grid over the points' bounding box (cells at least `cell` wide, at
+/// most `cap * N + 64` of them), filled by a counting sort: deterministic, linear in N.
 struct Grid {
     lo: V3,
     inv: f64,
@@ -498,23 +525,17 @@ struct Grid {
 }
 
 impl Grid {
-    fn new(points: &[V3], cell: f64, cap: usize) -> Grid {
+    fn new(points: &[V3], mut cell: f64, cap: usize) -> Grid {
         let (mut lo, mut hi) = (V3::repeat(f64::INFINITY), V3::repeat(f64::NEG_INFINITY));
         for p in points.iter().filter(|p| finite3(p)) {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
+            (lo, hi) = (lo.inf(p), hi.sup(p));
         }
-        if lo.x > hi.x {
-            (lo, hi) = (V3::zeros(), V3::zeros());
-        }
-        let ext = hi - lo;
-        let mut cell = cell;
+        let ext = if lo.x <= hi.x { hi - lo } else { V3::zeros() };
         let mut dims = [1usize; 3];
-        if cell.is_finite() && cell > 0.0 && ext.iter().all(|e| e.is_finite()) {
-            let max_cells = (cap * points.len() + 64) as f64;
+        if cell.is_finite() && cell > 0.0 && finite3(&ext) {
             loop {
                 let d = ext.map(|e| (e / cell).floor().max(1.0));
-                if d.x * d.y * d.z <= max_cells {
+                if d.product() <= (cap * points.len() + 64) as f64 {
                     dims = [d.x as usize, d.y as usize, d.z as usize];
                     break;
                 }
@@ -522,50 +543,59 @@ impl Grid {
             }
         }
         let inv = if dims == [1, 1, 1] { 0.0 } else { 1.0 / cell };
-        let mut grid = Grid { lo, inv, dims, start: Vec::new(), items: Vec::new() };
-        let ids: Vec<usize> = points.iter().map(|p| grid.index(grid.coord(p))).collect();
-        let mut start = vec![0u32; dims[0] * dims[1] * dims[2] + 1];
-        for &c in &ids {
-            start[c + 1] += 1;
+        let mut g = Grid {
+            lo,
+            inv,
+            dims,
+            start: vec![0; dims.iter().product::<usize>() + 1],
+            items: vec![],
+        };
+        let ids: Vec<usize> = points.iter().map(|p| g.index(g.coord(p))).collect();
+        ids.iter().for_each(|&c| g.start[c + 1] += 1);
+        for c in 1..g.start.len() {
+            g.start[c] += g.start[c - 1];
         }
-        for c in 1..start.len() {
-            start[c] += start[c - 1];
-        }
-        let mut fill = start.clone();
-        let mut items = vec![0u32; points.len()];
+        let (mut fill, mut items) = (g.start.clone(), vec![0u32; points.len()]);
         for (i, &c) in ids.iter().enumerate() {
             items[fill[c] as usize] = i as u32;
             fill[c] += 1;
         }
-        (grid.start, grid.items) = (start, items);
-        grid
+        g.items = items;
+        g
     }
 
     fn coord(&self, p: &V3) -> [usize; 3] {
-        let mut c = [0usize; 3];
-        for k in 0..3 {
-            let t = ((p[k] - self.lo[k]) * self.inv).floor();
-            let top = self.dims[k] - 1;
-            c[k] = if !(t >= 0.0) { 0 } else if t >= top as f64 { top } else { t as usize };
-        }
-        c
+        std::array::from_fn(|k| {
+            let (t, top) = (((p[k] - self.lo[k]) * self.inv).floor(), self.dims[k] - 1);
+            // NaN and below-range go to 0, beyond-range to the last cell.
+            if t >= top as f64 {
+                top
+            } else if t >= 0.0 {
+                t as usize
+            } else {
+                0
+            }
+        })
     }
 
     fn index(&self, c: [usize; 3]) -> usize {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// Calls `f(j)` for every point in the cells meeting the cube `p +- reach`,
-    /// in a fixed order (includes every point closer than `reach`).
+    /// Calls `f(j)` for every point in the cells meeting the cube `p +- reach`, in a
+    /// fixed order: a superset of the points closer than `reach`.
     fn within(&self, p: &V3, reach: f64, mut f: impl FnMut(usize)) {
-        let (a, b) = (self.coord(&p.add_scalar(-reach)), self.coord(&p.add_scalar(reach)));
+        let (a, b) = (
+            self.coord(&p.add_scalar(-reach)),
+            self.coord(&p.add_scalar(reach)),
+        );
         for z in a[2]..=b[2] {
             for y in a[1]..=b[1] {
                 let row = self.index([0, y, z]);
-                let (s, e) = (self.start[row + a[0]] as usize, self.start[row + b[0] + 1] as usize);
-                for &j in &self.items[s..e] {
-                    f(j as usize);
-                }
+                let (s, e) = (self.start[row + a[0]], self.start[row + b[0] + 1]);
+                self.items[s as usize..e as usize]
+                    .iter()
+                    .for_each(|&j| f(j as usize));
             }
         }
     }
@@ -573,17 +603,24 @@ impl Grid {
 
 /// All pairs (i<j, sorted lexicographically) whose surface gap |xi-xj|-ri-rj is below `gap` (gap may be negative = overlap). Cell-grid based, linear in N, correct for any radius ratio (cell size from the largest radius). Used to create bonds and compute coordination.
 ///
+/// Lengths in metres. Non-finite centres or radii never pair.
 /// # Panics
 /// If `centers` and `radii` differ in length or hold more than `u32::MAX` entries.
 pub fn pairs_within_gap(centers: &[Vector3<f64>], radii: &[f64], gap: f64) -> Vec<(u32, u32)> {
-    assert_eq!(centers.len(), radii.len(), "pairs_within_gap: one radius per centre");
-    assert!(centers.len() <= u32::MAX as usize, "pairs_within_gap: too many spheres");
-    let cut = 2.0 * max_of(radii) + gap;
-    if centers.is_empty() || !(cut > 0.0) {
+    assert_eq!(
+        centers.len(),
+        radii.len(),
+        "pairs_within_gap: one radius per centre"
+    );
+    assert!(
+        centers.len() <= u32::MAX as usize,
+        "pairs_within_gap: too many spheres"
+    );
+    let r_max = max_of(radii);
+    if !(2.0 * r_max + gap > 0.0) {
         return Vec::new();
     }
-    let r_max = max_of(radii);
-    let grid = Grid::new(centers, cut, 2);
+    let grid = Grid::new(centers, 2.0 * r_max + gap, 2);
     let per: Vec<Vec<(u32, u32)>> = (0..centers.len())
         .into_par_iter()
         .map(|i| {
@@ -602,8 +639,310 @@ pub fn pairs_within_gap(centers: &[Vector3<f64>], radii: &[f64], gap: f64) -> Ve
 
 /// Mean coordination number: 2 * pairs_within_gap(..., gap).len() / N.
 pub fn mean_coordination(centers: &[Vector3<f64>], radii: &[f64], gap: f64) -> f64 {
-    if centers.is_empty() {
-        return 0.0;
+    match centers.len() {
+        0 => 0.0,
+        n => 2.0 * pairs_within_gap(centers, radii, gap).len() as f64 / n as f64,
     }
-    2.0 * pairs_within_gap(centers, radii, gap).len() as f64 / centers.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const K15: f64 = 1.5;
+
+    /// Spec whose `r_min` makes `pack` draw about `n` spheres of ratio `k`.
+    fn spec_for(region: Region, n: f64, k: f64, seed: u64) -> PackingSpec {
+        let m3 = (1.0 + k) * (1.0 + k * k) / 4.0;
+        let r_min = (TARGET_FRACTION * region.volume() / (n * 4.0 / 3.0 * PI * m3)).cbrt();
+        PackingSpec {
+            region,
+            r_min,
+            r_max: k * r_min,
+            seed,
+        }
+    }
+
+    fn cube(side: f64) -> Region {
+        Region::Box {
+            min: V3::new(-0.3, 0.1, 2.0),
+            max: V3::new(-0.3 + side, 0.1 + side, 2.0 + side),
+        }
+    }
+
+    fn brute_pairs(c: &[V3], r: &[f64], gap: f64) -> Vec<(u32, u32)> {
+        let mut out = Vec::new();
+        for i in 0..c.len() {
+            for j in i + 1..c.len() {
+                if (c[i] - c[j]).norm() - r[i] - r[j] < gap {
+                    out.push((i as u32, j as u32));
+                }
+            }
+        }
+        out
+    }
+
+    /// Brute-force checks of everything `pack` promises; returns the packing.
+    fn packed_valid(spec: &PackingSpec) -> Packing {
+        let p = pack(spec).expect("valid spec");
+        let (r_min, r_max) = (spec.r_min, spec.r_max);
+        let mean_vol = 4.0 / 3.0 * PI * (r_min + r_max) * (r_min * r_min + r_max * r_max) / 4.0;
+        let n = (TARGET_FRACTION * spec.region.volume() / mean_vol).floor() as usize;
+        assert_eq!((p.centers.len(), p.radii.len()), (n, n));
+        let worst = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .map(|(i, j)| p.radii[i] + p.radii[j] - (p.centers[i] - p.centers[j]).norm())
+            .fold(f64::NEG_INFINITY, f64::max);
+        assert!(worst <= 1e-3 * r_min, "overlap {worst:e} > 1e-3 r_min");
+        let outside = (0..n).filter(|&i| !spec.region.contains_sphere(&p.centers[i], p.radii[i]));
+        assert_eq!(outside.count(), 0, "spheres outside the region");
+        let vol: f64 = p.radii.iter().map(|r| 4.0 / 3.0 * PI * r * r * r).sum();
+        assert!((p.solid_fraction - vol / spec.region.volume()).abs() < 1e-12);
+        // One common factor s in [0.95, 1] on radii drawn uniform in [r_min, r_max].
+        let (lo, hi) = (
+            p.radii.iter().fold(f64::INFINITY, |a, &b| a.min(b)),
+            max_of(&p.radii),
+        );
+        assert!(lo >= 0.95 * r_min && hi <= r_max && hi / lo <= r_max / r_min * (1.0 + 1e-12));
+        let mean = p.radii.iter().sum::<f64>() / n as f64;
+        assert!(
+            (mean / hi - (r_min + r_max) / (2.0 * r_max)).abs() < 0.03,
+            "not uniform"
+        );
+        p
+    }
+
+    #[test]
+    fn box_at_ratio_1_5_is_dense() {
+        let p = packed_valid(&spec_for(cube(0.05), 5000.0, K15, 11));
+        assert!(
+            p.solid_fraction >= 0.60,
+            "solid fraction {}",
+            p.solid_fraction
+        );
+    }
+
+    #[test]
+    fn deterministic_for_seed_and_thread_count() {
+        let spec = spec_for(cube(0.02), 2000.0, K15, 5);
+        let bits = |p: &Packing| -> Vec<u64> {
+            let c = p.centers.iter().flat_map(|c| c.iter().map(|x| x.to_bits()));
+            c.chain(p.radii.iter().map(|r| r.to_bits())).collect()
+        };
+        let on = |threads: usize, spec: &PackingSpec| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            bits(&pool.install(|| pack(spec)).expect("valid spec"))
+        };
+        let reference = on(1, &spec);
+        assert_eq!(reference, on(3, &spec), "thread count changed the packing");
+        assert_eq!(
+            reference,
+            bits(&pack(&spec).expect("valid spec")),
+            "second run differs"
+        );
+        assert_ne!(
+            reference,
+            on(
+                2,
+                &PackingSpec {
+                    seed: 6,
+                    ..spec.clone()
+                }
+            ),
+            "seed ignored"
+        );
+    }
+
+    #[test]
+    fn ratio_1_8_packs_and_pairs_match_brute_force() {
+        let p = packed_valid(&spec_for(cube(0.03), 2000.0, 8.0, 3));
+        assert!(
+            p.solid_fraction > 0.55,
+            "solid fraction {}",
+            p.solid_fraction
+        );
+        let mean = p.radii.iter().sum::<f64>() / p.radii.len() as f64;
+        for gap in [0.1 * mean, 0.0, -1e-6 * mean, 3.0 * mean, -1e9] {
+            let fast = pairs_within_gap(&p.centers, &p.radii, gap);
+            assert_eq!(fast, brute_pairs(&p.centers, &p.radii, gap), "gap {gap}");
+            let z = mean_coordination(&p.centers, &p.radii, gap);
+            assert_eq!(z, 2.0 * fast.len() as f64 / p.radii.len() as f64);
+        }
+        assert!(pairs_within_gap(&p.centers, &p.radii, 0.1 * mean).len() > p.radii.len());
+    }
+
+    #[test]
+    fn pairs_handle_degenerate_input() {
+        let c = [
+            V3::zeros(),
+            V3::new(1.0, 0.0, 0.0),
+            V3::repeat(f64::NAN),
+            V3::repeat(1e300),
+        ];
+        let r = [0.6, 0.6, 1.0, 1.0];
+        assert_eq!(pairs_within_gap(&c, &r, 0.0), vec![(0, 1)]);
+        assert_eq!(
+            pairs_within_gap(&c, &r, f64::INFINITY).len(),
+            brute_pairs(&c, &r, f64::INFINITY).len()
+        );
+        assert!(pairs_within_gap(&[], &[], 1.0).is_empty());
+        assert_eq!(mean_coordination(&[], &[], 1.0), 0.0);
+    }
+
+    #[test]
+    fn tilted_cylinder_is_filled_and_contained() {
+        let region = Region::Cylinder {
+            base: V3::new(0.4, -0.2, 1.0),
+            axis: V3::new(1.0, 2.0, 0.5),
+            radius: 0.02,
+            length: 0.05,
+        };
+        let p = packed_valid(&spec_for(region, 3000.0, K15, 9));
+        assert!(
+            p.solid_fraction > 0.58,
+            "solid fraction {}",
+            p.solid_fraction
+        );
+    }
+
+    #[test]
+    fn region_volume_and_containment() {
+        let b = cube(2.0);
+        assert!((b.volume() - 8.0).abs() < 1e-12);
+        assert!(b.contains_sphere(&V3::new(0.7, 1.1, 3.0), 1.0));
+        assert!(!b.contains_sphere(&V3::new(0.7, 1.1, 3.0), 1.01));
+        let axis = V3::new(0.0, 0.0, 2.0);
+        let c = Region::Cylinder {
+            base: V3::zeros(),
+            axis,
+            radius: 1.0,
+            length: 3.0,
+        };
+        assert!((c.volume() - 3.0 * PI).abs() < 1e-12);
+        assert!(c.contains_sphere(&V3::new(0.5, 0.0, 1.0), 0.5));
+        assert!(!c.contains_sphere(&V3::new(0.5, 0.1, 1.0), 0.5));
+        assert!(!c.contains_sphere(&V3::new(0.0, 0.0, 2.6), 0.5));
+        assert!(!c.contains_sphere(&V3::new(0.0, 0.0, 1.0), -0.1));
+    }
+
+    #[test]
+    fn invalid_input_names_the_field() {
+        let good = spec_for(cube(0.01), 500.0, K15, 1);
+        let (r, one) = (good.r_min, V3::repeat(1.0));
+        let cyl = |base: V3, axis: V3, radius: f64, length: f64| PackingSpec {
+            region: Region::Cylinder {
+                base,
+                axis,
+                radius,
+                length,
+            },
+            ..good.clone()
+        };
+        let boxed = |min: V3, max: V3| PackingSpec {
+            region: Region::Box { min, max },
+            ..good.clone()
+        };
+        let cases = [
+            (
+                PackingSpec {
+                    r_min: 0.0,
+                    ..good.clone()
+                },
+                "r_min",
+            ),
+            (
+                PackingSpec {
+                    r_min: -r,
+                    ..good.clone()
+                },
+                "r_min",
+            ),
+            (
+                PackingSpec {
+                    r_min: f64::NAN,
+                    ..good.clone()
+                },
+                "r_min",
+            ),
+            (
+                PackingSpec {
+                    r_max: 0.9 * r,
+                    ..good.clone()
+                },
+                "r_max",
+            ),
+            (
+                PackingSpec {
+                    r_max: f64::INFINITY,
+                    ..good.clone()
+                },
+                "r_max",
+            ),
+            (
+                PackingSpec {
+                    r_max: 8.01 * r,
+                    ..good.clone()
+                },
+                "r_max",
+            ),
+            (
+                PackingSpec {
+                    r_min: 1e-5,
+                    r_max: 1e-5,
+                    region: cube(1.0),
+                    seed: 1,
+                },
+                "r_min",
+            ),
+            (boxed(V3::repeat(f64::NAN), one), "region.min"),
+            (
+                boxed(V3::zeros(), V3::new(1.0, f64::INFINITY, 1.0)),
+                "region.max",
+            ),
+            (boxed(V3::zeros(), V3::new(1.0, 0.0, 1.0)), "region.max"),
+            (boxed(V3::zeros(), V3::new(1.0, 1.0, 2.9 * r)), "region"),
+            (cyl(V3::repeat(f64::NAN), one, 0.1, 0.1), "region.base"),
+            (cyl(V3::zeros(), V3::zeros(), 0.1, 0.1), "region.axis"),
+            (
+                cyl(V3::zeros(), V3::repeat(f64::NAN), 0.1, 0.1),
+                "region.axis",
+            ),
+            (cyl(V3::zeros(), one, 0.0, 0.1), "region.radius"),
+            (cyl(V3::zeros(), one, 1.4 * r, 0.1), "region.radius"),
+            (cyl(V3::zeros(), one, 0.1, -1.0), "region.length"),
+            (cyl(V3::zeros(), one, 0.1, 2.9 * r), "region.length"),
+        ];
+        for (spec, field) in cases {
+            match pack(&spec) {
+                Err(PackingError::Invalid { field: f, .. }) => assert_eq!(f, field, "{spec:?}"),
+                Ok(p) => panic!("{spec:?} accepted with {} spheres", p.radii.len()),
+            }
+        }
+        // The smallest regions that fit one r_max sphere are accepted.
+        let tight = cyl(V3::zeros(), one, 1.5 * r, 3.0 * r);
+        assert_eq!(packed_valid(&tight).radii.len(), 1);
+    }
+
+    /// `cargo test --release -p rockcut-engine packing -- --ignored --nocapture`
+    #[test]
+    #[ignore]
+    fn pack_40k_timing() {
+        let region = Region::Box {
+            min: V3::zeros(),
+            max: V3::new(0.10, 0.05, 0.05),
+        };
+        let spec = spec_for(region, 40_000.0, K15, 1);
+        let t = std::time::Instant::now();
+        let p = pack(&spec).expect("valid spec");
+        let secs = t.elapsed().as_secs_f64();
+        let mean = p.radii.iter().sum::<f64>() / p.radii.len() as f64;
+        let z = mean_coordination(&p.centers, &p.radii, 0.1 * mean);
+        let (n, phi) = (p.radii.len(), p.solid_fraction);
+        eprintln!(
+            "pack_40k_timing: N={n} solid_fraction={phi:.4} coordination={z:.3} seconds={secs:.2}"
+        );
+    }
 }

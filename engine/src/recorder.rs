@@ -22,7 +22,11 @@ pub struct ForceRecorder {
 
 impl ForceRecorder {
     pub fn new(n_tools: usize) -> ForceRecorder {
-        ForceRecorder { tools: vec![ToolLoad::default(); n_tools], interval_steps: 0, total_steps: 0 }
+        ForceRecorder {
+            tools: vec![ToolLoad::default(); n_tools],
+            interval_steps: 0,
+            total_steps: 0,
+        }
     }
 
     pub fn accumulate(&mut self, tools: &[Tool]) {
@@ -60,6 +64,9 @@ impl ForceRecorder {
 
     pub fn mean(&self, k: usize) -> (Vec3, Vec3) {
         let n = self.total_steps.max(1) as f64;
-        (self.tools[k].total_force / n, self.tools[k].total_torque / n)
+        (
+            self.tools[k].total_force / n,
+            self.tools[k].total_torque / n,
+        )
     }
 }

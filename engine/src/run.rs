@@ -21,7 +21,11 @@ impl RunPlan {
         RunPlan {
             total_steps: ((run.duration_s / dt).ceil() as u64).max(1),
             force_every: steps(run.force_interval_s),
-            snapshot_every: if run.snapshot_interval_s > 0.0 { steps(run.snapshot_interval_s) } else { 0 },
+            snapshot_every: if run.snapshot_interval_s > 0.0 {
+                steps(run.snapshot_interval_s)
+            } else {
+                0
+            },
         }
     }
 }
@@ -86,7 +90,11 @@ impl Simulation {
     /// The result summary of the run so far.
     pub fn summary(&self, kind: &str, wall_time_s: f64) -> RunSummary {
         let (tension, shear) = self.bonds.as_ref().map_or((0, 0), |b| {
-            let t = b.events.iter().filter(|e| e.mode == crate::bonds::BreakMode::Tension).count();
+            let t = b
+                .events
+                .iter()
+                .filter(|e| e.mode == crate::bonds::BreakMode::Tension)
+                .count();
             (t, b.events.len() - t)
         });
         RunSummary {

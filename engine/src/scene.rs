@@ -42,17 +42,33 @@ fn v3(a: &[f64; 3]) -> Vec3 {
 
 pub fn region_of(spec: &RegionSpec) -> Region {
     match spec {
-        RegionSpec::Box { min_m, max_m } => Region::Box { min: v3(min_m), max: v3(max_m) },
-        RegionSpec::Cylinder { base_m, axis, radius_m, length_m } => {
-            Region::Cylinder { base: v3(base_m), axis: v3(axis).normalize(), radius: *radius_m, length: *length_m }
-        }
+        RegionSpec::Box { min_m, max_m } => Region::Box {
+            min: v3(min_m),
+            max: v3(max_m),
+        },
+        RegionSpec::Cylinder {
+            base_m,
+            axis,
+            radius_m,
+            length_m,
+        } => Region::Cylinder {
+            base: v3(base_m),
+            axis: v3(axis).normalize(),
+            radius: *radius_m,
+            length: *length_m,
+        },
     }
 }
 
 fn region_bounds(r: &Region) -> (Vec3, Vec3) {
     match r {
         Region::Box { min, max } => (*min, *max),
-        Region::Cylinder { base, axis, radius, length } => {
+        Region::Cylinder {
+            base,
+            axis,
+            radius,
+            length,
+        } => {
             let top = base + axis * *length;
             let ext = Vec3::from_fn(|k, _| radius * (1.0 - axis[k] * axis[k]).max(0.0).sqrt());
             (base.inf(&top) - ext, base.sup(&top) + ext)
@@ -62,7 +78,9 @@ fn region_bounds(r: &Region) -> (Vec3, Vec3) {
 
 /// Order particles along a Morton curve so neighbours sit close in memory.
 fn morton_order(centers: &[Vec3], cell: f64) -> Vec<u32> {
-    let lo = centers.iter().fold(Vec3::repeat(f64::INFINITY), |a, c| a.inf(c));
+    let lo = centers
+        .iter()
+        .fold(Vec3::repeat(f64::INFINITY), |a, c| a.inf(c));
     let spread = |x: u64| {
         let mut x = x & 0x1f_ffff;
         x = (x | x << 32) & 0x1f00000000ffff;
@@ -76,7 +94,10 @@ fn morton_order(centers: &[Vec3], cell: f64) -> Vec<u32> {
         .enumerate()
         .map(|(i, c)| {
             let q = |k: usize| ((c[k] - lo[k]) / cell).max(0.0) as u64;
-            (spread(q(0)) | spread(q(1)) << 1 | spread(q(2)) << 2, i as u32)
+            (
+                spread(q(0)) | spread(q(1)) << 1 | spread(q(2)) << 2,
+                i as u32,
+            )
         })
         .collect();
     keyed.sort_unstable();
@@ -102,36 +123,64 @@ pub fn rock_contact_law(c: &ContactSpec) -> ContactLaw {
 }
 
 fn tool_mesh(shape: &ToolShape, field: &str) -> Result<TriMesh, EngineError> {
-    let err = |e: crate::mesh::MeshError| EngineError::invalid(format!("{field}.shape"), e.to_string());
+    let err =
+        |e: crate::mesh::MeshError| EngineError::invalid(format!("{field}.shape"), e.to_string());
     match shape {
         ToolShape::Box { half_extents_m } => TriMesh::cuboid(v3(half_extents_m)).map_err(err),
-        ToolShape::Cylinder { radius_m, length_m, segments } => {
-            TriMesh::cylinder(*radius_m, *length_m, *segments).map_err(err)
-        }
-        ToolShape::DiscCutter { radius_m, tip_width_m, flank_half_angle_rad, hub_radius_m, segments } => {
-            TriMesh::disc_cutter(*radius_m, *tip_width_m, *flank_half_angle_rad, *hub_radius_m, *segments).map_err(err)
-        }
-        ToolShape::Cone { half_angle_rad, height_m, segments } => {
-            TriMesh::cone(*half_angle_rad, *height_m, *segments).map_err(err)
-        }
+        ToolShape::Cylinder {
+            radius_m,
+            length_m,
+            segments,
+        } => TriMesh::cylinder(*radius_m, *length_m, *segments).map_err(err),
+        ToolShape::DiscCutter {
+            radius_m,
+            tip_width_m,
+            flank_half_angle_rad,
+            hub_radius_m,
+            segments,
+        } => TriMesh::disc_cutter(
+            *radius_m,
+            *tip_width_m,
+            *flank_half_angle_rad,
+            *hub_radius_m,
+            *segments,
+        )
+        .map_err(err),
+        ToolShape::Cone {
+            half_angle_rad,
+            height_m,
+            segments,
+        } => TriMesh::cone(*half_angle_rad, *height_m, *segments).map_err(err),
         ToolShape::Stl { data_base64, scale } => {
             use base64::Engine;
             let bytes = base64::engine::general_purpose::STANDARD
                 .decode(data_base64.as_bytes())
-                .map_err(|e| EngineError::invalid(format!("{field}.shape.data_base64"), format!("not base64: {e}")))?;
+                .map_err(|e| {
+                    EngineError::invalid(
+                        format!("{field}.shape.data_base64"),
+                        format!("not base64: {e}"),
+                    )
+                })?;
             TriMesh::from_stl(&bytes, *scale).map_err(err)
         }
     }
 }
 
-pub fn tool_of(spec: &ToolSpec, field: &str, rock: Option<&ContactSpec>) -> Result<Tool, EngineError> {
+pub fn tool_of(
+    spec: &ToolSpec,
+    field: &str,
+    rock: Option<&ContactSpec>,
+) -> Result<Tool, EngineError> {
     let mesh = tool_mesh(&spec.shape, field)?;
     let c = &spec.contact;
     let stiffness_modulus = match c.model {
         ContactModel::Linear => c.stiffness_modulus_pa,
         ContactModel::HertzMindlin => {
             let rock = rock.ok_or_else(|| {
-                EngineError::invalid(format!("{field}.contact.model"), "hertz_mindlin needs scene.rock.contact (its E and ν)")
+                EngineError::invalid(
+                    format!("{field}.contact.model"),
+                    "hertz_mindlin needs scene.rock.contact (its E and ν)",
+                )
             })?;
             rock.young_modulus_pa / (1.0 - rock.poisson_ratio * rock.poisson_ratio)
         }
@@ -162,14 +211,21 @@ pub fn build(scenario: &Scenario) -> Result<BuiltScene, EngineError> {
 
 /// Build with a given packing (centres m, radii m) instead of generating one:
 /// for benchmarks on a peer code's exact input.
-pub fn build_with_packing(scenario: &Scenario, given: Option<Packing>) -> Result<BuiltScene, EngineError> {
+pub fn build_with_packing(
+    scenario: &Scenario,
+    given: Option<Packing>,
+) -> Result<BuiltScene, EngineError> {
     scenario.validate()?;
     match &scenario.scene {
         Scene::Generic(g) => build_generic(g, scenario, given),
     }
 }
 
-fn build_generic(g: &GenericScene, scenario: &Scenario, given: Option<Packing>) -> Result<BuiltScene, EngineError> {
+fn build_generic(
+    g: &GenericScene,
+    scenario: &Scenario,
+    given: Option<Packing>,
+) -> Result<BuiltScene, EngineError> {
     let rock = &g.rock;
     let region = region_of(&rock.region);
     let packing = match given {
@@ -185,7 +241,10 @@ fn build_generic(g: &GenericScene, scenario: &Scenario, given: Option<Packing>) 
         })?,
     };
     if packing.centers.is_empty() {
-        return Err(EngineError::invalid("scene.rock", "the packing holds no particle"));
+        return Err(EngineError::invalid(
+            "scene.rock",
+            "the packing holds no particle",
+        ));
     }
     let order = morton_order(&packing.centers, 2.0 * rock.radius_max_m);
     let centers: Vec<Vec3> = order.iter().map(|&i| packing.centers[i as usize]).collect();
@@ -226,7 +285,10 @@ fn build_generic(g: &GenericScene, scenario: &Scenario, given: Option<Packing>) 
     });
     info.bonds = bonds.as_ref().map_or(0, |b| b.len());
     info.mean_coordination = crate::packing::mean_coordination(&centers, &radii, 0.1 * r_mean);
-    let contacts = rock.contact.as_ref().map(|c| Contacts::new(rock_contact_law(c)));
+    let contacts = rock
+        .contact
+        .as_ref()
+        .map(|c| Contacts::new(rock_contact_law(c)));
 
     // Fixed faces: particles within one largest radius of a face of the bounding box.
     let (lo, hi) = region_bounds(&region);
@@ -249,9 +311,15 @@ fn build_generic(g: &GenericScene, scenario: &Scenario, given: Option<Packing>) 
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(scenario.seed ^ 0x5eed_7e10_c17e);
         let a = g.initial_velocity_m_s;
         let (mut momentum, mut mass) = (Vec3::zeros(), 0.0);
-        let free: Vec<usize> = (0..particles.len()).filter(|&i| particles.inv_mass[i] > 0.0).collect();
+        let free: Vec<usize> = (0..particles.len())
+            .filter(|&i| particles.inv_mass[i] > 0.0)
+            .collect();
         for &i in &free {
-            let v = Vec3::new(rng.random_range(-a..=a), rng.random_range(-a..=a), rng.random_range(-a..=a));
+            let v = Vec3::new(
+                rng.random_range(-a..=a),
+                rng.random_range(-a..=a),
+                rng.random_range(-a..=a),
+            );
             particles.vel[i] = v;
             momentum += v * particles.mass[i];
             mass += particles.mass[i];
@@ -264,11 +332,20 @@ fn build_generic(g: &GenericScene, scenario: &Scenario, given: Option<Packing>) 
 
     let mut tools = Vec::with_capacity(g.tools.len());
     for (k, t) in g.tools.iter().enumerate() {
-        tools.push(tool_of(t, &format!("scene.tools[{k}]"), rock.contact.as_ref())?);
+        tools.push(tool_of(
+            t,
+            &format!("scene.tools[{k}]"),
+            rock.contact.as_ref(),
+        )?);
     }
 
     let tool_laws: Vec<ContactLaw> = tools.iter().map(|t| t.law).collect();
-    let crit = critical_step(&particles, bonds.as_ref(), contacts.as_ref().map(|c| &c.law), &tool_laws);
+    let crit = critical_step(
+        &particles,
+        bonds.as_ref(),
+        contacts.as_ref().map(|c| &c.law),
+        &tool_laws,
+    );
     let ts = &scenario.run.time_step;
     let dt = match ts.fixed_s {
         Some(dt) if dt > crit.dt_s && !ts.force => {
@@ -313,5 +390,9 @@ fn build_generic(g: &GenericScene, scenario: &Scenario, given: Option<Packing>) 
         domain: Some(domain),
     };
     let plan = RunPlan::new(&scenario.run, dt);
-    Ok(BuiltScene { sim: Simulation::new(particles, bonds, contacts, tools, settings), plan, info })
+    Ok(BuiltScene {
+        sim: Simulation::new(particles, bonds, contacts, tools, settings),
+        plan,
+        info,
+    })
 }

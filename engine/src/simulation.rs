@@ -152,7 +152,8 @@ impl Simulation {
             if breaks > 0 {
                 let first = b.events.len();
                 let pairs = b.collect_breaks(&self.particles, self.time_s);
-                self.energy.break_released_j += b.events[first..].iter().map(|e| e.released_j).sum::<f64>();
+                self.energy.break_released_j +=
+                    b.events[first..].iter().map(|e| e.released_j).sum::<f64>();
                 if let Some(c) = &mut self.contacts {
                     c.add_pairs(&pairs);
                 }
@@ -212,11 +213,18 @@ impl Simulation {
             let i = self.fastest_particle();
             return Err(self.unstable(
                 i,
-                format!("speed {max_speed:.4e} m/s exceeds the runaway limit {:.4e} m/s", self.settings.max_speed),
+                format!(
+                    "speed {max_speed:.4e} m/s exceeds the runaway limit {:.4e} m/s",
+                    self.settings.max_speed
+                ),
             ));
         }
         self.particle_travel += max_speed * dt;
-        let tool_motion = self.tools.iter().map(|t| t.max_step_motion(dt)).fold(0.0, f64::max);
+        let tool_motion = self
+            .tools
+            .iter()
+            .map(|t| t.max_step_motion(dt))
+            .fold(0.0, f64::max);
         self.tool_travel += tool_motion;
         for tool in &mut self.tools {
             tool.advance(dt);
@@ -226,7 +234,9 @@ impl Simulation {
         }
         self.recorder.accumulate(&self.tools);
         if check {
-            let report = self.energy.check(sums.kinetic_j, bond_strain, contact_strain);
+            let report = self
+                .energy
+                .check(sums.kinetic_j, bond_strain, contact_strain);
             let error = report.error;
             if error > self.settings.energy_error_limit {
                 let i = self.fastest_particle();
@@ -246,7 +256,12 @@ impl Simulation {
     }
 
     fn unstable(&self, particle: usize, cause: String) -> EngineError {
-        EngineError::Unstable { step: self.step, time_s: self.time_s, particle, cause }
+        EngineError::Unstable {
+            step: self.step,
+            time_s: self.time_s,
+            particle,
+            cause,
+        }
     }
 
     fn fastest_particle(&self) -> usize {
@@ -265,7 +280,9 @@ impl Simulation {
 
     /// Remove free particles whose centre left the domain (their kinetic energy is booked).
     fn remove_escaped(&mut self) {
-        let Some((lo, hi)) = self.settings.domain else { return };
+        let Some((lo, hi)) = self.settings.domain else {
+            return;
+        };
         for i in 0..self.particles.len() {
             let x = self.particles.pos[i];
             let inside = (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
@@ -286,7 +303,8 @@ impl Simulation {
             for e in row {
                 let before = b.events.len();
                 b.force_break((e >> 1) as usize, p, self.time_s);
-                self.energy.break_released_j += b.events[before..].iter().map(|e| e.released_j).sum::<f64>();
+                self.energy.break_released_j +=
+                    b.events[before..].iter().map(|e| e.released_j).sum::<f64>();
             }
         }
         p.remove(i);

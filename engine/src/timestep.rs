@@ -28,7 +28,10 @@ pub fn critical_step(
     contact: Option<&ContactLaw>,
     tool_laws: &[ContactLaw],
 ) -> CriticalStep {
-    let mut best = CriticalStep { dt_s: f64::INFINITY, particle: 0 };
+    let mut best = CriticalStep {
+        dt_s: f64::INFINITY,
+        particle: 0,
+    };
     let damping_factor = contact
         .into_iter()
         .chain(tool_laws)
@@ -65,7 +68,10 @@ pub fn critical_step(
         if w2 > 0.0 {
             let dt = 2.0 / w2.sqrt() * damping_factor;
             if dt < best.dt_s {
-                best = CriticalStep { dt_s: dt, particle: i };
+                best = CriticalStep {
+                    dt_s: dt,
+                    particle: i,
+                };
             }
         }
     }

@@ -47,7 +47,13 @@ pub struct ToolSums {
 }
 
 impl Tool {
-    pub fn new(name: String, mesh: TriMesh, position: Vec3, rotation: UnitQuaternion<f64>, law: ContactLaw) -> Tool {
+    pub fn new(
+        name: String,
+        mesh: TriMesh,
+        position: Vec3,
+        rotation: UnitQuaternion<f64>,
+        law: ContactLaw,
+    ) -> Tool {
         let normals = (0..mesh.triangles.len()).map(|t| mesh.normal(t)).collect();
         let reach = mesh.vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
         Tool {
@@ -113,7 +119,11 @@ impl Tool {
             while k < self.candidates.len() && self.candidates[k] < *c {
                 k += 1;
             }
-            ft.push(if k < self.candidates.len() && self.candidates[k] == *c { self.ft[k] } else { Vec3::zeros() });
+            ft.push(if k < self.candidates.len() && self.candidates[k] == *c {
+                self.ft[k]
+            } else {
+                Vec3::zeros()
+            });
         }
         self.candidates = found;
         self.ft = ft;
@@ -168,7 +178,8 @@ impl Tool {
                     let duplicate = accepted.iter().any(|(c2, f2, t2)| {
                         (c - c2).norm_squared() < tol * tol
                             || (*f2 == Feature::Face && f != Feature::Face && {
-                                let a = self.mesh.vertices[self.mesh.triangles[*t2 as usize][0] as usize];
+                                let a = self.mesh.vertices
+                                    [self.mesh.triangles[*t2 as usize][0] as usize];
                                 (c - a).dot(&self.normals[*t2 as usize]).abs() < tol
                             })
                     });
@@ -180,25 +191,45 @@ impl Tool {
             for k in 0..group {
                 let t = self.candidates[start + k].1;
                 let Some(&(c, f, _)) = accepted.iter().find(|a| a.2 == t) else {
-                    let r_eff = if self.law.model == ContactModel::Linear { 0.5 * r } else { r };
-                    sums.friction_j += self.law.released_tangential_energy(&self.ft[start + k], r_eff);
+                    let r_eff = if self.law.model == ContactModel::Linear {
+                        0.5 * r
+                    } else {
+                        r
+                    };
+                    sums.friction_j += self
+                        .law
+                        .released_tangential_energy(&self.ft[start + k], r_eff);
                     self.ft[start + k] = Vec3::zeros();
                     continue;
                 };
                 let d = xb - c;
                 let dist = d.norm();
                 // Normal from the particle towards the tool, world frame.
-                let nb = if f == Feature::Face || dist < 1e-12 * r { self.normals[t as usize] } else { d / dist };
+                let nb = if f == Feature::Face || dist < 1e-12 * r {
+                    self.normals[t as usize]
+                } else {
+                    d / dist
+                };
                 let n = -(self.rotation * nb);
                 let cw = self.rotation * c + self.position;
                 let v_tool = self.velocity + self.angular_velocity.cross(&(cw - self.position));
                 let v_part = p.vel[i] + p.omega[i].cross(&(n * r));
-                let overlap = if f == Feature::Face { r - d.dot(&nb) } else { r - dist };
+                let overlap = if f == Feature::Face {
+                    r - d.dot(&nb)
+                } else {
+                    r - dist
+                };
                 let r_eff = match self.law.model {
                     ContactModel::Linear => 0.5 * r, // kn = modulus · r
                     ContactModel::HertzMindlin => r, // sphere on a rigid half-space
                 };
-                let g = ContactGeometry { n, overlap, r_eff, m_eff: p.mass[i], vrel: v_tool - v_part };
+                let g = ContactGeometry {
+                    n,
+                    overlap,
+                    r_eff,
+                    m_eff: p.mass[i],
+                    vrel: v_tool - v_part,
+                };
                 let out = self.law.apply(&g, &mut self.ft[start + k], dt);
                 p.force[i] += out.force;
                 p.torque[i] += (n * r).cross(&out.force);
@@ -216,6 +247,10 @@ impl Tool {
 
     /// World coordinates of the mesh vertices at the current pose.
     pub fn world_vertices(&self) -> Vec<Vec3> {
-        self.mesh.vertices.iter().map(|v| self.rotation * v + self.position).collect()
+        self.mesh
+            .vertices
+            .iter()
+            .map(|v| self.rotation * v + self.position)
+            .collect()
     }
 }

@@ -13,7 +13,10 @@ pub fn bonded_block(n: usize, strength_pa: f64, v0: f64) -> Scenario {
         seed: 7,
         scene: Scene::Generic(GenericScene {
             rock: RockSpec {
-                region: RegionSpec::Box { min_m: [0.0; 3], max_m: [2.0 * side, side, side] },
+                region: RegionSpec::Box {
+                    min_m: [0.0; 3],
+                    max_m: [2.0 * side, side, side],
+                },
                 radius_min_m: r_min,
                 radius_max_m: 1.5 * r_min,
                 density_kg_m3: 2700.0,

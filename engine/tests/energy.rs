@@ -16,8 +16,15 @@ fn undamped_bonded_packing_conserves_energy_over_1e5_steps() {
         sim.step().unwrap();
     }
     let e = &sim.energy.last;
-    assert!(e.kinetic_j > 0.1 * e.bond_strain_j, "energy must have been exchanged: {e:?}");
-    assert!(sim.energy.worst_error < 1e-4, "energy drift {:.3e}", sim.energy.worst_error);
+    assert!(
+        e.kinetic_j > 0.1 * e.bond_strain_j,
+        "energy must have been exchanged: {e:?}"
+    );
+    assert!(
+        sim.energy.worst_error < 1e-4,
+        "energy drift {:.3e}",
+        sim.energy.worst_error
+    );
 }
 
 /// Frictional collisions: energy lost to friction and damping is booked, so the
@@ -38,7 +45,17 @@ fn granular_gas_energy_balance_closes_with_friction_and_damping() {
         sim.step().unwrap();
     }
     let e = &sim.energy.last;
-    assert!(e.friction_dissipated_j > 0.0 && e.damping_dissipated_j > 0.0, "{e:?}");
-    assert!(e.friction_dissipated_j + e.damping_dissipated_j > 0.05 * e.kinetic_j, "too few collisions: {e:?}");
-    assert!(sim.energy.worst_error < 1e-2, "energy balance error {:.3e}", sim.energy.worst_error);
+    assert!(
+        e.friction_dissipated_j > 0.0 && e.damping_dissipated_j > 0.0,
+        "{e:?}"
+    );
+    assert!(
+        e.friction_dissipated_j + e.damping_dissipated_j > 0.05 * e.kinetic_j,
+        "too few collisions: {e:?}"
+    );
+    assert!(
+        sim.energy.worst_error < 1e-2,
+        "energy balance error {:.3e}",
+        sim.energy.worst_error
+    );
 }

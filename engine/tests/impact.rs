@@ -42,7 +42,11 @@ fn hertz(e_star: f64, r_star: f64, m_star: f64, v: f64) -> Hertz {
     let delta_max = (15.0 * m_star * v * v / (16.0 * e_star * r_star.sqrt())).powf(0.4);
     let f_max = 4.0 / 3.0 * e_star * r_star.sqrt() * delta_max.powf(1.5);
     let t_c = 2.87 * (m_star * m_star / (r_star * e_star * e_star * v)).powf(0.2);
-    Hertz { f_max, delta_max, t_c }
+    Hertz {
+        f_max,
+        delta_max,
+        t_c,
+    }
 }
 
 struct Measured {
@@ -54,7 +58,12 @@ struct Measured {
 }
 
 /// Step until the contact has opened again, tracking the peak force and overlap.
-fn measure(sim: &mut Simulation, overlap: impl Fn(&Simulation) -> f64, force: impl Fn(&Simulation) -> f64, watch: usize) -> Measured {
+fn measure(
+    sim: &mut Simulation,
+    overlap: impl Fn(&Simulation) -> f64,
+    force: impl Fn(&Simulation) -> f64,
+    watch: usize,
+) -> Measured {
     let (mut f_max, mut delta_max, mut steps_in_contact) = (0.0f64, 0.0f64, 0u64);
     let mut touched = false;
     for _ in 0..2_000_000 {
@@ -82,7 +91,10 @@ fn measure(sim: &mut Simulation, overlap: impl Fn(&Simulation) -> f64, force: im
 
 fn within(what: &str, got: f64, want: f64, tol: f64) {
     let rel = (got - want).abs() / want.abs();
-    assert!(rel <= tol, "{what}: got {got:.5e}, want {want:.5e} (rel. error {rel:.2e} > {tol})");
+    assert!(
+        rel <= tol,
+        "{what}: got {got:.5e}, want {want:.5e} (rel. error {rel:.2e} > {tol})"
+    );
 }
 
 /// Two equal spheres, each at `v` head-on.
@@ -98,11 +110,24 @@ fn sphere_pair(r: f64, e: f64, nu: f64, rho: f64, v: f64) -> (Measured, Hertz) {
     let expect = hertz(e_star, 0.5 * r, 0.5 * m, 2.0 * v);
     let law = rock_contact_law(&material(e, nu, 1.0, 0.0));
     let dt = expect.t_c / 4000.0;
-    let mut sim = Simulation::new(p, None, Some(Contacts::new(law)), vec![], settings(dt, 0.1 * r));
+    let mut sim = Simulation::new(
+        p,
+        None,
+        Some(Contacts::new(law)),
+        vec![],
+        settings(dt, 0.1 * r),
+    );
     let got = measure(
         &mut sim,
         |s| 2.0 * r - (s.particles.pos[1] - s.particles.pos[0]).norm(),
-        |s| s.contacts.as_ref().unwrap().slots.first().map_or(0.0, |sl| sl.force.norm()),
+        |s| {
+            s.contacts
+                .as_ref()
+                .unwrap()
+                .slots
+                .first()
+                .map_or(0.0, |sl| sl.force.norm())
+        },
         1,
     );
     (got, expect)
@@ -134,7 +159,13 @@ fn case_1b_limestone_spheres_head_on_match_hertz() {
 }
 
 /// A sphere dropped onto the top face (z = 0) of a large box tool.
-fn onto_plane(r: f64, mat: ContactSpec, rho: f64, v: Vec3, dt_per_tc: f64) -> (Measured, Hertz, f64) {
+fn onto_plane(
+    r: f64,
+    mat: ContactSpec,
+    rho: f64,
+    v: Vec3,
+    dt_per_tc: f64,
+) -> (Measured, Hertz, f64) {
     let mut p = Particles::default();
     p.push(Vec3::new(0.0, 0.0, r * 1.01), r, 0, rho);
     p.vel[0] = v;
@@ -143,7 +174,9 @@ fn onto_plane(r: f64, mat: ContactSpec, rho: f64, v: Vec3, dt_per_tc: f64) -> (M
     let expect = hertz(e / (1.0 - nu * nu), r, m, -v.z);
     let spec = ToolSpec {
         name: "plane".into(),
-        shape: ToolShape::Box { half_extents_m: [100.0 * r, 100.0 * r, 10.0 * r] },
+        shape: ToolShape::Box {
+            half_extents_m: [100.0 * r, 100.0 * r, 10.0 * r],
+        },
         position_m: [0.0, 0.0, -10.0 * r],
         rotation_rad: [0.0; 3],
         velocity_m_s: [0.0; 3],
@@ -159,7 +192,12 @@ fn onto_plane(r: f64, mat: ContactSpec, rho: f64, v: Vec3, dt_per_tc: f64) -> (M
     let tool = tool_of(&spec, "tool", Some(&mat)).unwrap();
     let dt = expect.t_c / dt_per_tc;
     let mut sim = Simulation::new(p, None, None, vec![tool], settings(dt, 0.1 * r));
-    let got = measure(&mut sim, |s| r - s.particles.pos[0].z, |s| s.tools[0].force.norm(), 0);
+    let got = measure(
+        &mut sim,
+        |s| r - s.particles.pos[0].z,
+        |s| s.tools[0].force.norm(),
+        0,
+    );
     (got, expect, m)
 }
 
@@ -202,8 +240,18 @@ fn case_4_oblique_impact_in_gross_sliding_meets_rigid_body_limits() {
         let (vt, vn) = (speed * th.sin(), speed * th.cos());
         let mat = material(380e9, 0.23, e, mu);
         let (got, _, _) = onto_plane(r, mat, 4000.0, Vec3::new(vt, 0.0, -vn), 2000.0);
-        within(&format!("{deg}°: v't"), got.v_after.x, vt - mu * (1.0 + e) * vn, 0.03);
-        within(&format!("{deg}°: ω'"), got.w_after.y, 2.5 * mu * (1.0 + e) * vn / r, 0.03);
+        within(
+            &format!("{deg}°: v't"),
+            got.v_after.x,
+            vt - mu * (1.0 + e) * vn,
+            0.03,
+        );
+        within(
+            &format!("{deg}°: ω'"),
+            got.w_after.y,
+            2.5 * mu * (1.0 + e) * vn / r,
+            0.03,
+        );
         checked += 1;
     }
     assert!(checked >= 4);

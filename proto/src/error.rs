@@ -10,7 +10,10 @@ pub struct FieldError {
 
 impl FieldError {
     pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        FieldError { field: field.into(), reason: reason.into() }
+        FieldError {
+            field: field.into(),
+            reason: reason.into(),
+        }
     }
 }
 
@@ -39,6 +42,12 @@ pub struct ApiError {
 
 impl ApiError {
     pub fn new(code: &str, message: impl Into<String>, field: Option<String>) -> Self {
-        ApiError { error: ErrorBody { code: code.into(), message: message.into(), field } }
+        ApiError {
+            error: ErrorBody {
+                code: code.into(),
+                message: message.into(),
+                field,
+            },
+        }
     }
 }

@@ -16,8 +16,13 @@ pub enum JobState {
 }
 
 impl JobState {
-    pub const ALL: [JobState; 5] =
-        [JobState::Queued, JobState::Running, JobState::Succeeded, JobState::Failed, JobState::Cancelled];
+    pub const ALL: [JobState; 5] = [
+        JobState::Queued,
+        JobState::Running,
+        JobState::Succeeded,
+        JobState::Failed,
+        JobState::Cancelled,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -34,7 +39,10 @@ impl JobState {
     }
 
     pub fn is_terminal(self) -> bool {
-        matches!(self, JobState::Succeeded | JobState::Failed | JobState::Cancelled)
+        matches!(
+            self,
+            JobState::Succeeded | JobState::Failed | JobState::Cancelled
+        )
     }
 }
 
@@ -202,12 +210,18 @@ pub fn parse_forces_csv_row(line: &str) -> Result<ForceSample, String> {
             }
         }
         let end = end.ok_or("unterminated quoted tool name")?;
-        (name, q[end..].strip_prefix(',').ok_or("missing force columns")?)
+        (
+            name,
+            q[end..].strip_prefix(',').ok_or("missing force columns")?,
+        )
     } else {
         let (t, r) = rest.split_once(',').ok_or("missing force columns")?;
         (t.to_string(), r)
     };
-    let num = |s: &str| s.parse::<f64>().map_err(|e| format!("bad number {s:?}: {e}"));
+    let num = |s: &str| {
+        s.parse::<f64>()
+            .map_err(|e| format!("bad number {s:?}: {e}"))
+    };
     let v: Vec<f64> = rest.split(',').map(num).collect::<Result<_, _>>()?;
     if v.len() != 6 {
         return Err(format!("expected 6 force/torque columns, got {}", v.len()));
@@ -225,12 +239,21 @@ mod tests {
     use super::*;
 
     fn sample(tool: &str, x: f64) -> ForceSample {
-        ForceSample { time_s: 1e-7 * x, tool: tool.into(), force_n: [x, -0.0, 1.0 / 3.0], torque_nm: [1e-300, 2.5e20, -x] }
+        ForceSample {
+            time_s: 1e-7 * x,
+            tool: tool.into(),
+            force_n: [x, -0.0, 1.0 / 3.0],
+            torque_nm: [1e-300, 2.5e20, -x],
+        }
     }
 
     #[test]
     fn csv_round_trips_exactly() {
-        for s in [sample("pick", 0.1), sample("a,\"b\"", 7.0), sample("x", f64::MIN_POSITIVE)] {
+        for s in [
+            sample("pick", 0.1),
+            sample("a,\"b\"", 7.0),
+            sample("x", f64::MIN_POSITIVE),
+        ] {
             let row = forces_csv_row(&s);
             assert!(row.ends_with('\n'));
             let back = parse_forces_csv_row(row.trim_end_matches('\n')).unwrap();

@@ -80,9 +80,17 @@ pub struct BoxSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RegionSpec {
-    Box { min_m: [f64; 3], max_m: [f64; 3] },
+    Box {
+        min_m: [f64; 3],
+        max_m: [f64; 3],
+    },
     /// Circular cylinder from `base_m` along the unit vector `axis`.
-    Cylinder { base_m: [f64; 3], axis: [f64; 3], radius_m: f64, length_m: f64 },
+    Cylinder {
+        base_m: [f64; 3],
+        axis: [f64; 3],
+        radius_m: f64,
+        length_m: f64,
+    },
 }
 
 /// The rock: a dense random packing of spheres, bonded to their neighbours.
@@ -165,7 +173,12 @@ pub enum ToolShape {
     /// Axis-aligned (in the tool frame) box with half extents.
     Box { half_extents_m: [f64; 3] },
     /// Closed cylinder along the tool-frame z axis, z ∈ [0, length].
-    Cylinder { radius_m: f64, length_m: f64, #[serde(default = "default_segments")] segments: u32 },
+    Cylinder {
+        radius_m: f64,
+        length_m: f64,
+        #[serde(default = "default_segments")]
+        segments: u32,
+    },
     /// Disc cutter with its axle along the tool-frame y axis.
     DiscCutter {
         radius_m: f64,
@@ -178,9 +191,18 @@ pub enum ToolShape {
         segments: u32,
     },
     /// Cone with apex at the tool origin, axis +z.
-    Cone { half_angle_rad: f64, height_m: f64, #[serde(default = "default_segments")] segments: u32 },
+    Cone {
+        half_angle_rad: f64,
+        height_m: f64,
+        #[serde(default = "default_segments")]
+        segments: u32,
+    },
     /// Binary or ASCII STL, base64-encoded, coordinates multiplied by `scale` to get metres.
-    Stl { data_base64: String, #[serde(default = "one")] scale: f64 },
+    Stl {
+        data_base64: String,
+        #[serde(default = "one")]
+        scale: f64,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -233,7 +255,11 @@ pub struct TimeStepSpec {
 
 impl Default for TimeStepSpec {
     fn default() -> Self {
-        TimeStepSpec { safety_factor: default_safety(), fixed_s: None, force: false }
+        TimeStepSpec {
+            safety_factor: default_safety(),
+            fixed_s: None,
+            force: false,
+        }
     }
 }
 

@@ -12,7 +12,10 @@ fn finite(path: &str, v: f64) -> Check {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(FieldError::new(path, format!("must be a finite number, got {v}")))
+        Err(FieldError::new(
+            path,
+            format!("must be a finite number, got {v}"),
+        ))
     }
 }
 
@@ -30,7 +33,10 @@ fn in_range(path: &str, v: f64, lo: f64, hi: f64) -> Check {
     if (lo..=hi).contains(&v) {
         Ok(())
     } else {
-        Err(FieldError::new(path, format!("must be in [{lo}, {hi}], got {v}")))
+        Err(FieldError::new(
+            path,
+            format!("must be in [{lo}, {hi}], got {v}"),
+        ))
     }
 }
 
@@ -71,7 +77,10 @@ impl Scenario {
         if self.version != SCENARIO_VERSION {
             return Err(FieldError::new(
                 "version",
-                format!("unsupported scenario version {}, this server reads {SCENARIO_VERSION}", self.version),
+                format!(
+                    "unsupported scenario version {}, this server reads {SCENARIO_VERSION}",
+                    self.version
+                ),
             ));
         }
         match &self.scene {
@@ -89,12 +98,20 @@ impl GenericScene {
         }
         for (a, ta) in self.tools.iter().enumerate() {
             if self.tools[..a].iter().any(|tb| tb.name == ta.name) {
-                return Err(FieldError::new(format!("{p}.tools[{a}].name"), format!("duplicate tool name {:?}", ta.name)));
+                return Err(FieldError::new(
+                    format!("{p}.tools[{a}].name"),
+                    format!("duplicate tool name {:?}", ta.name),
+                ));
             }
         }
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)?;
         vec3(&format!("{p}.gravity_m_s2"), &self.gravity_m_s2)?;
-        in_range(&format!("{p}.initial_velocity_m_s"), self.initial_velocity_m_s, 0.0, 1e3)?;
+        in_range(
+            &format!("{p}.initial_velocity_m_s"),
+            self.initial_velocity_m_s,
+            0.0,
+            1e3,
+        )?;
         if let Some(d) = &self.domain {
             boxed(&format!("{p}.domain"), &d.min_m, &d.max_m)?;
         }
@@ -106,7 +123,12 @@ impl RockSpec {
     fn validate(&self, p: &str) -> Check {
         match &self.region {
             RegionSpec::Box { min_m, max_m } => boxed(&format!("{p}.region"), min_m, max_m)?,
-            RegionSpec::Cylinder { base_m, axis, radius_m, length_m } => {
+            RegionSpec::Cylinder {
+                base_m,
+                axis,
+                radius_m,
+                length_m,
+            } => {
                 vec3(&format!("{p}.region.base_m"), base_m)?;
                 unit_axis(&format!("{p}.region.axis"), axis)?;
                 positive(&format!("{p}.region.radius_m"), *radius_m)?;
@@ -116,7 +138,10 @@ impl RockSpec {
         positive(&format!("{p}.radius_min_m"), self.radius_min_m)?;
         positive(&format!("{p}.radius_max_m"), self.radius_max_m)?;
         if self.radius_max_m < self.radius_min_m {
-            return Err(FieldError::new(format!("{p}.radius_max_m"), "must be >= radius_min_m"));
+            return Err(FieldError::new(
+                format!("{p}.radius_max_m"),
+                "must be >= radius_min_m",
+            ));
         }
         if self.radius_max_m > MAX_RADIUS_RATIO * self.radius_min_m {
             return Err(FieldError::new(
@@ -131,9 +156,24 @@ impl RockSpec {
         if let Some(b) = &self.bond {
             let q = format!("{p}.bond");
             positive(&format!("{q}.modulus_pa"), b.modulus_pa)?;
-            in_range(&format!("{q}.shear_stiffness_ratio"), b.shear_stiffness_ratio, 0.0, 10.0)?;
-            in_range(&format!("{q}.tensile_strength_pa"), b.tensile_strength_pa, 0.0, f64::MAX)?;
-            in_range(&format!("{q}.shear_strength_pa"), b.shear_strength_pa, 0.0, f64::MAX)?;
+            in_range(
+                &format!("{q}.shear_stiffness_ratio"),
+                b.shear_stiffness_ratio,
+                0.0,
+                10.0,
+            )?;
+            in_range(
+                &format!("{q}.tensile_strength_pa"),
+                b.tensile_strength_pa,
+                0.0,
+                f64::MAX,
+            )?;
+            in_range(
+                &format!("{q}.shear_strength_pa"),
+                b.shear_strength_pa,
+                0.0,
+                f64::MAX,
+            )?;
             in_range(&format!("{q}.radius_factor"), b.radius_factor, 1e-3, 2.0)?;
             in_range(&format!("{q}.gap_tolerance"), b.gap_tolerance, 0.0, 1.0)?;
         }
@@ -143,7 +183,12 @@ impl RockSpec {
             in_range(&format!("{q}.poisson_ratio"), c.poisson_ratio, -0.99, 0.49)?;
             in_range(&format!("{q}.friction"), c.friction, 0.0, 10.0)?;
             in_range(&format!("{q}.restitution"), c.restitution, 0.0, 1.0)?;
-            in_range(&format!("{q}.shear_stiffness_ratio"), c.shear_stiffness_ratio, 0.0, 10.0)?;
+            in_range(
+                &format!("{q}.shear_stiffness_ratio"),
+                c.shear_stiffness_ratio,
+                0.0,
+                10.0,
+            )?;
         }
         Ok(())
     }
@@ -152,7 +197,10 @@ impl RockSpec {
 impl ToolSpec {
     fn validate(&self, p: &str) -> Check {
         if self.name.is_empty() || self.name.len() > 64 {
-            return Err(FieldError::new(format!("{p}.name"), "must be 1 to 64 characters"));
+            return Err(FieldError::new(
+                format!("{p}.name"),
+                "must be 1 to 64 characters",
+            ));
         }
         let s = format!("{p}.shape");
         match &self.shape {
@@ -161,22 +209,44 @@ impl ToolSpec {
                     positive(&format!("{s}.half_extents_m[{k}]"), *h)?;
                 }
             }
-            ToolShape::Cylinder { radius_m, length_m, segments } => {
+            ToolShape::Cylinder {
+                radius_m,
+                length_m,
+                segments,
+            } => {
                 positive(&format!("{s}.radius_m"), *radius_m)?;
                 positive(&format!("{s}.length_m"), *length_m)?;
                 segments_ok(&format!("{s}.segments"), *segments)?;
             }
-            ToolShape::DiscCutter { radius_m, tip_width_m, flank_half_angle_rad, hub_radius_m, segments } => {
+            ToolShape::DiscCutter {
+                radius_m,
+                tip_width_m,
+                flank_half_angle_rad,
+                hub_radius_m,
+                segments,
+            } => {
                 positive(&format!("{s}.radius_m"), *radius_m)?;
                 positive(&format!("{s}.tip_width_m"), *tip_width_m)?;
-                in_range(&format!("{s}.flank_half_angle_rad"), *flank_half_angle_rad, 0.0, 1.4)?;
+                in_range(
+                    &format!("{s}.flank_half_angle_rad"),
+                    *flank_half_angle_rad,
+                    0.0,
+                    1.4,
+                )?;
                 positive(&format!("{s}.hub_radius_m"), *hub_radius_m)?;
                 if hub_radius_m >= radius_m {
-                    return Err(FieldError::new(format!("{s}.hub_radius_m"), "must be below radius_m"));
+                    return Err(FieldError::new(
+                        format!("{s}.hub_radius_m"),
+                        "must be below radius_m",
+                    ));
                 }
                 segments_ok(&format!("{s}.segments"), *segments)?;
             }
-            ToolShape::Cone { half_angle_rad, height_m, segments } => {
+            ToolShape::Cone {
+                half_angle_rad,
+                height_m,
+                segments,
+            } => {
                 in_range(&format!("{s}.half_angle_rad"), *half_angle_rad, 0.01, 1.55)?;
                 positive(&format!("{s}.height_m"), *height_m)?;
                 segments_ok(&format!("{s}.segments"), *segments)?;
@@ -191,12 +261,28 @@ impl ToolSpec {
         vec3(&format!("{p}.position_m"), &self.position_m)?;
         vec3(&format!("{p}.rotation_rad"), &self.rotation_rad)?;
         vec3(&format!("{p}.velocity_m_s"), &self.velocity_m_s)?;
-        vec3(&format!("{p}.angular_velocity_rad_s"), &self.angular_velocity_rad_s)?;
+        vec3(
+            &format!("{p}.angular_velocity_rad_s"),
+            &self.angular_velocity_rad_s,
+        )?;
         let c = format!("{p}.contact");
-        positive(&format!("{c}.stiffness_modulus_pa"), self.contact.stiffness_modulus_pa)?;
+        positive(
+            &format!("{c}.stiffness_modulus_pa"),
+            self.contact.stiffness_modulus_pa,
+        )?;
         in_range(&format!("{c}.friction"), self.contact.friction, 0.0, 10.0)?;
-        in_range(&format!("{c}.restitution"), self.contact.restitution, 0.0, 1.0)?;
-        in_range(&format!("{c}.shear_stiffness_ratio"), self.contact.shear_stiffness_ratio, 0.0, 10.0)
+        in_range(
+            &format!("{c}.restitution"),
+            self.contact.restitution,
+            0.0,
+            1.0,
+        )?;
+        in_range(
+            &format!("{c}.shear_stiffness_ratio"),
+            self.contact.shear_stiffness_ratio,
+            0.0,
+            10.0,
+        )
     }
 }
 
@@ -204,21 +290,37 @@ fn segments_ok(path: &str, n: u32) -> Check {
     if (3..=4096).contains(&n) {
         Ok(())
     } else {
-        Err(FieldError::new(path, format!("must be in [3, 4096], got {n}")))
+        Err(FieldError::new(
+            path,
+            format!("must be in [3, 4096], got {n}"),
+        ))
     }
 }
 
 impl RunSpec {
     fn validate(&self, p: &str) -> Check {
         positive(&format!("{p}.duration_s"), self.duration_s)?;
-        in_range(&format!("{p}.time_step.safety_factor"), self.time_step.safety_factor, 1e-6, 1.0)?;
+        in_range(
+            &format!("{p}.time_step.safety_factor"),
+            self.time_step.safety_factor,
+            1e-6,
+            1.0,
+        )?;
         if let Some(dt) = self.time_step.fixed_s {
             positive(&format!("{p}.time_step.fixed_s"), dt)?;
         }
         positive(&format!("{p}.force_interval_s"), self.force_interval_s)?;
-        in_range(&format!("{p}.snapshot_interval_s"), self.snapshot_interval_s, 0.0, f64::MAX)?;
+        in_range(
+            &format!("{p}.snapshot_interval_s"),
+            self.snapshot_interval_s,
+            0.0,
+            f64::MAX,
+        )?;
         if self.energy_interval_steps == 0 {
-            return Err(FieldError::new(format!("{p}.energy_interval_steps"), "must be >= 1"));
+            return Err(FieldError::new(
+                format!("{p}.energy_interval_steps"),
+                "must be >= 1",
+            ));
         }
         positive(&format!("{p}.energy_error_limit"), self.energy_error_limit)
     }

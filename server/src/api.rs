@@ -60,14 +60,27 @@ impl IntoResponse for AppError {
             AppError::NotFound(m) => (StatusCode::NOT_FOUND, ApiError::new("not_found", m, None)),
             AppError::Invalid(e) => (
                 StatusCode::UNPROCESSABLE_ENTITY,
-                ApiError::new("invalid_scenario", format!("{}: {}", e.field, e.reason), Some(e.field)),
+                ApiError::new(
+                    "invalid_scenario",
+                    format!("{}: {}", e.field, e.reason),
+                    Some(e.field),
+                ),
             ),
-            AppError::BadRequest(m, field) => (StatusCode::BAD_REQUEST, ApiError::new("bad_request", m, field)),
+            AppError::BadRequest(m, field) => (
+                StatusCode::BAD_REQUEST,
+                ApiError::new("bad_request", m, field),
+            ),
             AppError::Conflict(code, m) => (StatusCode::CONFLICT, ApiError::new(code, m, None)),
-            AppError::TooLarge(m) => (StatusCode::PAYLOAD_TOO_LARGE, ApiError::new("payload_too_large", m, None)),
+            AppError::TooLarge(m) => (
+                StatusCode::PAYLOAD_TOO_LARGE,
+                ApiError::new("payload_too_large", m, None),
+            ),
             AppError::Internal(m) => {
                 tracing::error!("internal error: {m}");
-                (StatusCode::INTERNAL_SERVER_ERROR, ApiError::new("internal", "internal server error", None))
+                (
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    ApiError::new("internal", "internal server error", None),
+                )
             }
         };
         (status, Json(body)).into_response()
@@ -78,7 +91,9 @@ impl From<JobsError> for AppError {
     fn from(e: JobsError) -> Self {
         match e {
             JobsError::NotFound(id) => AppError::NotFound(format!("no job {id}")),
-            e @ JobsError::NotCancellable(..) => AppError::Conflict("not_cancellable", e.to_string()),
+            e @ JobsError::NotCancellable(..) => {
+                AppError::Conflict("not_cancellable", e.to_string())
+            }
             e => AppError::Internal(e.to_string()),
         }
     }
@@ -91,12 +106,17 @@ async fn not_found() -> AppError {
 }
 
 fn job_id(s: &str) -> ApiResult<u64> {
-    s.parse().map_err(|_| AppError::NotFound(format!("no job {s:?}")))
+    s.parse()
+        .map_err(|_| AppError::NotFound(format!("no job {s:?}")))
 }
 
 /// Run store work off the async threads.
-async fn blocking<T: Send + 'static>(f: impl FnOnce() -> ApiResult<T> + Send + 'static) -> ApiResult<T> {
-    tokio::task::spawn_blocking(f).await.map_err(|e| AppError::Internal(e.to_string()))?
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> ApiResult<T> + Send + 'static,
+) -> ApiResult<T> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| AppError::Internal(e.to_string()))?
 }
 
 async fn healthz() -> Json<serde_json::Value> {
@@ -125,7 +145,10 @@ async fn submit(
     let Query(q) = q.map_err(|e| AppError::BadRequest(e.body_text(), Some("priority".into())))?;
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            AppError::TooLarge(format!("the scenario exceeds the limit of {} bytes", st.max_body_bytes))
+            AppError::TooLarge(format!(
+                "the scenario exceeds the limit of {} bytes",
+                st.max_body_bytes
+            ))
         } else {
             AppError::BadRequest(e.body_text(), None)
         }
@@ -158,7 +181,9 @@ async fn list(State(st): State<AppState>, Query(q): Query<ListQuery>) -> ApiResu
     };
     let jobs = st.jobs.clone();
     let limit = q.limit.unwrap_or(100).min(10_000);
-    Ok(Json(JobList { jobs: blocking(move || Ok(jobs.list(state, limit)?)).await? }))
+    Ok(Json(JobList {
+        jobs: blocking(move || Ok(jobs.list(state, limit)?)).await?,
+    }))
 }
 
 async fn job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
@@ -176,7 +201,11 @@ async fn cancel(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult
 async fn live(st: &AppState, id: &str) -> ApiResult<Arc<crate::jobs::LiveJob>> {
     let id = job_id(id)?;
     let jobs = st.jobs.clone();
-    blocking(move || jobs.live(id)?.ok_or_else(|| AppError::NotFound(format!("no job {id}")))).await
+    blocking(move || {
+        jobs.live(id)?
+            .ok_or_else(|| AppError::NotFound(format!("no job {id}")))
+    })
+    .await
 }
 
 #[derive(Deserialize)]
@@ -188,12 +217,21 @@ struct ForcesQuery {
     tail: Option<usize>,
 }
 
-async fn forces(State(st): State<AppState>, Path(id): Path<String>, Query(q): Query<ForcesQuery>) -> ApiResult<Response> {
+async fn forces(
+    State(st): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<ForcesQuery>,
+) -> ApiResult<Response> {
     let job = live(&st, &id).await?;
     let csv = match q.format.as_deref() {
         None | Some("json") => false,
         Some("csv") => true,
-        Some(f) => return Err(AppError::BadRequest(format!("unknown format {f:?}; use json or csv"), Some("format".into()))),
+        Some(f) => {
+            return Err(AppError::BadRequest(
+                format!("unknown format {f:?}; use json or csv"),
+                Some("format".into()),
+            ))
+        }
     };
     let all = job.forces();
     let mut first = match q.from {
@@ -208,7 +246,11 @@ async fn forces(State(st): State<AppState>, Path(id): Path<String>, Query(q): Qu
         let body = forces_csv(slice);
         Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response())
     } else {
-        Ok(Json(ForceHistory { first: first as u64, samples: slice.to_vec() }).into_response())
+        Ok(Json(ForceHistory {
+            first: first as u64,
+            samples: slice.to_vec(),
+        })
+        .into_response())
     }
 }
 
@@ -226,9 +268,17 @@ async fn forces_stream(
 ) -> ApiResult<Response> {
     let job = live(&st, &id).await?;
     let last = match headers.get("last-event-id") {
-        Some(v) => Some(v.to_str().ok().and_then(|s| s.trim().parse::<u64>().ok()).ok_or_else(|| {
-            AppError::BadRequest("Last-Event-ID must be a sample index".into(), Some("Last-Event-ID".into()))
-        })?),
+        Some(v) => Some(
+            v.to_str()
+                .ok()
+                .and_then(|s| s.trim().parse::<u64>().ok())
+                .ok_or_else(|| {
+                    AppError::BadRequest(
+                        "Last-Event-ID must be a sample index".into(),
+                        Some("Last-Event-ID".into()),
+                    )
+                })?,
+        ),
         None => q.after,
     };
     Ok(stream::force_stream(job, last.map_or(0, |n| n + 1)).into_response())
@@ -237,11 +287,19 @@ async fn forces_stream(
 async fn result(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
     let id = job_id(&id)?;
     let jobs = st.jobs.clone();
-    let row = blocking(move || jobs.store.get(id).map_err(|e| AppError::Internal(e.to_string()))).await?;
+    let row = blocking(move || {
+        jobs.store
+            .get(id)
+            .map_err(|e| AppError::Internal(e.to_string()))
+    })
+    .await?;
     let row = row.ok_or_else(|| AppError::NotFound(format!("no job {id}")))?;
     match row.result_json {
         Some(r) => Ok(([(header::CONTENT_TYPE, "application/json")], r).into_response()),
-        None => Err(AppError::Conflict("not_ready", format!("job {id} is {} and has no result", row.state))),
+        None => Err(AppError::Conflict(
+            "not_ready",
+            format!("job {id} is {} and has no result", row.state),
+        )),
     }
 }
 
@@ -253,24 +311,38 @@ async fn mcap(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<R
         Err(_) => {
             return Err(AppError::Conflict(
                 "not_ready",
-                format!("job {} is {}; its MCAP file is written when it ends", job.id, job.status().state),
+                format!(
+                    "job {} is {}; its MCAP file is written when it ends",
+                    job.id,
+                    job.status().state
+                ),
             ))
         }
     };
-    let len = file.metadata().await.map(|m| m.len()).map_err(|e| AppError::Internal(e.to_string()))?;
+    let len = file
+        .metadata()
+        .await
+        .map(|m| m.len())
+        .map_err(|e| AppError::Internal(e.to_string()))?;
     let body = Body::from_stream(tokio_util::io::ReaderStream::new(file));
     Ok((
         [
             (header::CONTENT_TYPE, "application/octet-stream".to_string()),
             (header::CONTENT_LENGTH, len.to_string()),
-            (header::CONTENT_DISPOSITION, format!("attachment; filename=\"job-{}.mcap\"", job.id)),
+            (
+                header::CONTENT_DISPOSITION,
+                format!("attachment; filename=\"job-{}.mcap\"", job.id),
+            ),
         ],
         body,
     )
         .into_response())
 }
 
-async fn vtu(State(st): State<AppState>, Path((id, file)): Path<(String, String)>) -> ApiResult<Response> {
+async fn vtu(
+    State(st): State<AppState>,
+    Path((id, file)): Path<(String, String)>,
+) -> ApiResult<Response> {
     let job = live(&st, &id).await?;
     let k: u64 = file
         .strip_suffix(".vtu")
@@ -278,12 +350,19 @@ async fn vtu(State(st): State<AppState>, Path((id, file)): Path<(String, String)
         .ok_or_else(|| AppError::NotFound(format!("no snapshot {file:?}; ask for K.vtu")))?;
     let files = st.jobs.job_dir(job.id);
     let points = blocking(move || {
-        let Some(path) = files.mcap_for_reading() else { return Ok(None) };
+        let Some(path) = files.mcap_for_reading() else {
+            return Ok(None);
+        };
         snapshots::read_snapshot(&path, k).map_err(|e| AppError::Internal(e.to_string()))
     })
     .await?;
-    let points = points.ok_or_else(|| AppError::NotFound(format!("job {} has no snapshot {k}", job.id)))?;
-    Ok(([(header::CONTENT_TYPE, "application/xml")], vtk::to_vtu(&points)).into_response())
+    let points =
+        points.ok_or_else(|| AppError::NotFound(format!("job {} has no snapshot {k}", job.id)))?;
+    Ok((
+        [(header::CONTENT_TYPE, "application/xml")],
+        vtk::to_vtu(&points),
+    )
+        .into_response())
 }
 
 async fn metrics(State(st): State<AppState>) -> ApiResult<Response> {
@@ -310,8 +389,10 @@ async fn metrics(State(st): State<AppState>) -> ApiResult<Response> {
 
 /// Serve until SIGINT or SIGTERM, then checkpoint the running jobs and stop.
 pub fn serve(args: ServeArgs) -> Result<(), String> {
-    std::fs::create_dir_all(args.data.join("jobs")).map_err(|e| format!("{}: {e}", args.data.display()))?;
-    let store = Store::open(&args.data.join("rockcut.sqlite")).map_err(|e| format!("store: {e}"))?;
+    std::fs::create_dir_all(args.data.join("jobs"))
+        .map_err(|e| format!("{}: {e}", args.data.display()))?;
+    let store =
+        Store::open(&args.data.join("rockcut.sqlite")).map_err(|e| format!("store: {e}"))?;
     let cores = crate::default_threads();
     let workers = args.jobs.max(1);
     let cfg = JobsConfig {
@@ -322,16 +403,25 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
             checkpoint_every_intervals: args.checkpoint_every_samples,
         },
     };
-    tracing::info!("{workers} concurrent job(s), {} thread(s) each, data in {}", cfg.exec.threads, args.data.display());
+    tracing::info!(
+        "{workers} concurrent job(s), {} thread(s) each, data in {}",
+        cfg.exec.threads,
+        args.data.display()
+    );
     let jobs = Jobs::start(Arc::new(store), args.data.clone(), cfg).map_err(|e| e.to_string())?;
-    let state = AppState { jobs: jobs.clone(), max_body_bytes: args.max_body_bytes };
+    let state = AppState {
+        jobs: jobs.clone(),
+        max_body_bytes: args.max_body_bytes,
+    };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .map_err(|e| e.to_string())?;
     let served: Result<(), String> = rt.block_on(async {
-        let listener = tokio::net::TcpListener::bind(args.bind).await.map_err(|e| format!("bind {}: {e}", args.bind))?;
+        let listener = tokio::net::TcpListener::bind(args.bind)
+            .await
+            .map_err(|e| format!("bind {}: {e}", args.bind))?;
         let addr = listener.local_addr().map_err(|e| e.to_string())?;
         println!("rockcut-server listening on http://{addr}");
         use std::io::Write;

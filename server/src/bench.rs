@@ -28,7 +28,10 @@ pub fn bonded_block_scenario(n: usize) -> Scenario {
         seed: 1,
         scene: Scene::Generic(GenericScene {
             rock: RockSpec {
-                region: RegionSpec::Box { min_m: [0.0; 3], max_m: [0.10 * scale, 0.05 * scale, 0.05 * scale] },
+                region: RegionSpec::Box {
+                    min_m: [0.0; 3],
+                    max_m: [0.10 * scale, 0.05 * scale, 0.05 * scale],
+                },
                 radius_min_m: r_min,
                 radius_max_m: 1.5 * r_min,
                 density_kg_m3: 2700.0,
@@ -83,7 +86,11 @@ pub fn read_packing(path: &Path) -> Result<Packing, String> {
             .collect::<Result<_, _>>()
             .map_err(|e| format!("{}:{}: {e}", path.display(), k + 1))?;
         if v.len() != 4 || v.iter().any(|x| !x.is_finite()) || v[3] <= 0.0 {
-            return Err(format!("{}:{}: expected 'x y z r' with r > 0", path.display(), k + 1));
+            return Err(format!(
+                "{}:{}: expected 'x y z r' with r > 0",
+                path.display(),
+                k + 1
+            ));
         }
         centers.push(Vec3::new(v[0], v[1], v[2]));
         radii.push(v[3]);
@@ -91,25 +98,48 @@ pub fn read_packing(path: &Path) -> Result<Packing, String> {
     if centers.is_empty() {
         return Err(format!("{}: no particles", path.display()));
     }
-    Ok(Packing { centers, radii, solid_fraction: f64::NAN })
+    Ok(Packing {
+        centers,
+        radii,
+        solid_fraction: f64::NAN,
+    })
 }
 
 pub fn run(args: &BenchArgs) -> Result<serde_json::Value, String> {
     let given = args.packing.map(read_packing).transpose()?;
     let mut scenario = bonded_block_scenario(args.particles);
     if let (Some(p), Scene::Generic(g)) = (&given, &mut scenario.scene) {
-        let lo = p.centers.iter().zip(&p.radii).fold(Vec3::repeat(f64::INFINITY), |a, (c, r)| a.inf(&(c - Vec3::repeat(*r))));
-        let hi = p.centers.iter().zip(&p.radii).fold(Vec3::repeat(f64::NEG_INFINITY), |a, (c, r)| a.sup(&(c + Vec3::repeat(*r))));
+        let lo = p
+            .centers
+            .iter()
+            .zip(&p.radii)
+            .fold(Vec3::repeat(f64::INFINITY), |a, (c, r)| {
+                a.inf(&(c - Vec3::repeat(*r)))
+            });
+        let hi = p
+            .centers
+            .iter()
+            .zip(&p.radii)
+            .fold(Vec3::repeat(f64::NEG_INFINITY), |a, (c, r)| {
+                a.sup(&(c + Vec3::repeat(*r)))
+            });
         let rmin = p.radii.iter().cloned().fold(f64::INFINITY, f64::min);
         let rmax = p.radii.iter().cloned().fold(0.0, f64::max);
-        g.rock.region = RegionSpec::Box { min_m: [lo.x, lo.y, lo.z], max_m: [hi.x, hi.y, hi.z] };
+        g.rock.region = RegionSpec::Box {
+            min_m: [lo.x, lo.y, lo.z],
+            max_m: [hi.x, hi.y, hi.z],
+        };
         g.rock.radius_min_m = rmin;
         g.rock.radius_max_m = rmax;
     }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.threads).build().map_err(|e| e.to_string())?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()
+        .map_err(|e| e.to_string())?;
     pool.install(|| {
         let t_build = Instant::now();
-        let built = rockcut_engine::build_with_packing(&scenario, given).map_err(|e| e.to_string())?;
+        let built =
+            rockcut_engine::build_with_packing(&scenario, given).map_err(|e| e.to_string())?;
         let build_s = t_build.elapsed().as_secs_f64();
         let mut sim = built.sim;
         // One warm-up step builds the neighbour lists; it is not timed.

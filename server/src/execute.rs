@@ -2,8 +2,8 @@
 //! `result.json`, and `checkpoint.bin` while it runs. The one code path of both
 //! `rockcut-server run` and the server's jobs, so their outputs agree byte for byte.
 use crate::snapshots::{
-    decode_checkpoint, encode_checkpoint, write_atomic, CheckpointFile, Error, McapSink, RunFiles, RunMeta,
-    CHECKPOINT_FORMAT,
+    decode_checkpoint, encode_checkpoint, write_atomic, CheckpointFile, Error, McapSink, RunFiles,
+    RunMeta, CHECKPOINT_FORMAT,
 };
 use rockcut_engine::{Observer, Progress, RunEnd, Simulation};
 use rockcut_proto::job::{forces_csv_row, FORCES_CSV_HEADER};
@@ -123,8 +123,13 @@ impl Recorder<'_> {
     }
 
     fn checkpoint_due(&self) -> bool {
-        self.cfg.checkpoint_every_s.is_some_and(|s| self.last_ckpt.elapsed().as_secs_f64() >= s)
-            || self.cfg.checkpoint_every_intervals.is_some_and(|n| self.intervals_since_ckpt >= n.max(1))
+        self.cfg
+            .checkpoint_every_s
+            .is_some_and(|s| self.last_ckpt.elapsed().as_secs_f64() >= s)
+            || self
+                .cfg
+                .checkpoint_every_intervals
+                .is_some_and(|n| self.intervals_since_ckpt >= n.max(1))
     }
 }
 
@@ -148,14 +153,24 @@ impl Observer for Recorder<'_> {
     fn progress(&mut self, p: &Progress) {
         let wall = self.wall();
         let done = p.step.saturating_sub(self.step0);
-        let rate = if done > 0 { self.t0.elapsed().as_secs_f64() / done as f64 } else { f64::NAN };
+        let rate = if done > 0 {
+            self.t0.elapsed().as_secs_f64() / done as f64
+        } else {
+            f64::NAN
+        };
         self.progress = JobProgress {
-            fraction: if p.total_steps > 0 { p.step as f64 / p.total_steps as f64 } else { 0.0 },
+            fraction: if p.total_steps > 0 {
+                p.step as f64 / p.total_steps as f64
+            } else {
+                0.0
+            },
             step: p.step,
             total_steps: p.total_steps,
             simulated_time_s: p.time_s,
             wall_time_s: wall,
-            eta_s: rate.is_finite().then(|| rate * p.total_steps.saturating_sub(p.step) as f64),
+            eta_s: rate
+                .is_finite()
+                .then(|| rate * p.total_steps.saturating_sub(p.step) as f64),
             energy_error: p.energy_error,
             bonds_broken: p.bonds_broken,
             force_samples: self.forces_count,
@@ -204,7 +219,10 @@ pub fn execute(
     resume: bool,
     hooks: &mut (dyn Hooks + Send),
 ) -> Outcome {
-    let pool = match rayon::ThreadPoolBuilder::new().num_threads(cfg.threads.max(1)).build() {
+    let pool = match rayon::ThreadPoolBuilder::new()
+        .num_threads(cfg.threads.max(1))
+        .build()
+    {
         Ok(p) => p,
         Err(e) => return Outcome::Failed(format!("cannot start the worker pool: {e}")),
     };
@@ -241,10 +259,16 @@ fn run_in_pool(
     };
     let meta = RunMeta::of(scenario, &built);
     let saved = if resume && files.checkpoint().exists() {
-        match std::fs::read(files.checkpoint()).map_err(Error::from).and_then(|b| decode_checkpoint(&b)) {
+        match std::fs::read(files.checkpoint())
+            .map_err(Error::from)
+            .and_then(|b| decode_checkpoint(&b))
+        {
             Ok(c) => Some(c),
             Err(e) => {
-                tracing::warn!("{}: unreadable checkpoint ({e}); starting over", files.checkpoint().display());
+                tracing::warn!(
+                    "{}: unreadable checkpoint ({e}); starting over",
+                    files.checkpoint().display()
+                );
                 None
             }
         }
@@ -253,7 +277,8 @@ fn run_in_pool(
     };
     let (csv, mcap, forces_count, forces_bytes, snapshots, wall_base, resumed) = match saved {
         Some(c) => {
-            let (count, bytes, snaps, wall) = (c.forces_count, c.forces_bytes, c.snapshots, c.wall_time_s);
+            let (count, bytes, snaps, wall) =
+                (c.forces_count, c.forces_bytes, c.snapshots, c.wall_time_s);
             let step = c.sim.step;
             built.sim.restore(c.sim)?;
             let mut f = OpenOptions::new().write(true).open(files.forces_csv())?;

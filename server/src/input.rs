@@ -18,7 +18,9 @@ pub fn parse_scenario(bytes: &[u8]) -> Result<Scenario, FieldError> {
 
 /// The path of the value to blame: for a missing field, the field itself.
 fn field_of(path: &str, msg: &str) -> String {
-    let missing = msg.strip_prefix("missing field `").and_then(|r| r.split('`').next());
+    let missing = msg
+        .strip_prefix("missing field `")
+        .and_then(|r| r.split('`').next());
     match (path, missing) {
         (".", Some(f)) => f.to_string(),
         (p, Some(f)) => format!("{p}.{f}"),

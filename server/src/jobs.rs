@@ -67,7 +67,10 @@ pub struct LiveJob {
 
 impl LiveJob {
     pub fn status(&self) -> Status {
-        self.status.lock().unwrap_or_else(|p| p.into_inner()).clone()
+        self.status
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, Status> {
@@ -106,7 +109,9 @@ impl LiveJob {
 }
 
 pub fn now_s() -> f64 {
-    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 pub struct Jobs {
@@ -124,7 +129,11 @@ pub struct Jobs {
 impl Jobs {
     /// Open the queue on `root` (the data directory), requeue what a crash left
     /// running, and start the workers.
-    pub fn start(store: Arc<Store>, root: PathBuf, cfg: JobsConfig) -> Result<Arc<Jobs>, JobsError> {
+    pub fn start(
+        store: Arc<Store>,
+        root: PathBuf,
+        cfg: JobsConfig,
+    ) -> Result<Arc<Jobs>, JobsError> {
         let resumed = store.requeue_running()?;
         if resumed > 0 {
             tracing::info!("{resumed} job(s) were running at the last stop; they resume from their checkpoints");
@@ -163,7 +172,13 @@ impl Jobs {
 
     pub fn submit(&self, scenario: &Scenario, priority: i32) -> Result<Job, JobsError> {
         let json = serde_json::to_string(scenario).expect("a scenario serialises");
-        let id = self.store.insert(&scenario.name, scenario.scene.kind(), priority, &json, now_s())?;
+        let id = self.store.insert(
+            &scenario.name,
+            scenario.scene.kind(),
+            priority,
+            &json,
+            now_s(),
+        )?;
         self.queue.lock().unwrap().push((priority, Reverse(id)));
         self.wake.notify_one();
         Ok(self.live(id)?.ok_or(JobsError::NotFound(id))?.to_job())
@@ -174,23 +189,38 @@ impl Jobs {
         if let Some(j) = self.live.lock().unwrap().get(&id) {
             return Ok(Some(j.clone()));
         }
-        let Some(row) = self.store.get(id)? else { return Ok(None) };
-        let limit = if row.state.is_terminal() { u64::MAX } else { row.forces_count };
+        let Some(row) = self.store.get(id)? else {
+            return Ok(None);
+        };
+        let limit = if row.state.is_terminal() {
+            u64::MAX
+        } else {
+            row.forces_count
+        };
         let forces = self.load_forces(row.id, limit);
         let mut map = self.live.lock().unwrap();
-        Ok(Some(map.entry(id).or_insert_with(|| Arc::new(live_of(row, forces))).clone()))
+        Ok(Some(
+            map.entry(id)
+                .or_insert_with(|| Arc::new(live_of(row, forces)))
+                .clone(),
+        ))
     }
 
     /// The force history on disk: all of it for a finished job, up to the last
     /// checkpoint for one that will resume.
     fn load_forces(&self, id: u64, limit: u64) -> Vec<ForceSample> {
-        let Ok(f) = std::fs::File::open(self.job_dir(id).forces_csv()) else { return Vec::new() };
+        let Ok(f) = std::fs::File::open(self.job_dir(id).forces_csv()) else {
+            return Vec::new();
+        };
         let mut out = Vec::new();
         for line in std::io::BufReader::new(f).lines().skip(1) {
             if out.len() as u64 >= limit {
                 break;
             }
-            match line.map_err(|e| e.to_string()).and_then(|l| parse_forces_csv_row(&l)) {
+            match line
+                .map_err(|e| e.to_string())
+                .and_then(|l| parse_forces_csv_row(&l))
+            {
                 Ok(s) => out.push(s),
                 Err(_) => break,
             }
@@ -223,7 +253,15 @@ impl Jobs {
                     st.state = JobState::Cancelled;
                     st.finished_s = Some(now_s());
                     let n = job.forces().len() as u64;
-                    self.store.finish(id, JobState::Cancelled, None, None, &st.progress, n, now_s())?;
+                    self.store.finish(
+                        id,
+                        JobState::Cancelled,
+                        None,
+                        None,
+                        &st.progress,
+                        n,
+                        now_s(),
+                    )?;
                 }
                 JobState::Running => job.cancel.store(true, Ordering::SeqCst),
                 JobState::Cancelled => {}
@@ -242,7 +280,11 @@ impl Jobs {
     /// Sum of the step rates of the running jobs.
     pub fn steps_per_s(&self) -> f64 {
         let map = self.live.lock().unwrap();
-        map.values().map(|j| j.status()).filter(|s| s.state == JobState::Running).map(|s| s.steps_per_s).sum()
+        map.values()
+            .map(|j| j.status())
+            .filter(|s| s.state == JobState::Running)
+            .map(|s| s.steps_per_s)
+            .sum()
     }
 
     /// Stop taking jobs, checkpoint the running ones and wait for the workers.
@@ -277,12 +319,21 @@ impl Jobs {
     }
 
     fn run_job(&self, id: u64) -> Result<(), JobsError> {
-        let Some(job) = self.live(id)? else { return Ok(()) };
-        let Some(row) = self.store.get(id)? else { return Ok(()) };
+        let Some(job) = self.live(id)? else {
+            return Ok(());
+        };
+        let Some(row) = self.store.get(id)? else {
+            return Ok(());
+        };
         let scenario: Scenario = match serde_json::from_str(&row.scenario_json) {
             Ok(s) => s,
             Err(e) => {
-                self.finish(&job, JobState::Failed, Some(format!("stored scenario unreadable: {e}")), None)?;
+                self.finish(
+                    &job,
+                    JobState::Failed,
+                    Some(format!("stored scenario unreadable: {e}")),
+                    None,
+                )?;
                 return Ok(());
             }
         };
@@ -294,20 +345,30 @@ impl Jobs {
             st.state = JobState::Running;
             st.started_s.get_or_insert(now_s());
             st.error = None;
-            self.store.set_running(id, st.started_s.unwrap_or_default())?;
+            self.store
+                .set_running(id, st.started_s.unwrap_or_default())?;
         }
         job.bump();
         tracing::info!("job {id} ({}) started", job.name);
         let files = self.job_dir(id);
-        let mut hooks = JobHooks { jobs: self, job: &job };
+        let mut hooks = JobHooks {
+            jobs: self,
+            job: &job,
+        };
         let outcome = execute(&scenario, &files, &self.cfg.exec, true, &mut hooks);
         match outcome {
-            Outcome::Succeeded(s) => {
-                self.finish(&job, JobState::Succeeded, None, Some(serde_json::to_string(&s).unwrap_or_default()))?
-            }
-            Outcome::Cancelled(s) => {
-                self.finish(&job, JobState::Cancelled, None, Some(serde_json::to_string(&s).unwrap_or_default()))?
-            }
+            Outcome::Succeeded(s) => self.finish(
+                &job,
+                JobState::Succeeded,
+                None,
+                Some(serde_json::to_string(&s).unwrap_or_default()),
+            )?,
+            Outcome::Cancelled(s) => self.finish(
+                &job,
+                JobState::Cancelled,
+                None,
+                Some(serde_json::to_string(&s).unwrap_or_default()),
+            )?,
             Outcome::Failed(e) => self.finish(&job, JobState::Failed, Some(e), None)?,
             Outcome::Interrupted => {
                 let mut st = job.lock();
@@ -322,10 +383,19 @@ impl Jobs {
         Ok(())
     }
 
-    fn finish(&self, job: &LiveJob, state: JobState, error: Option<String>, result: Option<String>) -> Result<(), JobsError> {
+    fn finish(
+        &self,
+        job: &LiveJob,
+        state: JobState,
+        error: Option<String>,
+        result: Option<String>,
+    ) -> Result<(), JobsError> {
         let mut st = job.lock();
         let n = job.forces().len() as u64;
-        if let Some(s) = result.as_deref().and_then(|r| serde_json::from_str::<rockcut_proto::RunSummary>(r).ok()) {
+        if let Some(s) = result
+            .as_deref()
+            .and_then(|r| serde_json::from_str::<rockcut_proto::RunSummary>(r).ok())
+        {
             st.progress.wall_time_s = s.wall_time_s;
             st.progress.step = s.steps;
             st.progress.simulated_time_s = s.simulated_time_s;
@@ -341,8 +411,23 @@ impl Jobs {
         st.error = error;
         st.steps_per_s = 0.0;
         st.finished_s = Some(now_s());
-        self.store.finish(job.id, state, st.error.as_deref(), result.as_deref(), &st.progress, n, now_s())?;
-        tracing::info!("job {} {state}{}", job.id, st.error.as_deref().map(|e| format!(": {e}")).unwrap_or_default());
+        self.store.finish(
+            job.id,
+            state,
+            st.error.as_deref(),
+            result.as_deref(),
+            &st.progress,
+            n,
+            now_s(),
+        )?;
+        tracing::info!(
+            "job {} {state}{}",
+            job.id,
+            st.error
+                .as_deref()
+                .map(|e| format!(": {e}"))
+                .unwrap_or_default()
+        );
         Ok(())
     }
 }
@@ -367,7 +452,10 @@ impl Hooks for JobHooks<'_> {
         st.progress.total_steps = total_steps;
         st.progress.force_samples = keep;
         if resumed_from.is_some() {
-            tracing::info!("job {} resumed from its checkpoint at sample {keep}", self.job.id);
+            tracing::info!(
+                "job {} resumed from its checkpoint at sample {keep}",
+                self.job.id
+            );
         }
     }
 
@@ -387,7 +475,9 @@ impl Hooks for JobHooks<'_> {
             let dt = now.duration_since(at).as_secs_f64();
             if dt > 0.0 && p.step > step {
                 st.steps_per_s = (p.step - step) as f64 / dt;
-                self.jobs.steps_total.fetch_add(p.step - step, Ordering::Relaxed);
+                self.jobs
+                    .steps_total
+                    .fetch_add(p.step - step, Ordering::Relaxed);
             }
         }
         st.last_rate_point = Some((p.step, now));
@@ -395,9 +485,18 @@ impl Hooks for JobHooks<'_> {
     }
 
     fn checkpointed(&mut self, forces_count: u64, p: &JobProgress) {
-        let time = self.job.forces().get(forces_count.saturating_sub(1) as usize).map_or(0.0, |s| s.time_s);
-        let bytes = std::fs::metadata(self.jobs.job_dir(self.job.id).forces_csv()).map_or(0, |m| m.len());
-        if let Err(e) = self.jobs.store.checkpointed(self.job.id, p, forces_count, time, bytes) {
+        let time = self
+            .job
+            .forces()
+            .get(forces_count.saturating_sub(1) as usize)
+            .map_or(0.0, |s| s.time_s);
+        let bytes =
+            std::fs::metadata(self.jobs.job_dir(self.job.id).forces_csv()).map_or(0, |m| m.len());
+        if let Err(e) = self
+            .jobs
+            .store
+            .checkpointed(self.job.id, p, forces_count, time, bytes)
+        {
             tracing::error!("job {}: {e}", self.job.id);
         }
     }

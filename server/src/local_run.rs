@@ -25,26 +25,40 @@ impl Hooks for Bar {
         if let Some(s) = &self.last {
             self.bar.set_message(format!(
                 "t={:.3e} s  {}: F=({:.3e}, {:.3e}, {:.3e}) N  energy err {:.1e}",
-                p.simulated_time_s, s.tool, s.force_n[0], s.force_n[1], s.force_n[2], p.energy_error
+                p.simulated_time_s,
+                s.tool,
+                s.force_n[0],
+                s.force_n[1],
+                s.force_n[2],
+                p.energy_error
             ));
         }
     }
 }
 
 pub fn run(scenario_path: &Path, out: &Path, threads: usize, quiet: bool) -> Result<(), String> {
-    let bytes = std::fs::read(scenario_path).map_err(|e| format!("{}: {e}", scenario_path.display()))?;
-    let scenario =
-        parse_scenario(&bytes).map_err(|e| format!("{}: invalid scenario at {}", scenario_path.display(), e))?;
+    let bytes =
+        std::fs::read(scenario_path).map_err(|e| format!("{}: {e}", scenario_path.display()))?;
+    let scenario = parse_scenario(&bytes)
+        .map_err(|e| format!("{}: invalid scenario at {}", scenario_path.display(), e))?;
     let bar = ProgressBar::with_draw_target(
         None,
-        if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() },
+        if quiet {
+            ProgressDrawTarget::hidden()
+        } else {
+            ProgressDrawTarget::stderr()
+        },
     );
     bar.set_style(
         ProgressStyle::with_template("{bar:30} {percent:>3}% step {pos}/{len} eta {eta} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let mut hooks = Bar { bar, last: None };
-    let cfg = ExecConfig { threads, checkpoint_every_s: None, checkpoint_every_intervals: None };
+    let cfg = ExecConfig {
+        threads,
+        checkpoint_every_s: None,
+        checkpoint_every_intervals: None,
+    };
     let files = RunFiles::new(out);
     let outcome = execute(&scenario, &files, &cfg, false, &mut hooks);
     hooks.bar.finish_and_clear();

@@ -114,12 +114,30 @@ fn try_main(cli: Cli) -> Result<(), String> {
                 .init();
             api::serve(args)
         }
-        Command::Run { scenario, out, threads, quiet } => {
-            local_run::run(&scenario, &out, threads.unwrap_or_else(default_threads), quiet)
-        }
-        Command::Bench { packing, particles, steps, threads } => {
+        Command::Run {
+            scenario,
+            out,
+            threads,
+            quiet,
+        } => local_run::run(
+            &scenario,
+            &out,
+            threads.unwrap_or_else(default_threads),
+            quiet,
+        ),
+        Command::Bench {
+            packing,
+            particles,
+            steps,
+            threads,
+        } => {
             let threads = threads.unwrap_or_else(default_threads);
-            let out = bench::run(&bench::BenchArgs { packing: packing.as_deref(), particles, steps, threads })?;
+            let out = bench::run(&bench::BenchArgs {
+                packing: packing.as_deref(),
+                particles,
+                steps,
+                threads,
+            })?;
             println!("{out}");
             Ok(())
         }

@@ -5,7 +5,8 @@
 use serde_json::{json, Map, Value};
 
 pub fn scenario_schema() -> Value {
-    serde_json::from_str(include_str!("schemas/scenario.schema.json")).expect("the scenario schema is JSON")
+    serde_json::from_str(include_str!("schemas/scenario.schema.json"))
+        .expect("the scenario schema is JSON")
 }
 
 fn rewrite_refs(v: &mut Value) {
@@ -46,7 +47,10 @@ fn id_param() -> Value {
 fn components() -> Map<String, Value> {
     let mut s = Map::new();
     let mut scenario = scenario_schema();
-    let defs = scenario.as_object_mut().and_then(|o| o.remove("$defs")).unwrap_or(json!({}));
+    let defs = scenario
+        .as_object_mut()
+        .and_then(|o| o.remove("$defs"))
+        .unwrap_or(json!({}));
     if let Some(o) = scenario.as_object_mut() {
         o.remove("$schema");
         o.remove("$id");
@@ -97,10 +101,13 @@ fn components() -> Map<String, Value> {
         "particles_removed": { "type": "integer" }, "energy_balance_error": { "type": "number" },
         "energy": { "type": "object", "additionalProperties": { "type": "number" } },
         "tools": { "type": "array", "items": reference("ToolSummary") } } }));
-    s.insert("ApiError".into(), json!({ "type": "object", "properties": { "error": { "type": "object", "properties": {
+    s.insert(
+        "ApiError".into(),
+        json!({ "type": "object", "properties": { "error": { "type": "object", "properties": {
         "code": { "type": "string" }, "message": { "type": "string" },
         "field": { "type": "string", "description": "JSON path of the offending input" } },
-        "required": ["code", "message"] } }, "required": ["error"] }));
+        "required": ["code", "message"] } }, "required": ["error"] }),
+    );
     s
 }
 
@@ -179,9 +186,13 @@ mod tests {
         if let Some(branches) = node.get("oneOf").and_then(|b| b.as_array()) {
             for b in branches {
                 let b = resolve(root, b, value);
-                let tags_match = b.get("properties").and_then(|p| p.as_object()).is_some_and(|p| {
-                    p.iter().all(|(k, s)| s.get("const").is_none_or(|c| value.get(k) == Some(c)))
-                });
+                let tags_match = b
+                    .get("properties")
+                    .and_then(|p| p.as_object())
+                    .is_some_and(|p| {
+                        p.iter()
+                            .all(|(k, s)| s.get("const").is_none_or(|c| value.get(k) == Some(c)))
+                    });
                 if b.get("type") == Some(&json!("object")) && value.is_object() && tags_match {
                     return b;
                 }
@@ -201,9 +212,15 @@ mod tests {
         let node = resolve(root, node, value);
         match value {
             Value::Object(m) => {
-                assert_eq!(node["additionalProperties"], json!(false), "{path}: schema must refuse unknown fields");
+                assert_eq!(
+                    node["additionalProperties"],
+                    json!(false),
+                    "{path}: schema must refuse unknown fields"
+                );
                 for (k, v) in m {
-                    let sub = node["properties"].get(k).unwrap_or_else(|| panic!("schema lacks {path}.{k}"));
+                    let sub = node["properties"]
+                        .get(k)
+                        .unwrap_or_else(|| panic!("schema lacks {path}.{k}"));
                     check(root, sub, v, &format!("{path}.{k}"));
                 }
             }
@@ -217,10 +234,19 @@ mod tests {
     }
 
     fn full_scenario(shape: ToolShape) -> Scenario {
-        let mut s: Scenario = serde_json::from_str(include_str!("../../scenarios/small-cut.json")).unwrap();
+        let mut s: Scenario =
+            serde_json::from_str(include_str!("../../scenarios/small-cut.json")).unwrap();
         let Scene::Generic(g) = &mut s.scene;
-        g.domain = Some(BoxSpec { min_m: [-1.0; 3], max_m: [1.0; 3] });
-        g.rock.region = RegionSpec::Cylinder { base_m: [0.0; 3], axis: [0.0, 0.0, 1.0], radius_m: 0.01, length_m: 0.02 };
+        g.domain = Some(BoxSpec {
+            min_m: [-1.0; 3],
+            max_m: [1.0; 3],
+        });
+        g.rock.region = RegionSpec::Cylinder {
+            base_m: [0.0; 3],
+            axis: [0.0, 0.0, 1.0],
+            radius_m: 0.01,
+            length_m: 0.02,
+        };
         g.tools[0].shape = shape;
         s.run.time_step.fixed_s = Some(1e-8);
         s
@@ -230,11 +256,30 @@ mod tests {
     fn schema_covers_every_field() {
         let root = scenario_schema();
         let shapes = [
-            ToolShape::Box { half_extents_m: [1.0; 3] },
-            ToolShape::Cylinder { radius_m: 1.0, length_m: 1.0, segments: 8 },
-            ToolShape::DiscCutter { radius_m: 1.0, tip_width_m: 0.1, flank_half_angle_rad: 0.2, hub_radius_m: 0.5, segments: 8 },
-            ToolShape::Cone { half_angle_rad: 0.5, height_m: 1.0, segments: 8 },
-            ToolShape::Stl { data_base64: "AA==".into(), scale: 1.0 },
+            ToolShape::Box {
+                half_extents_m: [1.0; 3],
+            },
+            ToolShape::Cylinder {
+                radius_m: 1.0,
+                length_m: 1.0,
+                segments: 8,
+            },
+            ToolShape::DiscCutter {
+                radius_m: 1.0,
+                tip_width_m: 0.1,
+                flank_half_angle_rad: 0.2,
+                hub_radius_m: 0.5,
+                segments: 8,
+            },
+            ToolShape::Cone {
+                half_angle_rad: 0.5,
+                height_m: 1.0,
+                segments: 8,
+            },
+            ToolShape::Stl {
+                data_base64: "AA==".into(),
+                scale: 1.0,
+            },
         ];
         for shape in shapes {
             let v = serde_json::to_value(full_scenario(shape)).unwrap();
@@ -251,8 +296,13 @@ mod tests {
         let text = doc.to_string();
         for part in text.split("\"$ref\":\"").skip(1) {
             let r = part.split('"').next().unwrap();
-            let name = r.strip_prefix("#/components/schemas/").unwrap_or_else(|| panic!("foreign ref {r}"));
-            assert!(doc["components"]["schemas"].get(name).is_some(), "dangling ref {r}");
+            let name = r
+                .strip_prefix("#/components/schemas/")
+                .unwrap_or_else(|| panic!("foreign ref {r}"));
+            assert!(
+                doc["components"]["schemas"].get(name).is_some(),
+                "dangling ref {r}"
+            );
         }
         assert!(doc["paths"]["/v1/jobs/{id}/forces/stream"]["get"].is_object());
     }

@@ -99,7 +99,12 @@ impl RunMeta {
             scenario_json: serde_json::to_string(scenario).unwrap_or_default(),
             scene_info_json: serde_json::to_string(&built.info).unwrap_or_default(),
             settings_json: settings.to_string(),
-            tool_meshes: built.sim.tools.iter().map(|t| (t.name.clone(), t.mesh.to_stl_binary())).collect(),
+            tool_meshes: built
+                .sim
+                .tools
+                .iter()
+                .map(|t| (t.name.clone(), t.mesh.to_stl_binary()))
+                .collect(),
         }
     }
 }
@@ -140,10 +145,16 @@ impl McapSink {
         let mut w = opts.create(BufWriter::new(file))?;
         let mut md = BTreeMap::new();
         md.insert("scenario".to_string(), meta.scenario_json.clone());
-        md.insert("rockcut_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
+        md.insert(
+            "rockcut_version".to_string(),
+            env!("CARGO_PKG_VERSION").to_string(),
+        );
         md.insert("scene_info".to_string(), meta.scene_info_json.clone());
         md.insert("settings".to_string(), meta.settings_json.clone());
-        w.write_metadata(&mcap::records::Metadata { name: "rockcut".into(), metadata: md })?;
+        w.write_metadata(&mcap::records::Metadata {
+            name: "rockcut".into(),
+            metadata: md,
+        })?;
         for (name, stl) in &meta.tool_meshes {
             w.attach(&mcap::Attachment {
                 log_time: 0,
@@ -153,26 +164,61 @@ impl McapSink {
                 data: stl.as_slice().into(),
             })?;
         }
-        let schema = |w: &mut mcap::Writer<_>, name: &str, text: &str| w.add_schema(name, "jsonschema", text.as_bytes());
-        let pc = schema(&mut w, "foxglove.PointCloud", include_str!("schemas/PointCloud.json"))?;
-        let pose = schema(&mut w, "foxglove.PoseInFrame", include_str!("schemas/PoseInFrame.json"))?;
-        let fs = schema(&mut w, "rockcut.ForceSample", include_str!("schemas/ForceSample.json"))?;
+        let schema = |w: &mut mcap::Writer<_>, name: &str, text: &str| {
+            w.add_schema(name, "jsonschema", text.as_bytes())
+        };
+        let pc = schema(
+            &mut w,
+            "foxglove.PointCloud",
+            include_str!("schemas/PointCloud.json"),
+        )?;
+        let pose = schema(
+            &mut w,
+            "foxglove.PoseInFrame",
+            include_str!("schemas/PoseInFrame.json"),
+        )?;
+        let fs = schema(
+            &mut w,
+            "rockcut.ForceSample",
+            include_str!("schemas/ForceSample.json"),
+        )?;
         let none = BTreeMap::new();
         let particles = w.add_channel(pc, TOPIC_PARTICLES, "json", &none)?;
         let forces = w.add_channel(fs, TOPIC_FORCES, "json", &none)?;
         let mut ck_md = BTreeMap::new();
-        ck_md.insert("format".to_string(), format!("rockcut CheckpointFile v{CHECKPOINT_FORMAT}, postcard"));
+        ck_md.insert(
+            "format".to_string(),
+            format!("rockcut CheckpointFile v{CHECKPOINT_FORMAT}, postcard"),
+        );
         let checkpoints = w.add_channel(0, TOPIC_CHECKPOINTS, "postcard", &ck_md)?;
         let mut tools = BTreeMap::new();
         for (name, _) in &meta.tool_meshes {
-            tools.insert(tool_topic(name), w.add_channel(pose, &tool_topic(name), "json", &none)?);
+            tools.insert(
+                tool_topic(name),
+                w.add_channel(pose, &tool_topic(name), "json", &none)?,
+            );
         }
-        Ok(McapSink { w, file: sync, ch: Channels { particles, forces, checkpoints, tools }, sequence: 0 })
+        Ok(McapSink {
+            w,
+            file: sync,
+            ch: Channels {
+                particles,
+                forces,
+                checkpoints,
+                tools,
+            },
+            sequence: 0,
+        })
     }
 
     /// Rebuild `partial` keeping the messages recorded up to `upto_step` (see the
     /// module doc), and go on writing to it.
-    pub fn recover(partial: &Path, meta: &RunMeta, upto_step: u64, sequence: u32) -> Result<McapSink, Error> {
+    pub fn recover(
+        partial: &Path,
+        meta: &RunMeta,
+        upto_step: u64,
+        sequence: u32,
+    ) -> Result<McapSink, Error> {
         let tmp = partial.with_extension("rebuild");
         let mut sink = McapSink::create(&tmp, meta)?;
         if partial.exists() {
@@ -189,7 +235,12 @@ impl McapSink {
                 };
                 if let Some(id) = id {
                     sink.w.write_to_known_channel(
-                        &MessageHeader { channel_id: id, sequence: m.sequence, log_time: m.log_time, publish_time: m.publish_time },
+                        &MessageHeader {
+                            channel_id: id,
+                            sequence: m.sequence,
+                            log_time: m.log_time,
+                            publish_time: m.publish_time,
+                        },
                         &m.data,
                     )?;
                 }
@@ -203,7 +254,12 @@ impl McapSink {
 
     fn put(&mut self, channel_id: u16, time_s: f64, step: u64, data: &[u8]) -> Result<(), Error> {
         self.sequence = self.sequence.wrapping_add(1);
-        let h = MessageHeader { channel_id, sequence: self.sequence, log_time: sim_ns(time_s), publish_time: step };
+        let h = MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: sim_ns(time_s),
+            publish_time: step,
+        };
         Ok(self.w.write_to_known_channel(&h, data)?)
     }
 
@@ -259,9 +315,14 @@ impl McapSink {
 
 /// The messages of a finished or partial MCAP file, in file order; iteration ends
 /// with an error at a truncation.
-pub fn read_messages(path: &Path) -> Result<impl Iterator<Item = mcap::McapResult<mcap::Message<'static>>>, Error> {
+pub fn read_messages(
+    path: &Path,
+) -> Result<impl Iterator<Item = mcap::McapResult<mcap::Message<'static>>>, Error> {
     let f = BufReader::new(File::open(path)?);
-    Ok(mcap::io::MessageReader::new_with_options(f, LinearReaderOptions::default().with_skip_end_magic(true)))
+    Ok(mcap::io::MessageReader::new_with_options(
+        f,
+        LinearReaderOptions::default().with_skip_end_magic(true),
+    ))
 }
 
 /// The foxglove.PointCloud JSON of the active particles.
@@ -280,8 +341,11 @@ pub fn point_cloud_json(sim: &Simulation) -> Vec<u8> {
             data.extend_from_slice(&(f as f32).to_le_bytes());
         }
     }
-    let fields: Vec<_> =
-        FIELDS.iter().enumerate().map(|(k, name)| json!({ "name": name, "offset": 4 * k, "type": 7 })).collect();
+    let fields: Vec<_> = FIELDS
+        .iter()
+        .enumerate()
+        .map(|(k, name)| json!({ "name": name, "offset": 4 * k, "type": 7 }))
+        .collect();
     json!({
         "timestamp": stamp(sim.time_s),
         "frame_id": "world",
@@ -321,7 +385,11 @@ pub fn decode_point_cloud(data: &[u8], log_time: u64) -> Result<PointSet, Error>
     let c: Cloud = serde_json::from_slice(data)?;
     let bytes = base64::engine::general_purpose::STANDARD.decode(c.data.as_bytes())?;
     let off = |name: &str| -> Result<usize, Error> {
-        let f = c.fields.iter().find(|f| f.name == name).ok_or_else(|| format!("point cloud lacks field {name}"))?;
+        let f = c
+            .fields
+            .iter()
+            .find(|f| f.name == name)
+            .ok_or_else(|| format!("point cloud lacks field {name}"))?;
         if f.ty != 7 || f.offset + 4 > c.point_stride {
             return Err(format!("field {name}: expected float32 within the stride").into());
         }
@@ -331,7 +399,10 @@ pub fn decode_point_cloud(data: &[u8], log_time: u64) -> Result<PointSet, Error>
     if c.point_stride == 0 || bytes.len() % c.point_stride != 0 {
         return Err("point data is not a whole number of points".into());
     }
-    let mut out = PointSet { time_s: log_time as f64 * 1e-9, ..Default::default() };
+    let mut out = PointSet {
+        time_s: log_time as f64 * 1e-9,
+        ..Default::default()
+    };
     for pt in bytes.chunks_exact(c.point_stride) {
         let g = |k: usize| f32::from_le_bytes(pt[o[k]..o[k] + 4].try_into().unwrap());
         out.pos.push([g(0), g(1), g(2)]);
@@ -384,7 +455,9 @@ impl RunFiles {
     }
     /// The MCAP to read now: the finished file, else the partial one of a running job.
     pub fn mcap_for_reading(&self) -> Option<PathBuf> {
-        [self.mcap(), self.mcap_partial()].into_iter().find(|p| p.exists())
+        [self.mcap(), self.mcap_partial()]
+            .into_iter()
+            .find(|p| p.exists())
     }
 }
 

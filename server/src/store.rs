@@ -78,7 +78,9 @@ fn row_of(r: &rusqlite::Row) -> Result<JobRow> {
         started_s: r.get(7)?,
         finished_s: r.get(8)?,
         error: r.get(9)?,
-        progress: progress.and_then(|p| serde_json::from_str(&p).ok()).unwrap_or_default(),
+        progress: progress
+            .and_then(|p| serde_json::from_str(&p).ok())
+            .unwrap_or_default(),
         result_json: r.get(11)?,
         forces_count: r.get::<_, i64>(12)? as u64,
         resumes: r.get::<_, i64>(13)? as u32,
@@ -90,13 +92,17 @@ impl Store {
         let conn = Connection::open(path)?;
         conn.busy_timeout(std::time::Duration::from_secs(10))?;
         conn.execute_batch(SCHEMA)?;
-        Ok(Store { conn: Mutex::new(conn) })
+        Ok(Store {
+            conn: Mutex::new(conn),
+        })
     }
 
     pub fn in_memory() -> Result<Store> {
         let conn = Connection::open_in_memory()?;
         conn.execute_batch(SCHEMA)?;
-        Ok(Store { conn: Mutex::new(conn) })
+        Ok(Store {
+            conn: Mutex::new(conn),
+        })
     }
 
     fn with<T>(&self, f: impl FnOnce(&Connection) -> Result<T>) -> Result<T> {
@@ -104,7 +110,14 @@ impl Store {
         f(&conn)
     }
 
-    pub fn insert(&self, name: &str, kind: &str, priority: i32, scenario_json: &str, created_s: f64) -> Result<u64> {
+    pub fn insert(
+        &self,
+        name: &str,
+        kind: &str,
+        priority: i32,
+        scenario_json: &str,
+        created_s: f64,
+    ) -> Result<u64> {
         self.with(|c| {
             c.execute(
                 "INSERT INTO jobs (name, kind, state, priority, scenario, created_s) VALUES (?1, ?2, 'queued', ?3, ?4, ?5)",
@@ -116,7 +129,12 @@ impl Store {
 
     pub fn get(&self, id: u64) -> Result<Option<JobRow>> {
         self.with(|c| {
-            c.query_row(&format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"), [id as i64], row_of).optional()
+            c.query_row(
+                &format!("SELECT {COLUMNS} FROM jobs WHERE id = ?1"),
+                [id as i64],
+                row_of,
+            )
+            .optional()
         })
     }
 
@@ -134,7 +152,9 @@ impl Store {
     /// Queued jobs in run order: priority (high first), then submission.
     pub fn queued(&self) -> Result<Vec<(u64, i32)>> {
         self.with(|c| {
-            let mut stmt = c.prepare("SELECT id, priority FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id")?;
+            let mut stmt = c.prepare(
+                "SELECT id, priority FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id",
+            )?;
             let rows = stmt.query_map([], |r| Ok((r.get::<_, i64>(0)? as u64, r.get(1)?)))?;
             rows.collect()
         })
@@ -143,7 +163,12 @@ impl Store {
     /// At startup: jobs that were running when the process died go back to the
     /// queue (they resume from their checkpoint). Returns how many.
     pub fn requeue_running(&self) -> Result<usize> {
-        self.with(|c| c.execute("UPDATE jobs SET state = 'queued', resumes = resumes + 1 WHERE state = 'running'", []))
+        self.with(|c| {
+            c.execute(
+                "UPDATE jobs SET state = 'queued', resumes = resumes + 1 WHERE state = 'running'",
+                [],
+            )
+        })
     }
 
     pub fn set_running(&self, id: u64, started_s: f64) -> Result<()> {
@@ -156,13 +181,23 @@ impl Store {
     /// Back to the queue after a clean shutdown (a checkpoint is on disk).
     pub fn set_queued(&self, id: u64) -> Result<()> {
         self.with(|c| {
-            c.execute("UPDATE jobs SET state = 'queued', resumes = resumes + 1 WHERE id = ?1", [id as i64])?;
+            c.execute(
+                "UPDATE jobs SET state = 'queued', resumes = resumes + 1 WHERE id = ?1",
+                [id as i64],
+            )?;
             Ok(())
         })
     }
 
     /// A checkpoint is on disk: record where the run and its force log stand.
-    pub fn checkpointed(&self, id: u64, p: &JobProgress, forces_count: u64, time_s: f64, csv_bytes: u64) -> Result<()> {
+    pub fn checkpointed(
+        &self,
+        id: u64,
+        p: &JobProgress,
+        forces_count: u64,
+        time_s: f64,
+        csv_bytes: u64,
+    ) -> Result<()> {
         let progress = serde_json::to_string(p).unwrap_or_default();
         self.with(|c| {
             let tx = c.unchecked_transaction()?;
@@ -181,8 +216,14 @@ impl Store {
     /// A (re)started run begins at `forces_count` samples: forget later index entries.
     pub fn restart_at(&self, id: u64, forces_count: u64) -> Result<()> {
         self.with(|c| {
-            c.execute("DELETE FROM force_index WHERE job_id = ?1 AND samples > ?2", params![id as i64, forces_count as i64])?;
-            c.execute("UPDATE jobs SET forces_count = ?2 WHERE id = ?1", params![id as i64, forces_count as i64])?;
+            c.execute(
+                "DELETE FROM force_index WHERE job_id = ?1 AND samples > ?2",
+                params![id as i64, forces_count as i64],
+            )?;
+            c.execute(
+                "UPDATE jobs SET forces_count = ?2 WHERE id = ?1",
+                params![id as i64, forces_count as i64],
+            )?;
             Ok(())
         })
     }
@@ -237,13 +278,37 @@ mod tests {
         let c = s.insert("c", "generic", 0, "{}", 3.0).unwrap();
         assert_eq!(s.queued().unwrap(), vec![(b, 5), (a, 0), (c, 0)]);
         s.set_running(a, 10.0).unwrap();
-        s.checkpointed(a, &JobProgress { step: 7, ..Default::default() }, 4, 0.1, 99).unwrap();
+        s.checkpointed(
+            a,
+            &JobProgress {
+                step: 7,
+                ..Default::default()
+            },
+            4,
+            0.1,
+            99,
+        )
+        .unwrap();
         assert_eq!(s.requeue_running().unwrap(), 1);
         let row = s.get(a).unwrap().unwrap();
-        assert_eq!((row.state, row.resumes, row.forces_count, row.progress.step), (JobState::Queued, 1, 4, 7));
-        s.finish(b, JobState::Succeeded, None, Some("{\"steps\":1}"), &JobProgress::default(), 9, 11.0).unwrap();
+        assert_eq!(
+            (row.state, row.resumes, row.forces_count, row.progress.step),
+            (JobState::Queued, 1, 4, 7)
+        );
+        s.finish(
+            b,
+            JobState::Succeeded,
+            None,
+            Some("{\"steps\":1}"),
+            &JobProgress::default(),
+            9,
+            11.0,
+        )
+        .unwrap();
         let counts = s.counts_by_state().unwrap();
-        assert!(counts.contains(&(JobState::Succeeded, 1)) && counts.contains(&(JobState::Queued, 2)));
+        assert!(
+            counts.contains(&(JobState::Succeeded, 1)) && counts.contains(&(JobState::Queued, 2))
+        );
         assert_eq!(s.list(Some(JobState::Succeeded), 10).unwrap()[0].id, b);
         assert_eq!(s.list(None, 10).unwrap().len(), 3);
         assert!(s.get(999).unwrap().is_none());

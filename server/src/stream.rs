@@ -22,9 +22,17 @@ struct Cursor {
 }
 
 /// The stream of a job from sample `next` on.
-pub fn force_stream(job: Arc<LiveJob>, next: u64) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
+pub fn force_stream(
+    job: Arc<LiveJob>,
+    next: u64,
+) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
     let rx = job.changed.subscribe();
-    let cursor = Cursor { job, rx, next, ended: false };
+    let cursor = Cursor {
+        job,
+        rx,
+        next,
+        ended: false,
+    };
     let events = stream::unfold(cursor, |mut c| async move {
         if c.ended {
             return None;
@@ -37,18 +45,34 @@ pub fn force_stream(job: Arc<LiveJob>, next: u64) -> Sse<impl Stream<Item = Resu
                 let f = c.job.forces();
                 let start = (c.next as usize).min(f.len());
                 let end = (start + BATCH).min(f.len());
-                (start < end).then(|| ForceBatch { first: start as u64, samples: f[start..end].to_vec() })
+                (start < end).then(|| ForceBatch {
+                    first: start as u64,
+                    samples: f[start..end].to_vec(),
+                })
             };
             if let Some(b) = batch {
                 let last = b.first + b.samples.len() as u64 - 1;
                 c.next = last + 1;
-                let ev = Event::default().event("forces").id(last.to_string()).json_data(&b);
-                return Some((Ok(ev.unwrap_or_else(|_| Event::default().comment("encode error"))), c));
+                let ev = Event::default()
+                    .event("forces")
+                    .id(last.to_string())
+                    .json_data(&b);
+                return Some((
+                    Ok(ev.unwrap_or_else(|_| Event::default().comment("encode error"))),
+                    c,
+                ));
             }
             if status.state.is_terminal() {
                 c.ended = true;
-                let end = StreamEnd { state: status.state, samples: c.job.forces().len() as u64, error: status.error };
-                let ev = Event::default().event("end").json_data(&end).unwrap_or_else(|_| Event::default().event("end"));
+                let end = StreamEnd {
+                    state: status.state,
+                    samples: c.job.forces().len() as u64,
+                    error: status.error,
+                };
+                let ev = Event::default()
+                    .event("end")
+                    .json_data(&end)
+                    .unwrap_or_else(|_| Event::default().event("end"));
                 return Some((Ok(ev), c));
             }
             // Wait for a change; the timeout guards against a missed wake-up.

@@ -33,13 +33,14 @@ fn ratio(n: f64, d: f64) -> f64 {
 
 /// Closest point of triangle abc to `p` and the feature it lies on.
 ///
-/// Each edge test also asks that edge to have non-zero length (`d1 > d3` is |ab|² > 0),
-/// so a collapsed edge never claims a point that belongs to the other edges.
 /// Region tests after Ericson, *Real-Time Collision Detection* §5.1.5: vertex regions,
 /// then edge regions, via dot products of the edges with the vectors to `p`; only the
 /// face region needs the normal. Any length unit; the result is in the same unit.
+///
 /// Zero-area triangles (coincident or collinear corners) give the closest point of
-/// their boundary segments, never NaN.
+/// their boundary segments, never NaN. For that, each edge test also asks its edge to
+/// have non-zero length (`d1 > d3` is |ab|² > 0), so a collapsed edge never claims a
+/// point that belongs to another edge.
 #[inline]
 pub fn closest_point_on_triangle(
     p: &Vector3<f64>,

@@ -129,8 +129,8 @@ impl Simulation {
         let dt = self.settings.dt;
         let check = self.step % self.settings.energy_interval == 0;
 
-        let t = Instant::now();
         if self.needs_neighbours() {
+            let t = Instant::now();
             let skin = self.settings.skin;
             if self.needs_rebuild
                 || 2.0 * self.particle_travel > skin
@@ -138,15 +138,15 @@ impl Simulation {
             {
                 self.rebuild_neighbours();
             }
+            self.timers.neighbours_s += secs(t);
         }
-        self.timers.neighbours_s += secs(t);
 
         // Shear increments use the velocity that moved the particles to x(t); at
         // the very first step nothing has moved yet, so there is no increment.
         let dt_slip = if self.step == 0 { 0.0 } else { dt };
-        let t = Instant::now();
         let mut bond_strain = 0.0;
         if let Some(b) = &mut self.bonds {
+            let t = Instant::now();
             let (breaks, strain) = b.compute(&self.particles, dt_slip, check);
             bond_strain = strain;
             if breaks > 0 {
@@ -158,21 +158,21 @@ impl Simulation {
                     c.add_pairs(&pairs);
                 }
             }
+            self.timers.bonds_s += secs(t);
         }
-        self.timers.bonds_s += secs(t);
 
-        let t = Instant::now();
         let mut contact_strain = 0.0;
         if let Some(c) = &mut self.contacts {
+            let t = Instant::now();
             let s = c.compute(&self.particles, dt_slip);
             contact_strain = s.strain_j;
             self.energy.friction_j += s.friction_j;
             self.energy.damping_j += s.damping_j;
+            self.timers.contacts_s += secs(t);
         }
-        self.timers.contacts_s += secs(t);
 
-        let t = Instant::now();
         if !self.tools.is_empty() {
+            let t = Instant::now();
             self.particles.force.fill(Vec3::zeros());
             self.particles.torque.fill(Vec3::zeros());
             for tool in &mut self.tools {
@@ -182,8 +182,8 @@ impl Simulation {
                 self.energy.damping_j += s.damping_j;
                 contact_strain += s.strain_j;
             }
+            self.timers.tools_s += secs(t);
         }
-        self.timers.tools_s += secs(t);
 
         let t = Instant::now();
         let sums = integrate(

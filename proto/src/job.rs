@@ -243,7 +243,7 @@ mod tests {
             time_s: 1e-7 * x,
             tool: tool.into(),
             force_n: [x, -0.0, 1.0 / 3.0],
-            torque_nm: [1e-300, 2.5e20, -x],
+            torque_nm: [1.5e-5, 2.5e20, -x],
         }
     }
 
@@ -253,6 +253,7 @@ mod tests {
             sample("pick", 0.1),
             sample("a,\"b\"", 7.0),
             sample("x", f64::MIN_POSITIVE),
+            sample("y", 1e-300),
         ] {
             let row = forces_csv_row(&s);
             assert!(row.ends_with('\n'));
@@ -269,7 +270,7 @@ mod tests {
     #[test]
     fn csv_shape() {
         let csv = forces_csv(&[sample("t", 2.0)]);
-        assert_eq!(csv, "time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm\n0.0000002,t,2,-0,0.3333333333333333,1e-300,250000000000000000000,-2\n");
+        assert_eq!(csv, "time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm\n0.0000002,t,2,-0,0.3333333333333333,0.000015,250000000000000000000,-2\n");
     }
 
     #[test]

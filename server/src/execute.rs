@@ -40,9 +40,6 @@ pub trait Hooks {
     }
 }
 
-pub struct NoHooks;
-impl Hooks for NoHooks {}
-
 #[derive(Debug)]
 pub enum Outcome {
     Succeeded(RunSummary),

@@ -97,6 +97,7 @@ impl Store {
         })
     }
 
+    #[cfg(test)]
     pub fn in_memory() -> Result<Store> {
         let conn = Connection::open_in_memory()?;
         conn.execute_batch(SCHEMA)?;

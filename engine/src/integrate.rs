@@ -19,6 +19,8 @@ pub struct Integration<'a> {
     pub gravity: Vec3,
     pub local_damping: f64,
     pub domain: Option<(Vec3, Vec3)>,
+    /// `Particles::force`/`torque` hold external loads this step (tools); else they are not read.
+    pub external: bool,
     /// Also sum the kinetic energy at time t (from the two half-step velocities).
     pub measure_kinetic: bool,
 }
@@ -70,8 +72,7 @@ pub fn integrate(
                     continue;
                 }
                 let r = radius[i];
-                let mut f = ext_f[i];
-                let mut t = ext_t[i];
+                let (mut f, mut t) = if cfg.external { (ext_f[i], ext_t[i]) } else { (Vec3::zeros(), Vec3::zeros()) };
                 if let Some(b) = cfg.bonds {
                     let (bf, bt) = b.gather(i, r);
                     f += bf;

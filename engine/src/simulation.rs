@@ -195,6 +195,7 @@ impl Simulation {
                 gravity: self.settings.gravity,
                 local_damping: self.settings.local_damping,
                 domain: self.settings.domain,
+                external: !self.tools.is_empty(),
                 measure_kinetic: check,
             },
             &mut self.chunk_sums,

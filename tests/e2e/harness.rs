@@ -1,0 +1,225 @@
+//! Real processes for the end-to-end tests: a server on a free loopback port
+//! (it binds port 0 and prints the address), the real client binary, and
+//! helpers. Every server is killed when its handle drops.
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+/// The e2e tests share two cores: run them one at a time.
+static SERIAL: Mutex<()> = Mutex::new(());
+
+pub fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+pub fn server_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_rockcut-server"))
+}
+
+/// The client binary, next to the server binary in the target directory.
+pub fn client_bin() -> PathBuf {
+    let p = server_bin().with_file_name(format!("rockcut{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        p.exists(),
+        "client binary {} not built: run `cargo test --workspace` (or `cargo build -p rockcut --profile test`)",
+        p.display()
+    );
+    p
+}
+
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+/// A fresh scratch directory under the target directory.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = server_bin().parent().unwrap().join("e2e-scratch").join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The tiny example scenario, with its duration set (s).
+pub fn scenario(duration_s: f64) -> serde_json::Value {
+    let text = std::fs::read_to_string(repo().join("scenarios/tiny-cut.json")).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["run"]["duration_s"] = serde_json::json!(duration_s);
+    v
+}
+
+pub fn write_json(dir: &Path, name: &str, v: &serde_json::Value) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, serde_json::to_vec_pretty(v).unwrap()).unwrap();
+    p
+}
+
+pub struct Server {
+    child: Child,
+    pub url: String,
+    pub data: PathBuf,
+}
+
+impl Server {
+    pub fn start(data: &Path, extra: &[&str]) -> Server {
+        let mut child = Command::new(server_bin())
+            .args(["serve", "--bind", "127.0.0.1:0", "--data"])
+            .arg(data)
+            .args(["--threads-per-job", "1"])
+            .args(extra)
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start rockcut-server");
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if let Some(u) = line.split_whitespace().find(|w| w.starts_with("http://")) {
+                    let _ = tx.send(u.to_string());
+                }
+            }
+        });
+        let url = match rx.recv_timeout(Duration::from_secs(60)) {
+            Ok(u) => u,
+            Err(_) => {
+                let _ = child.kill();
+                panic!("the server did not print its address");
+            }
+        };
+        Server { child, url, data: data.to_path_buf() }
+    }
+
+    /// SIGKILL: a crash, no checkpoint, no cleanup.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    pub fn get(&self, path: &str) -> reqwest::blocking::Response {
+        http().get(format!("{}{path}", self.url)).send().unwrap()
+    }
+
+    pub fn json(&self, path: &str) -> serde_json::Value {
+        let r = self.get(path);
+        assert!(r.status().is_success(), "GET {path}: {}", r.status());
+        r.json().unwrap()
+    }
+
+    pub fn post(&self, path: &str, body: impl Into<reqwest::blocking::Body>) -> reqwest::blocking::Response {
+        http().post(format!("{}{path}", self.url)).body(body).send().unwrap()
+    }
+
+    pub fn submit(&self, v: &serde_json::Value) -> u64 {
+        let r = self.post("/v1/jobs", v.to_string());
+        assert_eq!(r.status().as_u16(), 201);
+        r.json::<serde_json::Value>().unwrap()["id"].as_u64().unwrap()
+    }
+
+    pub fn state(&self, id: u64) -> String {
+        self.json(&format!("/v1/jobs/{id}"))["state"].as_str().unwrap().to_string()
+    }
+
+    /// Poll until the job satisfies `done`, at most `secs`.
+    pub fn wait_for(&self, id: u64, secs: u64, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+        let t = Instant::now();
+        loop {
+            let j = self.json(&format!("/v1/jobs/{id}"));
+            if done(&j) {
+                return j;
+            }
+            assert!(t.elapsed() < Duration::from_secs(secs), "job {id} timed out: {j}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    pub fn wait_final(&self, id: u64, secs: u64) -> serde_json::Value {
+        self.wait_for(id, secs, |j| matches!(j["state"].as_str(), Some("succeeded" | "failed" | "cancelled")))
+    }
+
+    /// Run the client against this server.
+    pub fn client(&self, args: &[&str]) -> Output {
+        client_with(&self.url, args)
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+pub fn http() -> reqwest::blocking::Client {
+    reqwest::blocking::Client::builder().timeout(Duration::from_secs(120)).build().unwrap()
+}
+
+pub fn client_with(url: &str, args: &[&str]) -> Output {
+    let out = Command::new(client_bin()).arg("--server").arg(url).args(args).output().expect("run rockcut");
+    eprintln!(
+        "$ rockcut {} -> {:?}\n{}",
+        args.join(" "),
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).trim_end()
+    );
+    out
+}
+
+pub fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// Is a tool the tests need installed? Missing is a failure under
+/// `ROCKCUT_E2E_STRICT=1` (CI), a loud skip otherwise.
+pub fn have(what: &str, probe: &mut Command) -> bool {
+    let ok = probe.stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+    if !ok {
+        let msg = format!("{what} is not installed (see tests/setup.sh)");
+        if std::env::var("ROCKCUT_E2E_STRICT").is_ok_and(|v| v == "1") {
+            panic!("{msg}");
+        }
+        eprintln!("SKIPPED: {msg}");
+    }
+    ok
+}
+
+pub fn python_mcap() -> bool {
+    have("python3 with the `mcap` package", Command::new("python3").args(["-c", "import mcap.reader"]))
+}
+
+/// `tests/check_mcap.py FILE` → its JSON report.
+pub fn check_mcap(path: &Path) -> serde_json::Value {
+    let out = Command::new("python3").arg(repo().join("tests/check_mcap.py")).arg(path).output().unwrap();
+    assert!(out.status.success(), "check_mcap.py failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// One SSE event: (event, id, data).
+pub type SseEvent = (String, Option<u64>, String);
+
+/// Read `limit` events (or to the end of the stream) from a stream response.
+pub fn read_events(resp: reqwest::blocking::Response, limit: usize) -> Vec<SseEvent> {
+    let mut out = Vec::new();
+    let (mut ev, mut id, mut data) = (String::new(), None, String::new());
+    for line in BufReader::new(resp).lines() {
+        let Ok(line) = line else { break };
+        if line.is_empty() {
+            if !data.is_empty() {
+                out.push((std::mem::take(&mut ev), id.take(), std::mem::take(&mut data)));
+                if out.len() >= limit {
+                    break;
+                }
+            }
+            continue;
+        }
+        if let Some(v) = line.strip_prefix("event:") {
+            ev = v.trim().to_string();
+        } else if let Some(v) = line.strip_prefix("id:") {
+            id = v.trim().parse().ok();
+        } else if let Some(v) = line.strip_prefix("data:") {
+            data.push_str(v.trim_start());
+        }
+    }
+    out
+}

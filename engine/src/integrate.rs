@@ -72,7 +72,11 @@ pub fn integrate(
                     continue;
                 }
                 let r = radius[i];
-                let (mut f, mut t) = if cfg.external { (ext_f[i], ext_t[i]) } else { (Vec3::zeros(), Vec3::zeros()) };
+                let (mut f, mut t) = if cfg.external {
+                    (ext_f[i], ext_t[i])
+                } else {
+                    (Vec3::zeros(), Vec3::zeros())
+                };
                 if let Some(b) = cfg.bonds {
                     let (bf, bt) = b.gather(i, r);
                     f += bf;

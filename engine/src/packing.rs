@@ -25,13 +25,13 @@ type V3 = Vector3<f64>;
 pub const TARGET_FRACTION: f64 = 0.65;
 /// Largest accepted `r_max / r_min`.
 pub const MAX_RADIUS_RATIO: f64 = 8.0;
-/// Largest number of spheres [`pack`] creates (it needs ~250 bytes per sphere).
+/// Largest number of spheres [`pack`] creates (it needs ~300 bytes per sphere).
 pub const MAX_PARTICLES: usize = 20_000_000;
 
 /// Relaxation stops when the largest overlap is below `TOL * r_min`.
 const TOL: f64 = 0.002;
 /// Verlet skin in mean radii: lists are rebuilt once a sphere moved `SKIN / 2`.
-const SKIN: f64 = 0.5;
+const SKIN: f64 = 0.8;
 /// FIRE: largest time step (contact stiffness 1, smallest mass 1) and mixing.
 const DT_MAX: f64 = 0.7;
 const FIRE_ALPHA: f64 = 0.1;
@@ -73,7 +73,7 @@ impl Region {
     /// True when the sphere (centre `c`, radius `r >= 0`, metres) lies wholly inside.
     pub fn contains_sphere(&self, c: &Vector3<f64>, r: f64) -> bool {
         match self {
-            _ if !(r >= 0.0) => false,
+            _ if r.is_nan() || r < 0.0 => false,
             Region::Box { min, max } => (0..3).all(|k| c[k] - r >= min[k] && c[k] + r <= max[k]),
             Region::Cylinder {
                 base,
@@ -183,14 +183,14 @@ fn finite3(v: &V3) -> bool {
 /// margin for the walls (m) and the number of spheres.
 fn validate(spec: &PackingSpec) -> Result<(V3, [V3; 3], Shape, f64, usize), PackingError> {
     let (r_min, r_max) = (spec.r_min, spec.r_max);
-    let pos = |v: f64| v.is_finite() && v > 0.0;
+    let positive = |v: f64| v.is_finite() && v > 0.0;
     let fits = "too small for even one sphere of radius r_max";
     let (max_ok, ratio_ok) = (
-        pos(r_max) && r_max >= r_min,
+        positive(r_max) && r_max >= r_min,
         r_max <= MAX_RADIUS_RATIO * r_min,
     );
     first_failure(&[
-        (pos(r_min), "r_min", "must be finite and > 0"),
+        (positive(r_min), "r_min", "must be finite and > 0"),
         (max_ok, "r_max", "must be finite and >= r_min"),
         (ratio_ok, "r_max", "r_max / r_min must not exceed 8"),
     ])?;
@@ -216,9 +216,9 @@ fn validate(spec: &PackingSpec) -> Result<(V3, [V3; 3], Shape, f64, usize), Pack
             let (radius, length, n) = (*radius, *length, axis.norm());
             first_failure(&[
                 (finite3(base), "region.base", "must be finite"),
-                (pos(n), "region.axis", "must be finite and non-zero"),
-                (pos(radius), "region.radius", "must be finite and > 0"),
-                (pos(length), "region.length", "must be finite and > 0"),
+                (positive(n), "region.axis", "must be finite and non-zero"),
+                (positive(radius), "region.radius", "must be finite and > 0"),
+                (positive(length), "region.length", "must be finite and > 0"),
                 (radius >= r_max, "region.radius", fits),
                 (length >= 2.0 * r_max, "region.length", fits),
             ])?;
@@ -366,11 +366,7 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
         if st.max_ov < TOL * r_min {
             break;
         }
-        let mean_rel = if st.rs_sum > 0.0 {
-            st.ov_sum / st.rs_sum
-        } else {
-            0.0
-        };
+        let mean_rel = st.ov_sum / st.rs_sum.max(f64::MIN_POSITIVE);
         if jammed {
             let s = 1.0 - SHRINK_RATE * mean_rel;
             p.iter_mut().for_each(|q| q[3] *= s);
@@ -449,25 +445,23 @@ fn forces(shape: &Shape, p: &[Xr], v: &[V3], start: &[usize], list: &[u32], f: &
                     st.ov_sum += w;
                     st.rs_sum += 2.0 * ri;
                 }
+                // Branch-free over the list (contact or not is unpredictable): a
+                // non-contact adds exact zeros.
                 for &j in &list[start[i]..start[i + 1]] {
                     let q = &p[j as usize];
                     let d = V3::new(xi.x - q[0], xi.y - q[1], xi.z - q[2]);
-                    let (d2, rs) = (d.norm_squared(), ri + q[3]);
-                    if d2 < rs * rs {
-                        let dist = d2.sqrt();
-                        let ov = rs - dist;
+                    let (rs, dist) = (ri + q[3], d.norm());
+                    let ov = (rs - dist).max(0.0);
+                    if dist > 1e-12 * rs {
+                        sum += d * (ov / dist);
+                    } else {
                         // Coincident centres: part along x, by index, deterministically.
-                        let dir = if i < j as usize { -ov } else { ov };
-                        sum += if dist > 1e-12 * rs {
-                            d * (ov / dist)
-                        } else {
-                            V3::x() * dir
-                        };
-                        st.max_ov = st.max_ov.max(ov);
-                        st.energy += ov * ov;
-                        st.ov_sum += ov;
-                        st.rs_sum += rs;
+                        sum.x += if i < j as usize { -ov } else { ov };
                     }
+                    st.max_ov = st.max_ov.max(ov);
+                    st.energy += ov * ov;
+                    st.ov_sum += ov;
+                    st.rs_sum += if ov > 0.0 { rs } else { 0.0 };
                 }
                 *fi = sum;
                 st.power += sum.dot(&v[i]);
@@ -565,16 +559,10 @@ impl Grid {
     }
 
     fn coord(&self, p: &V3) -> [usize; 3] {
+        // Saturating cast: NaN and below-range go to cell 0, beyond-range to the last.
         std::array::from_fn(|k| {
-            let (t, top) = (((p[k] - self.lo[k]) * self.inv).floor(), self.dims[k] - 1);
-            // NaN and below-range go to 0, beyond-range to the last cell.
-            if t >= top as f64 {
-                top
-            } else if t >= 0.0 {
-                t as usize
-            } else {
-                0
-            }
+            let t = ((p[k] - self.lo[k]) * self.inv).floor();
+            (t as usize).min(self.dims[k] - 1)
         })
     }
 
@@ -617,10 +605,11 @@ pub fn pairs_within_gap(centers: &[Vector3<f64>], radii: &[f64], gap: f64) -> Ve
         "pairs_within_gap: too many spheres"
     );
     let r_max = max_of(radii);
-    if !(2.0 * r_max + gap > 0.0) {
+    let cell = 2.0 * r_max + gap;
+    if cell.is_nan() || cell <= 0.0 {
         return Vec::new();
     }
-    let grid = Grid::new(centers, 2.0 * r_max + gap, 2);
+    let grid = Grid::new(centers, cell, 2);
     let per: Vec<Vec<(u32, u32)>> = (0..centers.len())
         .into_par_iter()
         .map(|i| {
@@ -713,11 +702,8 @@ mod tests {
     #[test]
     fn box_at_ratio_1_5_is_dense() {
         let p = packed_valid(&spec_for(cube(0.05), 5000.0, K15, 11));
-        assert!(
-            p.solid_fraction >= 0.60,
-            "solid fraction {}",
-            p.solid_fraction
-        );
+        let phi = p.solid_fraction;
+        assert!(phi >= 0.60, "solid fraction {phi}");
     }
 
     #[test]
@@ -728,40 +714,26 @@ mod tests {
             c.chain(p.radii.iter().map(|r| r.to_bits())).collect()
         };
         let on = |threads: usize, spec: &PackingSpec| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .expect("pool");
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
+            let pool = pool.expect("thread pool");
             bits(&pool.install(|| pack(spec)).expect("valid spec"))
         };
         let reference = on(1, &spec);
         assert_eq!(reference, on(3, &spec), "thread count changed the packing");
-        assert_eq!(
-            reference,
-            bits(&pack(&spec).expect("valid spec")),
-            "second run differs"
-        );
-        assert_ne!(
-            reference,
-            on(
-                2,
-                &PackingSpec {
-                    seed: 6,
-                    ..spec.clone()
-                }
-            ),
-            "seed ignored"
-        );
+        let again = bits(&pack(&spec).expect("valid spec"));
+        assert_eq!(reference, again, "second run differs");
+        let other = PackingSpec {
+            seed: 6,
+            ..spec.clone()
+        };
+        assert_ne!(reference, on(2, &other), "seed ignored");
     }
 
     #[test]
     fn ratio_1_8_packs_and_pairs_match_brute_force() {
         let p = packed_valid(&spec_for(cube(0.03), 2000.0, 8.0, 3));
-        assert!(
-            p.solid_fraction > 0.55,
-            "solid fraction {}",
-            p.solid_fraction
-        );
+        let phi = p.solid_fraction;
+        assert!(phi > 0.55, "solid fraction {phi}");
         let mean = p.radii.iter().sum::<f64>() / p.radii.len() as f64;
         for gap in [0.1 * mean, 0.0, -1e-6 * mean, 3.0 * mean, -1e9] {
             let fast = pairs_within_gap(&p.centers, &p.radii, gap);
@@ -799,11 +771,8 @@ mod tests {
             length: 0.05,
         };
         let p = packed_valid(&spec_for(region, 3000.0, K15, 9));
-        assert!(
-            p.solid_fraction > 0.58,
-            "solid fraction {}",
-            p.solid_fraction
-        );
+        let phi = p.solid_fraction;
+        assert!(phi > 0.58, "solid fraction {phi}");
     }
 
     #[test]
@@ -843,58 +812,19 @@ mod tests {
             region: Region::Box { min, max },
             ..good.clone()
         };
+        let radii = |r_min: f64, r_max: f64| PackingSpec {
+            r_min,
+            r_max,
+            ..good.clone()
+        };
         let cases = [
-            (
-                PackingSpec {
-                    r_min: 0.0,
-                    ..good.clone()
-                },
-                "r_min",
-            ),
-            (
-                PackingSpec {
-                    r_min: -r,
-                    ..good.clone()
-                },
-                "r_min",
-            ),
-            (
-                PackingSpec {
-                    r_min: f64::NAN,
-                    ..good.clone()
-                },
-                "r_min",
-            ),
-            (
-                PackingSpec {
-                    r_max: 0.9 * r,
-                    ..good.clone()
-                },
-                "r_max",
-            ),
-            (
-                PackingSpec {
-                    r_max: f64::INFINITY,
-                    ..good.clone()
-                },
-                "r_max",
-            ),
-            (
-                PackingSpec {
-                    r_max: 8.01 * r,
-                    ..good.clone()
-                },
-                "r_max",
-            ),
-            (
-                PackingSpec {
-                    r_min: 1e-5,
-                    r_max: 1e-5,
-                    region: cube(1.0),
-                    seed: 1,
-                },
-                "r_min",
-            ),
+            (radii(0.0, r), "r_min"),
+            (radii(-r, r), "r_min"),
+            (radii(f64::NAN, r), "r_min"),
+            (radii(r, 0.9 * r), "r_max"),
+            (radii(r, f64::INFINITY), "r_max"),
+            (radii(r, 8.01 * r), "r_max"),
+            (boxed(V3::zeros(), V3::repeat(10.0)), "r_min"),
             (boxed(V3::repeat(f64::NAN), one), "region.min"),
             (
                 boxed(V3::zeros(), V3::new(1.0, f64::INFINITY, 1.0)),

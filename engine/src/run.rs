@@ -124,10 +124,23 @@ impl Simulation {
                         peak_force_n: [p.x, p.y, p.z],
                         mean_torque_nm: [m.x, m.y, m.z],
                         wear_volume_m3: 0.0,
+                        natural: None,
                     }
                 })
                 .collect(),
+            particles_freed: self.particles_freed(),
+            scene_outputs: Default::default(),
+            lab_test: None,
         }
+    }
+
+    /// Particles that had bonds and lost all of them.
+    pub fn particles_freed(&self) -> usize {
+        self.bonds.as_ref().map_or(0, |b| {
+            (0..self.particles.len())
+                .filter(|&i| b.adjacency.degree(i) > 0 && b.intact_on(i) == 0)
+                .count()
+        })
     }
 }
 

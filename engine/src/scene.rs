@@ -218,6 +218,13 @@ pub fn build_with_packing(
     scenario.validate()?;
     match &scenario.scene {
         Scene::Generic(g) => build_generic(g, scenario, given),
+        other => Err(EngineError::invalid(
+            "scene.kind",
+            format!(
+                "scene kind {:?} is not built by this engine yet",
+                other.kind()
+            ),
+        )),
     }
 }
 

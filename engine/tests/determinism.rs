@@ -6,7 +6,9 @@ use rockcut_proto::*;
 /// A small cutting scene: weak bonds, contacts, a box tool pushed into the block.
 fn cutting_scene() -> Scenario {
     let mut s = common::bonded_block(1500, 20e6, 0.0);
-    let Scene::Generic(g) = &mut s.scene;
+    let Scene::Generic(g) = &mut s.scene else {
+        unreachable!()
+    };
     g.fixed_faces = vec![Face::ZMin];
     let Some(RegionSpec::Box { max_m, .. }) = Some(g.rock.region.clone()) else {
         unreachable!()

@@ -7,7 +7,9 @@ use rockcut_proto::Scene;
 #[test]
 fn undamped_bonded_packing_conserves_energy_over_1e5_steps() {
     let mut s = common::bonded_block(400, 1e30, 0.05);
-    let Scene::Generic(g) = &mut s.scene;
+    let Scene::Generic(g) = &mut s.scene else {
+        unreachable!()
+    };
     g.rock.contact = None; // a pure bonded lattice: kinetic + bond strain only
     s.run.energy_interval_steps = 1000;
     let mut sim = rockcut_engine::build(&s).unwrap().sim;
@@ -32,7 +34,9 @@ fn undamped_bonded_packing_conserves_energy_over_1e5_steps() {
 #[test]
 fn granular_gas_energy_balance_closes_with_friction_and_damping() {
     let mut s = common::bonded_block(300, 1e30, 0.5);
-    let Scene::Generic(g) = &mut s.scene;
+    let Scene::Generic(g) = &mut s.scene else {
+        unreachable!()
+    };
     g.rock.bond = None;
     if let Some(c) = &mut g.rock.contact {
         c.restitution = 0.7;

@@ -8,9 +8,11 @@ pub mod error;
 pub mod job;
 pub mod result;
 pub mod scenario;
+pub mod scenes;
 pub mod validate;
 
 pub use error::{ApiError, ErrorBody, FieldError};
 pub use job::{ForceBatch, ForceHistory, Job, JobLinks, JobList, JobProgress, JobState, StreamEnd};
-pub use result::{EnergyReport, ForceSample, RunSummary, ToolSummary};
+pub use result::{EnergyReport, ForceSample, LabTestResult, NaturalLoads, RunSummary, ToolSummary};
 pub use scenario::*;
+pub use scenes::*;

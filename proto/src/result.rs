@@ -24,6 +24,36 @@ pub struct ToolSummary {
     pub mean_torque_nm: [f64; 3],
     /// Volume removed from the tool by wear, m³ (0 without wear).
     pub wear_volume_m3: f64,
+    /// The same loads in the scene's natural frame (e.g. rolling, side, normal).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub natural: Option<NaturalLoads>,
+}
+
+/// Tool loads resolved along the scene's own axes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct NaturalLoads {
+    /// Names of the three axes, e.g. ["rolling", "side", "normal"].
+    pub axes: [String; 3],
+    /// Unit vectors of the axes in global coordinates.
+    pub basis: [[f64; 3]; 3],
+    pub mean_force_n: [f64; 3],
+    pub peak_force_n: [f64; 3],
+    pub mean_torque_nm: [f64; 3],
+}
+
+/// Outcome of a virtual laboratory test.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LabTestResult {
+    /// `ucs` or `brazilian`.
+    pub test: String,
+    /// UCS: (axial strain, axial stress Pa). Brazilian: (platen displacement m, load N).
+    pub curve: Vec<[f64; 2]>,
+    pub young_modulus_pa: Option<f64>,
+    pub poisson_ratio: Option<f64>,
+    /// UCS: peak axial stress. Brazilian: 2 F_max / (π D t).
+    pub strength_pa: f64,
+    /// Platen speed over the bar wave speed, a check of quasi-static loading.
+    pub loading_speed_ratio: f64,
 }
 
 /// Energy balance terms, J. `error` is the relative imbalance
@@ -62,4 +92,12 @@ pub struct RunSummary {
     pub energy_balance_error: f64,
     pub energy: EnergyReport,
     pub tools: Vec<ToolSummary>,
+    /// Particles that lost every bond they had (chips), count.
+    #[serde(default)]
+    pub particles_freed: usize,
+    /// Scene-specific scalars with their unit in the key (e.g. `time_scaling`, `removed_volume_m3`).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub scene_outputs: std::collections::BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lab_test: Option<LabTestResult>,
 }

@@ -1,5 +1,6 @@
 //! `Scenario`: what a user submits. Versioned; unknown fields are refused so a
 //! typo never silently falls back to a default.
+use crate::scenes::*;
 use serde::{Deserialize, Serialize};
 
 /// The scenario format version this build reads and writes.
@@ -26,12 +27,27 @@ pub struct Scenario {
 pub enum Scene {
     /// A packed, bonded rock region, optional fixed faces, any number of moving tools.
     Generic(GenericScene),
+    /// Disc cutter, linear cutting test (seed scene 2).
+    LinearCutting(LinearCuttingScene),
+    /// TBM advance with removal of freed particles (seed scene 1).
+    Tbm(TbmScene),
+    /// Roadheader pick (seed scene 3).
+    PickCutting(PickCuttingScene),
+    /// Virtual uniaxial compression test.
+    Ucs(UcsScene),
+    /// Virtual Brazilian (indirect tension) test.
+    Brazilian(BrazilianScene),
 }
 
 impl Scene {
     pub fn kind(&self) -> &'static str {
         match self {
             Scene::Generic(_) => "generic",
+            Scene::LinearCutting(_) => "linear_cutting",
+            Scene::Tbm(_) => "tbm",
+            Scene::PickCutting(_) => "pick_cutting",
+            Scene::Ucs(_) => "ucs",
+            Scene::Brazilian(_) => "brazilian",
         }
     }
 }

@@ -2,6 +2,7 @@
 //! range, every size positive. The first problem found is returned with its JSON path.
 use crate::error::FieldError;
 use crate::scenario::*;
+use crate::scenes::*;
 
 /// Largest supported r_max / r_min (the neighbour search is verified up to this).
 pub const MAX_RADIUS_RATIO: f64 = 8.0;
@@ -85,6 +86,11 @@ impl Scenario {
         }
         match &self.scene {
             Scene::Generic(g) => g.validate("scene")?,
+            Scene::LinearCutting(s) => s.validate("scene")?,
+            Scene::Tbm(s) => s.validate("scene")?,
+            Scene::PickCutting(s) => s.validate("scene")?,
+            Scene::Ucs(s) => s.validate("scene")?,
+            Scene::Brazilian(s) => s.validate("scene")?,
         }
         self.run.validate("run")
     }
@@ -323,5 +329,236 @@ impl RunSpec {
             ));
         }
         positive(&format!("{p}.energy_error_limit"), self.energy_error_limit)
+    }
+}
+
+fn bond_ok(q: &str, b: &BondSpec) -> Check {
+    positive(&format!("{q}.modulus_pa"), b.modulus_pa)?;
+    in_range(
+        &format!("{q}.shear_stiffness_ratio"),
+        b.shear_stiffness_ratio,
+        0.0,
+        10.0,
+    )?;
+    in_range(
+        &format!("{q}.tensile_strength_pa"),
+        b.tensile_strength_pa,
+        0.0,
+        f64::MAX,
+    )?;
+    in_range(
+        &format!("{q}.shear_strength_pa"),
+        b.shear_strength_pa,
+        0.0,
+        f64::MAX,
+    )?;
+    in_range(&format!("{q}.radius_factor"), b.radius_factor, 1e-3, 2.0)?;
+    in_range(&format!("{q}.gap_tolerance"), b.gap_tolerance, 0.0, 1.0)
+}
+
+fn contact_ok(q: &str, c: &ContactSpec) -> Check {
+    positive(&format!("{q}.young_modulus_pa"), c.young_modulus_pa)?;
+    in_range(&format!("{q}.poisson_ratio"), c.poisson_ratio, -0.99, 0.49)?;
+    in_range(&format!("{q}.friction"), c.friction, 0.0, 10.0)?;
+    in_range(&format!("{q}.restitution"), c.restitution, 0.0, 1.0)?;
+    in_range(
+        &format!("{q}.shear_stiffness_ratio"),
+        c.shear_stiffness_ratio,
+        0.0,
+        10.0,
+    )
+}
+
+fn tool_contact_ok(c: &str, t: &ToolContactSpec) -> Check {
+    positive(&format!("{c}.stiffness_modulus_pa"), t.stiffness_modulus_pa)?;
+    in_range(&format!("{c}.friction"), t.friction, 0.0, 10.0)?;
+    in_range(&format!("{c}.restitution"), t.restitution, 0.0, 1.0)?;
+    in_range(
+        &format!("{c}.shear_stiffness_ratio"),
+        t.shear_stiffness_ratio,
+        0.0,
+        10.0,
+    )
+}
+
+impl RockMaterial {
+    fn validate(&self, p: &str) -> Check {
+        positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
+        positive(&format!("{p}.radius_min_m"), self.radius_min_m)?;
+        positive(&format!("{p}.radius_max_m"), self.radius_max_m)?;
+        if self.radius_max_m < self.radius_min_m {
+            return Err(FieldError::new(
+                format!("{p}.radius_max_m"),
+                "must be >= radius_min_m",
+            ));
+        }
+        if self.radius_max_m > MAX_RADIUS_RATIO * self.radius_min_m {
+            return Err(FieldError::new(
+                format!("{p}.radius_max_m"),
+                format!(
+                    "radius ratio {:.3} exceeds the supported {MAX_RADIUS_RATIO}",
+                    self.radius_max_m / self.radius_min_m
+                ),
+            ));
+        }
+        match &self.model {
+            RockModel::Micro { bond, contact } => {
+                bond_ok(&format!("{p}.model.bond"), bond)?;
+                contact_ok(&format!("{p}.model.contact"), contact)
+            }
+            RockModel::Macro(m) => {
+                let q = format!("{p}.model");
+                positive(&format!("{q}.young_modulus_pa"), m.young_modulus_pa)?;
+                in_range(&format!("{q}.poisson_ratio"), m.poisson_ratio, 0.0, 0.45)?;
+                positive(&format!("{q}.ucs_pa"), m.ucs_pa)?;
+                positive(&format!("{q}.tensile_strength_pa"), m.tensile_strength_pa)?;
+                in_range(&format!("{q}.friction"), m.friction, 0.0, 10.0)
+            }
+        }
+    }
+}
+
+fn block_ok(p: &str, b: &[f64; 3]) -> Check {
+    for (k, x) in b.iter().enumerate() {
+        positive(&format!("{p}[{k}]"), *x)?;
+    }
+    Ok(())
+}
+
+fn cutter_ok(p: &str, c: &DiscCutterSpec) -> Check {
+    positive(&format!("{p}.radius_m"), c.radius_m)?;
+    positive(&format!("{p}.tip_width_m"), c.tip_width_m)?;
+    if c.tip_width_m > c.radius_m {
+        return Err(FieldError::new(
+            format!("{p}.tip_width_m"),
+            "must not exceed radius_m",
+        ));
+    }
+    in_range(
+        &format!("{p}.flank_half_angle_rad"),
+        c.flank_half_angle_rad,
+        0.0,
+        1.2,
+    )?;
+    segments_ok(&format!("{p}.segments"), c.segments)
+}
+
+impl LinearCuttingScene {
+    fn validate(&self, p: &str) -> Check {
+        self.rock.validate(&format!("{p}.rock"))?;
+        block_ok(&format!("{p}.block_m"), &self.block_m)?;
+        cutter_ok(&format!("{p}.cutter"), &self.cutter)?;
+        positive(&format!("{p}.penetration_m"), self.penetration_m)?;
+        if self.penetration_m >= self.block_m[2] || self.penetration_m >= self.cutter.radius_m {
+            return Err(FieldError::new(
+                format!("{p}.penetration_m"),
+                "must be below the block depth and the cutter radius",
+            ));
+        }
+        if let Some(s) = self.spacing_m {
+            positive(&format!("{p}.spacing_m"), s)?;
+        }
+        positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
+        positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
+        tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        if let Some(w) = &self.wear {
+            in_range(
+                &format!("{p}.wear.wear_constant"),
+                w.wear_constant,
+                0.0,
+                1.0,
+            )?;
+            positive(&format!("{p}.wear.hardness_pa"), w.hardness_pa)?;
+            in_range(&format!("{p}.wear.acceleration"), w.acceleration, 1.0, 1e12)?;
+        }
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
+    }
+}
+
+impl PickCuttingScene {
+    fn validate(&self, p: &str) -> Check {
+        self.rock.validate(&format!("{p}.rock"))?;
+        block_ok(&format!("{p}.block_m"), &self.block_m)?;
+        in_range(&format!("{p}.tip_angle_rad"), self.tip_angle_rad, 0.1, 3.0)?;
+        in_range(
+            &format!("{p}.attack_angle_rad"),
+            self.attack_angle_rad,
+            0.0,
+            1.5,
+        )?;
+        positive(&format!("{p}.tip_length_m"), self.tip_length_m)?;
+        positive(&format!("{p}.depth_of_cut_m"), self.depth_of_cut_m)?;
+        if self.depth_of_cut_m >= self.block_m[2] {
+            return Err(FieldError::new(
+                format!("{p}.depth_of_cut_m"),
+                "must be below the block depth",
+            ));
+        }
+        positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
+        positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
+        tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
+    }
+}
+
+impl TbmScene {
+    fn validate(&self, p: &str) -> Check {
+        self.rock.validate(&format!("{p}.rock"))?;
+        positive(&format!("{p}.rock_radius_m"), self.rock_radius_m)?;
+        positive(&format!("{p}.rock_length_m"), self.rock_length_m)?;
+        positive(&format!("{p}.tbm_radius_m"), self.tbm_radius_m)?;
+        if self.tbm_radius_m >= self.rock_radius_m {
+            return Err(FieldError::new(
+                format!("{p}.tbm_radius_m"),
+                "must be below rock_radius_m",
+            ));
+        }
+        if self.cutter_positions_m.is_empty() {
+            return Err(FieldError::new(
+                format!("{p}.cutter_positions_m"),
+                "needs at least one cutter",
+            ));
+        }
+        for (k, r) in self.cutter_positions_m.iter().enumerate() {
+            in_range(
+                &format!("{p}.cutter_positions_m[{k}]"),
+                *r,
+                0.0,
+                self.tbm_radius_m,
+            )?;
+        }
+        cutter_ok(&format!("{p}.cutter"), &self.cutter)?;
+        positive(
+            &format!("{p}.cutter_protrusion_m"),
+            self.cutter_protrusion_m,
+        )?;
+        positive(&format!("{p}.advance_rate_m_h"), self.advance_rate_m_h)?;
+        positive(&format!("{p}.rotation_rpm"), self.rotation_rpm)?;
+        in_range(&format!("{p}.time_scaling"), self.time_scaling, 1.0, 1e9)?;
+        positive(&format!("{p}.advance_m"), self.advance_m)?;
+        tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
+    }
+}
+
+impl UcsScene {
+    fn validate(&self, p: &str) -> Check {
+        self.rock.validate(&format!("{p}.rock"))?;
+        positive(&format!("{p}.specimen_radius_m"), self.specimen_radius_m)?;
+        positive(&format!("{p}.specimen_height_m"), self.specimen_height_m)?;
+        positive(&format!("{p}.strain_rate_per_s"), self.strain_rate_per_s)?;
+        in_range(&format!("{p}.max_strain"), self.max_strain, 1e-6, 0.5)?;
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
+    }
+}
+
+impl BrazilianScene {
+    fn validate(&self, p: &str) -> Check {
+        self.rock.validate(&format!("{p}.rock"))?;
+        positive(&format!("{p}.disc_radius_m"), self.disc_radius_m)?;
+        positive(&format!("{p}.thickness_m"), self.thickness_m)?;
+        positive(&format!("{p}.platen_speed_m_s"), self.platen_speed_m_s)?;
+        positive(&format!("{p}.max_displacement_m"), self.max_displacement_m)?;
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
     }
 }

@@ -236,7 +236,9 @@ mod tests {
     fn full_scenario(shape: ToolShape) -> Scenario {
         let mut s: Scenario =
             serde_json::from_str(include_str!("../../scenarios/small-cut.json")).unwrap();
-        let Scene::Generic(g) = &mut s.scene;
+        let Scene::Generic(g) = &mut s.scene else {
+            panic!("the example is a generic scene")
+        };
         g.domain = Some(BoxSpec {
             min_m: [-1.0; 3],
             max_m: [1.0; 3],

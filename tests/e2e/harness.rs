@@ -30,12 +30,19 @@ pub fn client_bin() -> PathBuf {
 }
 
 pub fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// A fresh scratch directory under the target directory.
 pub fn scratch(name: &str) -> PathBuf {
-    let d = server_bin().parent().unwrap().join("e2e-scratch").join(format!("{name}-{}", std::process::id()));
+    let d = server_bin()
+        .parent()
+        .unwrap()
+        .join("e2e-scratch")
+        .join(format!("{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -89,7 +96,11 @@ impl Server {
                 panic!("the server did not print its address");
             }
         };
-        Server { child, url, data: data.to_path_buf() }
+        Server {
+            child,
+            url,
+            data: data.to_path_buf(),
+        }
     }
 
     /// SIGKILL: a crash, no checkpoint, no cleanup.
@@ -108,35 +119,61 @@ impl Server {
         r.json().unwrap()
     }
 
-    pub fn post(&self, path: &str, body: impl Into<reqwest::blocking::Body>) -> reqwest::blocking::Response {
-        http().post(format!("{}{path}", self.url)).body(body).send().unwrap()
+    pub fn post(
+        &self,
+        path: &str,
+        body: impl Into<reqwest::blocking::Body>,
+    ) -> reqwest::blocking::Response {
+        http()
+            .post(format!("{}{path}", self.url))
+            .body(body)
+            .send()
+            .unwrap()
     }
 
     pub fn submit(&self, v: &serde_json::Value) -> u64 {
         let r = self.post("/v1/jobs", v.to_string());
         assert_eq!(r.status().as_u16(), 201);
-        r.json::<serde_json::Value>().unwrap()["id"].as_u64().unwrap()
+        r.json::<serde_json::Value>().unwrap()["id"]
+            .as_u64()
+            .unwrap()
     }
 
     pub fn state(&self, id: u64) -> String {
-        self.json(&format!("/v1/jobs/{id}"))["state"].as_str().unwrap().to_string()
+        self.json(&format!("/v1/jobs/{id}"))["state"]
+            .as_str()
+            .unwrap()
+            .to_string()
     }
 
     /// Poll until the job satisfies `done`, at most `secs`.
-    pub fn wait_for(&self, id: u64, secs: u64, done: impl Fn(&serde_json::Value) -> bool) -> serde_json::Value {
+    pub fn wait_for(
+        &self,
+        id: u64,
+        secs: u64,
+        done: impl Fn(&serde_json::Value) -> bool,
+    ) -> serde_json::Value {
         let t = Instant::now();
         loop {
             let j = self.json(&format!("/v1/jobs/{id}"));
             if done(&j) {
                 return j;
             }
-            assert!(t.elapsed() < Duration::from_secs(secs), "job {id} timed out: {j}");
+            assert!(
+                t.elapsed() < Duration::from_secs(secs),
+                "job {id} timed out: {j}"
+            );
             std::thread::sleep(Duration::from_millis(100));
         }
     }
 
     pub fn wait_final(&self, id: u64, secs: u64) -> serde_json::Value {
-        self.wait_for(id, secs, |j| matches!(j["state"].as_str(), Some("succeeded" | "failed" | "cancelled")))
+        self.wait_for(id, secs, |j| {
+            matches!(
+                j["state"].as_str(),
+                Some("succeeded" | "failed" | "cancelled")
+            )
+        })
     }
 
     /// Run the client against this server.
@@ -152,11 +189,19 @@ impl Drop for Server {
 }
 
 pub fn http() -> reqwest::blocking::Client {
-    reqwest::blocking::Client::builder().timeout(Duration::from_secs(120)).build().unwrap()
+    reqwest::blocking::Client::builder()
+        .timeout(Duration::from_secs(120))
+        .build()
+        .unwrap()
 }
 
 pub fn client_with(url: &str, args: &[&str]) -> Output {
-    let out = Command::new(client_bin()).arg("--server").arg(url).args(args).output().expect("run rockcut");
+    let out = Command::new(client_bin())
+        .arg("--server")
+        .arg(url)
+        .args(args)
+        .output()
+        .expect("run rockcut");
     eprintln!(
         "$ rockcut {} -> {:?}\n{}",
         args.join(" "),
@@ -173,7 +218,11 @@ pub fn stdout(o: &Output) -> String {
 /// Is a tool the tests need installed? Missing is a failure under
 /// `ROCKCUT_E2E_STRICT=1` (CI), a loud skip otherwise.
 pub fn have(what: &str, probe: &mut Command) -> bool {
-    let ok = probe.stdout(Stdio::null()).stderr(Stdio::null()).status().is_ok_and(|s| s.success());
+    let ok = probe
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
     if !ok {
         let msg = format!("{what} is not installed (see tests/setup.sh)");
         if std::env::var("ROCKCUT_E2E_STRICT").is_ok_and(|v| v == "1") {
@@ -185,13 +234,24 @@ pub fn have(what: &str, probe: &mut Command) -> bool {
 }
 
 pub fn python_mcap() -> bool {
-    have("python3 with the `mcap` package", Command::new("python3").args(["-c", "import mcap.reader"]))
+    have(
+        "python3 with the `mcap` package",
+        Command::new("python3").args(["-c", "import mcap.reader"]),
+    )
 }
 
 /// `tests/check_mcap.py FILE` → its JSON report.
 pub fn check_mcap(path: &Path) -> serde_json::Value {
-    let out = Command::new("python3").arg(repo().join("tests/check_mcap.py")).arg(path).output().unwrap();
-    assert!(out.status.success(), "check_mcap.py failed: {}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new("python3")
+        .arg(repo().join("tests/check_mcap.py"))
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "check_mcap.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -206,7 +266,11 @@ pub fn read_events(resp: reqwest::blocking::Response, limit: usize) -> Vec<SseEv
         let Ok(line) = line else { break };
         if line.is_empty() {
             if !data.is_empty() {
-                out.push((std::mem::take(&mut ev), id.take(), std::mem::take(&mut data)));
+                out.push((
+                    std::mem::take(&mut ev),
+                    id.take(),
+                    std::mem::take(&mut data),
+                ));
                 if out.len() >= limit {
                     break;
                 }

@@ -1,0 +1,209 @@
+//! The paper's scenes and the virtual laboratory tests, as named scenario kinds.
+//! Each is built by the engine from the generic parts (packing, bonds, tools).
+use crate::scenario::{BondSpec, ContactSpec, DampingSpec, ToolContactSpec};
+use serde::{Deserialize, Serialize};
+
+/// The rock of a named scene: sizes, density, and its micro-parameters, given
+/// directly or calibrated from macroscopic properties.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RockMaterial {
+    pub density_kg_m3: f64,
+    pub radius_min_m: f64,
+    pub radius_max_m: f64,
+    pub model: RockModel,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "from", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RockModel {
+    /// Micro-parameters given directly.
+    Micro {
+        bond: BondSpec,
+        contact: ContactSpec,
+    },
+    /// Macroscopic properties; micro-parameters come from calibration (cached by input).
+    Macro(MacroProperties),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum StrengthTarget {
+    /// Match the uniaxial compressive strength; report the tensile one.
+    #[default]
+    Ucs,
+    /// Match the Brazilian tensile strength; report the UCS.
+    Tensile,
+}
+
+/// Macroscopic rock properties. Default: Lac du Bonnet granite.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MacroProperties {
+    pub young_modulus_pa: f64,
+    pub poisson_ratio: f64,
+    pub ucs_pa: f64,
+    pub tensile_strength_pa: f64,
+    #[serde(default)]
+    pub match_strength: StrengthTarget,
+    /// Inter-particle friction after breakage.
+    #[serde(default = "half")]
+    pub friction: f64,
+}
+
+impl Default for MacroProperties {
+    fn default() -> Self {
+        MacroProperties {
+            young_modulus_pa: 69e9,
+            poisson_ratio: 0.26,
+            ucs_pa: 200e6,
+            tensile_strength_pa: 9e6,
+            match_strength: StrengthTarget::Ucs,
+            friction: 0.5,
+        }
+    }
+}
+
+fn half() -> f64 {
+    0.5
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiscCutterSpec {
+    pub radius_m: f64,
+    pub tip_width_m: f64,
+    /// Half-angle of the V profile, rad; 0 = constant cross-section.
+    #[serde(default)]
+    pub flank_half_angle_rad: f64,
+    #[serde(default = "default_segments")]
+    pub segments: u32,
+}
+
+fn default_segments() -> u32 {
+    96
+}
+
+/// Archard wear: a surface element wears at ẇ = acceleration · K · p · v_slip / H (m/s).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WearSpec {
+    /// Dimensionless Archard coefficient K.
+    pub wear_constant: f64,
+    pub hardness_pa: f64,
+    /// Wear-acceleration factor: one simulated second stands for this many seconds of work.
+    #[serde(default = "one")]
+    pub acceleration: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Linear cutting test: a disc cutter rolls along x over a block, penetration p.
+/// Natural frame: rolling (x), side (y), normal (z, up).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearCuttingScene {
+    pub rock: RockMaterial,
+    /// Block extent along the cut (x), across (y), deep (z), m. Paper: [1.35, 0.10, 0.05].
+    pub block_m: [f64; 3],
+    pub cutter: DiscCutterSpec,
+    pub penetration_m: f64,
+    /// Lateral distance to a previous groove cut at the same penetration, m.
+    #[serde(default)]
+    pub spacing_m: Option<f64>,
+    /// Cutting (rolling) speed, m/s. Paper: 10.
+    pub speed_m_s: f64,
+    /// Distance the cutter travels, m.
+    pub cutting_length_m: f64,
+    pub contact: ToolContactSpec,
+    /// Viscous (non-reflecting) sides instead of fixed ones.
+    #[serde(default)]
+    pub absorbing_sides: bool,
+    #[serde(default)]
+    pub wear: Option<WearSpec>,
+    #[serde(default)]
+    pub damping: DampingSpec,
+}
+
+/// Roadheader pick: a cone of tip angle θ, tilted by the attack angle, cutting
+/// along x at depth d. Natural frame: cutting (x), side (y), normal (z, up).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PickCuttingScene {
+    pub rock: RockMaterial,
+    pub block_m: [f64; 3],
+    /// Full cone angle at the tip θ, rad.
+    pub tip_angle_rad: f64,
+    /// Angle between the pick axis and the rock surface normal, rad.
+    pub attack_angle_rad: f64,
+    /// Length of the conical tip, m.
+    pub tip_length_m: f64,
+    pub depth_of_cut_m: f64,
+    pub speed_m_s: f64,
+    pub cutting_length_m: f64,
+    pub contact: ToolContactSpec,
+    #[serde(default)]
+    pub damping: DampingSpec,
+}
+
+/// TBM advance into a rock cylinder along −z, rotating about its axis.
+/// Natural frame: thrust along the axis, torque about it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TbmScene {
+    pub rock: RockMaterial,
+    pub rock_radius_m: f64,
+    pub rock_length_m: f64,
+    /// Radius of the cutterhead and shield, m.
+    pub tbm_radius_m: f64,
+    /// Radial positions of the disc cutters on the face, m.
+    pub cutter_positions_m: Vec<f64>,
+    pub cutter: DiscCutterSpec,
+    /// How far the cutters stand proud of the face, m.
+    pub cutter_protrusion_m: f64,
+    /// Advance rate, m/h. Paper: 5.
+    pub advance_rate_m_h: f64,
+    /// Rotation speed, rev/min. Paper: 10.
+    pub rotation_rpm: f64,
+    /// Both rates are multiplied by this factor (penetration per revolution kept).
+    pub time_scaling: f64,
+    /// Advance to simulate, m.
+    pub advance_m: f64,
+    pub contact: ToolContactSpec,
+    #[serde(default)]
+    pub damping: DampingSpec,
+}
+
+/// Virtual uniaxial compression: a cylinder between two platens closing at a
+/// constant strain rate. Outputs the stress–strain curve, E, ν and UCS.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UcsScene {
+    pub rock: RockMaterial,
+    pub specimen_radius_m: f64,
+    pub specimen_height_m: f64,
+    /// Axial strain rate, 1/s (quasi-static when the platen speed is far below the wave speed).
+    pub strain_rate_per_s: f64,
+    /// Stop at this axial strain, or once the stress fell below half its peak.
+    pub max_strain: f64,
+    #[serde(default)]
+    pub damping: DampingSpec,
+}
+
+/// Virtual Brazilian test: a disc loaded across a diameter by two platens.
+/// Outputs the load–displacement curve and σt = 2 F_max / (π D t).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BrazilianScene {
+    pub rock: RockMaterial,
+    pub disc_radius_m: f64,
+    pub thickness_m: f64,
+    /// Speed of each platen, m/s.
+    pub platen_speed_m_s: f64,
+    /// Stop at this total platen displacement, or after the load fell below half its peak.
+    pub max_displacement_m: f64,
+    #[serde(default)]
+    pub damping: DampingSpec,
+}

@@ -1,0 +1,576 @@
+//! End-to-end tests: the real `rockcut-server` on a loopback port and the real
+//! `rockcut` client binary. Run with `cargo test --workspace` (the client binary
+//! must be built too). Needs python3 with `mcap` and Debian's `chromium`
+//! (tests/setup.sh); without them those checks are skipped, unless
+//! `ROCKCUT_E2E_STRICT=1`, which makes them fail.
+mod harness;
+
+use harness::*;
+use serde_json::{json, Value};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+fn csv(s: &Server, id: u64) -> String {
+    let r = s.get(&format!("/v1/jobs/{id}/forces?format=csv"));
+    assert_eq!(r.status().as_u16(), 200);
+    r.text().unwrap()
+}
+
+/// Submit → stream with a forced reconnect (no gap, no duplicate) → watch →
+/// client forces/status/list/plot/download → MCAP in the Python reader → VTU →
+/// `rockcut-server run` gives the same forces.csv byte for byte.
+#[test]
+fn submit_stream_reconnect_watch_download() {
+    let _g = serial();
+    let dir = scratch("lifecycle");
+    let s = Server::start(&dir.join("data"), &["--checkpoint-interval-s", "0.5"]);
+    let file = write_json(&dir, "scenario.json", &scenario(0.002));
+
+    let out = s.client(&["submit", file.to_str().unwrap()]);
+    assert!(out.status.success());
+    let id: u64 = stdout(&out)
+        .trim()
+        .parse()
+        .expect("submit prints the job id");
+
+    // First connection: take two events, then drop it mid-job.
+    let url = format!("{}/v1/jobs/{id}/forces/stream", s.url);
+    let first = read_events(http().get(&url).send().unwrap(), 2);
+    assert!(!first.is_empty(), "no event on the first connection");
+    let last_id = first.last().unwrap().1.expect("forces events carry an id");
+    assert_eq!(
+        s.state(id),
+        "running",
+        "the reconnect must happen while the job runs (make the scenario longer)"
+    );
+    // Reconnect with Last-Event-ID and read to the end.
+    let rest = read_events(
+        http()
+            .get(&url)
+            .header("Last-Event-ID", last_id.to_string())
+            .send()
+            .unwrap(),
+        usize::MAX,
+    );
+    let end = rest.last().expect("events after reconnecting");
+    assert_eq!(end.0, "end", "the stream ends with an end event");
+    let end: Value = serde_json::from_str(&end.2).unwrap();
+    assert_eq!(end["state"], "succeeded");
+
+    let mut streamed: Vec<Value> = Vec::new();
+    for (ev, eid, data) in first.iter().chain(&rest).filter(|e| e.0 == "forces") {
+        assert_eq!(ev, "forces");
+        let b: Value = serde_json::from_str(data).unwrap();
+        assert_eq!(
+            b["first"].as_u64().unwrap(),
+            streamed.len() as u64,
+            "gap or duplicate at the reconnect"
+        );
+        streamed.extend(b["samples"].as_array().unwrap().iter().cloned());
+        assert_eq!(
+            eid.unwrap(),
+            streamed.len() as u64 - 1,
+            "event id = index of its last sample"
+        );
+    }
+    let history = s.json(&format!("/v1/jobs/{id}/forces"));
+    assert_eq!(
+        history["samples"].as_array().unwrap(),
+        &streamed,
+        "stream = history"
+    );
+    assert_eq!(end["samples"].as_u64().unwrap(), streamed.len() as u64);
+
+    let out = s.client(&["watch", &id.to_string()]);
+    assert!(out.status.success(), "watch of a succeeded job exits 0");
+    let out = s.client(&["status", &id.to_string(), "--json"]);
+    let job: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(job["state"], "succeeded");
+    assert_eq!(job["progress"]["fraction"], 1.0);
+    let out = s.client(&["list", "--state", "succeeded"]);
+    assert!(stdout(&out)
+        .lines()
+        .any(|l| l.trim_start().starts_with(&id.to_string())));
+
+    // The CSV from the client and the API, then from a local run: byte-identical.
+    let api_csv = csv(&s, id);
+    assert!(api_csv.starts_with("time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm\n"));
+    assert_eq!(api_csv.lines().count(), streamed.len() + 1);
+    let out = s.client(&["forces", &id.to_string(), "--csv"]);
+    assert_eq!(stdout(&out), api_csv);
+    let out = s.client(&["forces", &id.to_string(), "--csv", "--follow"]);
+    assert_eq!(stdout(&out), api_csv, "followed CSV equals the stored CSV");
+    let local = dir.join("local");
+    let st = Command::new(server_bin())
+        .args([
+            "run",
+            file.to_str().unwrap(),
+            "--quiet",
+            "--threads",
+            "2",
+            "--out",
+        ])
+        .arg(&local)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    assert_eq!(
+        std::fs::read_to_string(local.join("forces.csv")).unwrap(),
+        api_csv,
+        "run vs API forces.csv"
+    );
+
+    // Result: the documented fields.
+    let result = s.json(&format!("/v1/jobs/{id}/result"));
+    for k in [
+        "scenario",
+        "steps",
+        "simulated_time_s",
+        "wall_time_s",
+        "particles",
+        "bonds_initial",
+        "bonds_broken",
+        "particles_removed",
+        "energy_balance_error",
+        "tools",
+    ] {
+        assert!(result.get(k).is_some(), "result lacks {k}");
+    }
+    let tool = &result["tools"][0];
+    for k in [
+        "name",
+        "mean_force_n",
+        "peak_force_n",
+        "mean_torque_nm",
+        "wear_volume_m3",
+    ] {
+        assert!(tool.get(k).is_some(), "tool summary lacks {k}");
+    }
+    let local_result: Value =
+        serde_json::from_slice(&std::fs::read(local.join("result.json")).unwrap()).unwrap();
+    assert_eq!(local_result["tools"], result["tools"]);
+    assert_eq!(local_result["steps"], result["steps"]);
+
+    // Plot and download.
+    let png = dir.join("forces.png");
+    assert!(s
+        .client(&["plot", &id.to_string(), "-o", png.to_str().unwrap()])
+        .status
+        .success());
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+    let mcap = dir.join("job.mcap");
+    let vtk = dir.join("vtk");
+    let out = s.client(&[
+        "download",
+        &id.to_string(),
+        "-o",
+        mcap.to_str().unwrap(),
+        "--vtk",
+        vtk.to_str().unwrap(),
+    ]);
+    assert!(out.status.success());
+    let snapshots = job["progress"]["snapshots"].as_u64().unwrap();
+    assert!(snapshots >= 2);
+    let vtus: Vec<_> = std::fs::read_dir(&vtk).unwrap().collect();
+    assert_eq!(vtus.len() as u64, snapshots);
+    let vtu = std::fs::read_to_string(vtk.join("snapshot-0000.vtu")).unwrap();
+    let particles = result["particles"].as_u64().unwrap();
+    assert!(vtu.contains(&format!(
+        "NumberOfPoints=\"{particles}\" NumberOfCells=\"{particles}\""
+    )));
+    for name in [
+        "radius",
+        "velocity",
+        "damage",
+        "connectivity",
+        "offsets",
+        "types",
+    ] {
+        assert!(
+            vtu.contains(&format!("Name=\"{name}\"")),
+            "vtu lacks {name}"
+        );
+    }
+    assert_eq!(
+        s.get(&format!("/v1/jobs/{id}/snapshots/{snapshots}.vtu"))
+            .status()
+            .as_u16(),
+        404
+    );
+
+    if python_mcap() {
+        let r = check_mcap(&mcap);
+        assert_eq!(r["snapshots"].as_u64().unwrap(), snapshots);
+        assert_eq!(r["forces"].as_u64().unwrap(), streamed.len() as u64);
+        assert_eq!(r["first_snapshot"]["points"].as_u64().unwrap(), particles);
+        assert_eq!(
+            r["first_snapshot"]["fields"],
+            json!(["x", "y", "z", "radius", "speed", "damage", "vx", "vy", "vz"])
+        );
+        assert!(r["snapshot_steps_increasing"].as_bool().unwrap());
+        assert_eq!(
+            r["metadata_keys"],
+            json!(["rockcut_version", "scenario", "scene_info", "settings"])
+        );
+        assert_eq!(r["dt_s"], result["time_step_s"]);
+        assert_eq!(r["attachments"], json!(["tools/pick.stl"]));
+        assert!(r["topics"]["/tools/pick/pose"].as_u64().unwrap() == snapshots);
+        assert!(
+            !r["checkpoints"].as_array().unwrap().is_empty(),
+            "the job's MCAP holds checkpoints"
+        );
+        let local_r = check_mcap(&local.join("snapshots.mcap"));
+        assert_eq!(local_r["forces"], r["forces"]);
+        assert_eq!(local_r["snapshots"], r["snapshots"]);
+    }
+}
+
+/// Kill the server mid-job; after a restart the job resumes from its checkpoint and
+/// ends with the same forces.csv, byte for byte, as an uninterrupted run.
+#[test]
+fn restart_mid_job_resumes_identically() {
+    let _g = serial();
+    let dir = scratch("restart");
+    let data = dir.join("data");
+    let file = write_json(&dir, "scenario.json", &scenario(0.004));
+    let mut s = Server::start(&data, &["--checkpoint-interval-s", "0.3"]);
+    let id = s.submit(&scenario(0.004));
+    let ckpt = data
+        .join("jobs")
+        .join(id.to_string())
+        .join("checkpoint.bin");
+    s.wait_for(id, 120, |j| {
+        j["progress"]["fraction"].as_f64().unwrap() > 0.3 && ckpt.exists()
+    });
+    let before = s.json(&format!("/v1/jobs/{id}"));
+    assert_eq!(before["state"], "running");
+    s.kill();
+    drop(s);
+
+    let s = Server::start(&data, &["--checkpoint-interval-s", "0.3"]);
+    let job = s.wait_final(id, 180);
+    assert_eq!(job["state"], "succeeded", "{job}");
+    assert_eq!(job["resumes"], 1, "resumed once");
+    assert!(
+        !ckpt.exists(),
+        "the checkpoint is removed when the job ends"
+    );
+    let api_csv = csv(&s, id);
+
+    let local = dir.join("local");
+    let st = Command::new(server_bin())
+        .args(["run", file.to_str().unwrap(), "--quiet", "--out"])
+        .arg(&local)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let want = std::fs::read_to_string(local.join("forces.csv")).unwrap();
+    assert_eq!(
+        api_csv, want,
+        "forces.csv after a crash and resume differs from an uninterrupted run"
+    );
+    let stored =
+        std::fs::read_to_string(data.join("jobs").join(id.to_string()).join("forces.csv")).unwrap();
+    assert_eq!(stored, want);
+    let result = s.json(&format!("/v1/jobs/{id}/result"));
+    let local_result: Value =
+        serde_json::from_slice(&std::fs::read(local.join("result.json")).unwrap()).unwrap();
+    for k in [
+        "steps",
+        "bonds_broken",
+        "tools",
+        "energy_balance_error",
+        "particles_removed",
+    ] {
+        assert_eq!(result[k], local_result[k], "result field {k}");
+    }
+    if python_mcap() {
+        let mcap = dir.join("resumed.mcap");
+        assert!(s
+            .client(&["download", &id.to_string(), "-o", mcap.to_str().unwrap()])
+            .status
+            .success());
+        let r = check_mcap(&mcap);
+        let l = check_mcap(&local.join("snapshots.mcap"));
+        assert_eq!(
+            r["forces"], l["forces"],
+            "no force message lost or duplicated in the rebuilt MCAP"
+        );
+        assert_eq!(
+            r["snapshots"], l["snapshots"],
+            "no snapshot lost or duplicated in the rebuilt MCAP"
+        );
+        assert!(r["snapshot_steps_increasing"].as_bool().unwrap());
+    }
+}
+
+/// Cancel a running and a queued job; the queue is FIFO within a priority, higher first.
+#[test]
+fn cancel_and_priority() {
+    let _g = serial();
+    let dir = scratch("cancel");
+    let s = Server::start(&dir.join("data"), &["--jobs", "1"]);
+    let long = s.submit(&scenario(0.05));
+    s.wait_for(long, 60, |j| j["state"] == "running");
+    let low = s.submit(&scenario(0.0003));
+    let queued = s.submit(&scenario(0.0003));
+    let r = s.post(&format!("/v1/jobs/{}/cancel?priority=9", 0), "");
+    assert_eq!(r.status().as_u16(), 404);
+    let high = {
+        let r = s.post("/v1/jobs?priority=5", scenario(0.0003).to_string());
+        assert_eq!(r.status().as_u16(), 201);
+        r.json::<Value>().unwrap()["id"].as_u64().unwrap()
+    };
+    assert!(s.client(&["cancel", &queued.to_string()]).status.success());
+    assert_eq!(
+        s.state(queued),
+        "cancelled",
+        "a queued job is cancelled at once"
+    );
+    assert!(s.client(&["cancel", &long.to_string()]).status.success());
+    let j = s.wait_final(long, 60);
+    assert_eq!(j["state"], "cancelled");
+    let out = s.client(&["watch", &long.to_string()]);
+    assert_eq!(
+        out.status.code(),
+        Some(4),
+        "watch of a cancelled job exits 4"
+    );
+    // A finished job cannot be cancelled.
+    let jl = s.wait_final(low, 60);
+    let jh = s.wait_final(high, 60);
+    assert_eq!(
+        (jl["state"].as_str(), jh["state"].as_str()),
+        (Some("succeeded"), Some("succeeded"))
+    );
+    assert!(
+        jh["started_unix_s"].as_f64() < jl["started_unix_s"].as_f64(),
+        "priority 5 runs before priority 0"
+    );
+    assert_eq!(
+        s.post(&format!("/v1/jobs/{low}/cancel"), "")
+            .status()
+            .as_u16(),
+        409
+    );
+    assert_eq!(
+        s.json(&format!("/v1/jobs/{queued}"))["started_unix_s"],
+        Value::Null,
+        "the cancelled job never ran"
+    );
+    let list = s.json("/v1/jobs?state=cancelled");
+    let ids: Vec<u64> = list["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["id"].as_u64().unwrap())
+        .collect();
+    assert_eq!(ids, vec![queued, long]);
+    let metrics = s.get("/metrics").text().unwrap();
+    assert!(
+        metrics.contains("rockcut_jobs{state=\"cancelled\"} 2"),
+        "{metrics}"
+    );
+    assert!(
+        metrics.contains("rockcut_jobs{state=\"succeeded\"} 2"),
+        "{metrics}"
+    );
+    assert!(metrics.contains("rockcut_queue_length 0"));
+    assert!(metrics.contains("rockcut_steps_per_second"));
+}
+
+/// Bad input: 422 naming the field, 413 for a large body, 400/404 elsewhere, clear client errors.
+#[test]
+fn invalid_input_is_refused_with_its_field() {
+    let _g = serial();
+    let dir = scratch("invalid");
+    let s = Server::start(&dir.join("data"), &["--max-body-bytes", "20000"]);
+    let base = scenario(0.001);
+    let mut cases: Vec<(Value, &str)> = Vec::new();
+    let mut v = base.clone();
+    v["scene"]["rock"]["radius_min_m"] = json!(-0.001);
+    cases.push((v, "scene.rock.radius_min_m"));
+    let mut v = base.clone();
+    v["run"]["duration_s"] = json!("ten");
+    cases.push((v, "run.duration_s"));
+    let mut v = base.clone();
+    v["run"].as_object_mut().unwrap().remove("force_interval_s");
+    cases.push((v, "run.force_interval_s"));
+    let mut v = base.clone();
+    v["scene"]["tools"][0]["contact"]["restitution"] = json!(2.0);
+    cases.push((v, "scene.tools[0].contact.restitution"));
+    let mut v = base.clone();
+    v["version"] = json!(2);
+    cases.push((v, "version"));
+    let mut v = base.clone();
+    v["run"]["typo_s"] = json!(1);
+    cases.push((v, "run.typo_s"));
+    for (v, field) in &cases {
+        let r = s.post("/v1/jobs", v.to_string());
+        assert_eq!(r.status().as_u16(), 422, "{field}");
+        let e: Value = r.json().unwrap();
+        assert_eq!(e["error"]["code"], "invalid_scenario");
+        assert_eq!(e["error"]["field"], *field, "{e}");
+        assert!(!e["error"]["message"].as_str().unwrap().is_empty());
+    }
+    let r = s.post("/v1/jobs", "{ this is not json");
+    assert_eq!(r.status().as_u16(), 422);
+    let big = json!({ "version": 1, "name": "x".repeat(30_000) });
+    let r = s.post("/v1/jobs", big.to_string());
+    assert_eq!(r.status().as_u16(), 413);
+    assert_eq!(
+        r.json::<Value>().unwrap()["error"]["code"],
+        "payload_too_large"
+    );
+    assert_eq!(s.get("/v1/jobs/12345").status().as_u16(), 404);
+    assert_eq!(s.get("/v1/jobs/abc").status().as_u16(), 404);
+    assert_eq!(s.get("/v1/jobs?state=done").status().as_u16(), 400);
+    assert_eq!(
+        s.get("/v1/nothing").json::<Value>().unwrap()["error"]["code"],
+        "not_found"
+    );
+    assert_eq!(s.json("/v1/jobs")["jobs"], json!([]), "nothing was queued");
+
+    // The client says what is wrong and exits non-zero.
+    let bad = write_json(&dir, "bad.json", &cases[0].0);
+    let out = s.client(&["submit", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("scene.rock.radius_min_m"));
+    let out = s.client(&["submit", dir.join("missing.json").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    let out = s.client(&["status", "999"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not_found"));
+    let out = client_with("http://127.0.0.1:9", &["list"]);
+    assert_eq!(out.status.code(), Some(3), "unreachable server");
+    let out = s.client(&["bogus-command"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+/// /healthz, /openapi.json, the scenario schema, and `rockcut schema`.
+#[test]
+fn health_openapi_schema() {
+    let _g = serial();
+    let dir = scratch("openapi");
+    let s = Server::start(&dir.join("data"), &[]);
+    assert_eq!(s.json("/healthz")["status"], "ok");
+    let doc = s.json("/openapi.json");
+    assert_eq!(doc["openapi"], "3.1.0");
+    for p in [
+        "/v1/jobs",
+        "/v1/jobs/{id}",
+        "/v1/jobs/{id}/cancel",
+        "/v1/jobs/{id}/forces",
+        "/v1/jobs/{id}/forces/stream",
+        "/v1/jobs/{id}/result",
+        "/v1/jobs/{id}/snapshots.mcap",
+        "/v1/jobs/{id}/snapshots/{k}.vtu",
+    ] {
+        assert!(doc["paths"].get(p).is_some(), "openapi lacks {p}");
+    }
+    assert!(doc["components"]["schemas"]["Scenario"].is_object());
+    let schema = s.json("/v1/schema/scenario");
+    assert_eq!(schema["title"], "Scenario");
+    let out = s.client(&["schema"]);
+    assert!(out.status.success());
+    let printed: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(printed, schema);
+    let page = s.get("/").text().unwrap();
+    assert!(page.contains("id=\"point-count\"") && page.contains("EventSource"));
+    assert!(
+        !page.contains("http://") && !page.contains("https://"),
+        "the dashboard fetches nothing from the internet"
+    );
+}
+
+fn chromium() -> Option<String> {
+    ["chromium", "chromium-browser", "google-chrome"]
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .map(String::from)
+}
+
+/// Load the dashboard of a job in headless Chromium and read the point count it shows.
+fn dashboard_points(
+    browser: &str,
+    url: &str,
+    profile: &std::path::Path,
+    wait_ms: u64,
+) -> Option<u64> {
+    let mut child = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--no-first-run",
+            "--disable-dev-shm-usage",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--timeout={wait_ms}"))
+        .arg("--dump-dom")
+        .arg(url)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if t.elapsed() > Duration::from_millis(wait_ms + 60_000) {
+            let _ = child.kill();
+            panic!("chromium did not finish");
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let out = child.wait_with_output().unwrap();
+    let dom = String::from_utf8_lossy(&out.stdout);
+    let at = dom.find("id=\"point-count\">")? + "id=\"point-count\">".len();
+    dom[at..].split('<').next()?.trim().parse().ok()
+}
+
+/// The page loads, and its plot gains points from the SSE stream as samples arrive.
+#[test]
+fn dashboard_in_headless_chromium() {
+    let _g = serial();
+    let Some(browser) = chromium() else {
+        have("chromium", &mut Command::new("chromium"));
+        return;
+    };
+    let dir = scratch("dashboard");
+    let s = Server::start(&dir.join("data"), &[]);
+    let id = s.submit(&scenario(0.006));
+    s.wait_for(id, 60, |j| {
+        j["progress"]["force_samples"].as_u64().unwrap() >= 5
+    });
+    let running = dashboard_points(
+        &browser,
+        &format!("{}/?job={id}", s.url),
+        &dir.join("p1"),
+        2500,
+    )
+    .expect("the page shows a point count");
+    let mid = s.json(&format!("/v1/jobs/{id}"));
+    assert!(running > 0, "the plot got points from the live stream");
+    let job = s.wait_final(id, 120);
+    let total = job["progress"]["force_samples"].as_u64().unwrap();
+    assert!(
+        running < total || mid["state"] != "running",
+        "the job was still running during the first load"
+    );
+    let done = dashboard_points(
+        &browser,
+        &format!("{}/?job={id}", s.url),
+        &dir.join("p2"),
+        4000,
+    )
+    .unwrap();
+    assert_eq!(done, total, "after the end the plot holds every sample");
+    assert!(done > running, "the plot gained points as samples arrived");
+}

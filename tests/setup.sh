@@ -1,0 +1,23 @@
+#!/bin/sh
+# Install what the end-to-end tests need, idempotently (Debian/Ubuntu, as root or with sudo):
+#   - python3 with the official MCAP reader (`pip install mcap`)
+#   - Debian's `chromium` for the dashboard test (headless)
+# Then run the tests with ROCKCUT_E2E_STRICT=1 so that a missing tool fails them
+# instead of skipping:
+#   ROCKCUT_E2E_STRICT=1 cargo test --workspace
+set -eu
+
+SUDO=""
+if [ "$(id -u)" != "0" ] && command -v sudo >/dev/null 2>&1; then SUDO="sudo"; fi
+
+if ! python3 -c 'import mcap.reader' >/dev/null 2>&1; then
+    python3 -m pip install --quiet mcap || python3 -m pip install --quiet --break-system-packages mcap
+fi
+
+if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/null 2>&1; then
+    $SUDO apt-get update -q
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends chromium
+fi
+
+python3 -c 'import mcap.reader; print("python mcap ok")'
+(chromium --version || chromium-browser --version)

@@ -16,6 +16,8 @@ pub struct ToolState {
     pub rotation: UnitQuaternion<f64>,
     pub candidates: Vec<(u32, u32)>,
     pub ft: Vec<Vec3>,
+    pub mesh: crate::mesh::TriMesh,
+    pub wear: Option<crate::wear::Wear>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,6 +37,8 @@ pub struct Checkpoint {
     pub energy: EnergyLedger,
     pub recorder: ForceRecorder,
     pub removed: usize,
+    pub removed_volume_m3: f64,
+    pub probe: Option<crate::scenes::lab::LabProbe>,
     pub particle_travel: f64,
     pub tool_travel: f64,
     pub needs_rebuild: bool,
@@ -66,11 +70,15 @@ impl Simulation {
                     rotation: t.rotation,
                     candidates: t.candidates.clone(),
                     ft: t.ft.clone(),
+                    mesh: t.mesh.clone(),
+                    wear: t.wear.clone(),
                 })
                 .collect(),
             energy: self.energy.clone(),
             recorder: self.recorder.clone(),
             removed: self.removed,
+            removed_volume_m3: self.removed_volume_m3,
+            probe: self.probe.clone(),
             particle_travel: self.particle_travel,
             tool_travel: self.tool_travel,
             needs_rebuild: self.needs_rebuild,
@@ -142,14 +150,22 @@ impl Simulation {
         for (t, s) in self.tools.iter_mut().zip(c.tools) {
             t.position = s.position;
             t.rotation = s.rotation;
+            if s.mesh.triangles.len() != t.mesh.triangles.len() || s.mesh.vertices.len() != t.mesh.vertices.len() {
+                return bad("tool mesh");
+            }
             t.candidates = s.candidates;
             t.ft = s.ft;
+            t.mesh = s.mesh;
+            t.wear = s.wear;
+            t.mesh_changed();
         }
         self.step = c.step;
         self.time_s = c.time_s;
         self.energy = c.energy;
         self.recorder = c.recorder;
         self.removed = c.removed;
+        self.removed_volume_m3 = c.removed_volume_m3;
+        self.probe = c.probe;
         self.particle_travel = c.particle_travel;
         self.tool_travel = c.tool_travel;
         self.needs_rebuild = c.needs_rebuild;

@@ -11,6 +11,7 @@
 //! `run` (run loop, summary) · `checkpoint` · `packing` · `scene` (Scenario → Simulation).
 pub mod adjacency;
 pub mod bonds;
+pub mod calibrate;
 pub mod checkpoint;
 pub mod contact_law;
 pub mod contacts;
@@ -26,9 +27,11 @@ pub mod particles;
 pub mod recorder;
 pub mod run;
 pub mod scene;
+pub mod scenes;
 pub mod simulation;
 pub mod timestep;
 pub mod tools;
+pub mod wear;
 
 pub use error::EngineError;
 pub use observer::{NullObserver, Observer, Progress};

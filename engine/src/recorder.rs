@@ -11,6 +11,16 @@ pub struct ToolLoad {
     pub total_torque: Vec3,
     /// Component-wise largest magnitude of the per-step force (sign kept), N.
     pub peak_force: Vec3,
+    /// The same in the tool's natural frame (zero without one).
+    pub peak_natural: Vec3,
+}
+
+fn keep_peak(peak: &mut Vec3, v: &Vec3) {
+    for k in 0..3 {
+        if v[k].abs() > peak[k].abs() {
+            peak[k] = v[k];
+        }
+    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -35,10 +45,9 @@ impl ForceRecorder {
             load.interval_torque += tool.torque;
             load.total_force += tool.force;
             load.total_torque += tool.torque;
-            for k in 0..3 {
-                if tool.force[k].abs() > load.peak_force[k].abs() {
-                    load.peak_force[k] = tool.force[k];
-                }
+            keep_peak(&mut load.peak_force, &tool.force);
+            if let Some(f) = &tool.frame {
+                keep_peak(&mut load.peak_natural, &f.resolve(&tool.force));
             }
         }
         self.interval_steps += 1;

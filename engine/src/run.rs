@@ -2,7 +2,8 @@
 use crate::error::EngineError;
 use crate::observer::{Observer, Progress};
 use crate::simulation::Simulation;
-use rockcut_proto::{ForceSample, RunSpec, RunSummary, ToolSummary};
+use crate::particles::Vec3;
+use rockcut_proto::{ForceSample, NaturalLoads, RunSpec, RunSummary, ToolSummary};
 use std::time::Instant;
 
 /// Step counts derived from a [`RunSpec`] and the time step (counts, not times,
@@ -46,10 +47,18 @@ impl Simulation {
         while self.step < plan.total_steps {
             self.step()?;
             let last = self.step == plan.total_steps;
+            let mut probe_done = false;
             if self.step % plan.force_every == 0 || last {
                 let samples = self.force_samples();
                 obs.forces(&samples);
+                self.apply_wear();
+                if let Some(mut probe) = self.probe.take() {
+                    probe.sample(self);
+                    probe_done = probe.finished();
+                    self.probe = Some(probe);
+                }
             }
+            let last = last || probe_done;
             if (plan.snapshot_every > 0 && self.step % plan.snapshot_every == 0) || last {
                 obs.snapshot(self);
             }
@@ -118,19 +127,26 @@ impl Simulation {
                 .map(|(k, t)| {
                     let (f, m) = self.recorder.mean(k);
                     let p = self.recorder.tools[k].peak_force;
+                    let arr = |v: Vec3| [v.x, v.y, v.z];
                     ToolSummary {
                         name: t.name.clone(),
-                        mean_force_n: [f.x, f.y, f.z],
-                        peak_force_n: [p.x, p.y, p.z],
-                        mean_torque_nm: [m.x, m.y, m.z],
-                        wear_volume_m3: 0.0,
-                        natural: None,
+                        mean_force_n: arr(f),
+                        peak_force_n: arr(p),
+                        mean_torque_nm: arr(m),
+                        wear_volume_m3: t.wear.as_ref().map_or(0.0, |w| w.total_volume_m3()),
+                        natural: t.frame.as_ref().map(|fr| NaturalLoads {
+                            axes: fr.axes.clone(),
+                            basis: fr.basis.map(arr),
+                            mean_force_n: arr(fr.resolve(&f)),
+                            peak_force_n: arr(self.recorder.tools[k].peak_natural),
+                            mean_torque_nm: arr(fr.resolve(&m)),
+                        }),
                     }
                 })
                 .collect(),
             particles_freed: self.particles_freed(),
-            scene_outputs: Default::default(),
-            lab_test: None,
+            scene_outputs: self.scene_outputs.clone(),
+            lab_test: self.probe.as_ref().map(|p| p.result()),
         }
     }
 

@@ -218,17 +218,15 @@ pub fn build_with_packing(
     scenario.validate()?;
     match &scenario.scene {
         Scene::Generic(g) => build_generic(g, scenario, given),
-        other => Err(EngineError::invalid(
-            "scene.kind",
-            format!(
-                "scene kind {:?} is not built by this engine yet",
-                other.kind()
-            ),
-        )),
+        Scene::LinearCutting(s) => crate::scenes::cutting::linear(s, scenario),
+        Scene::PickCutting(s) => crate::scenes::cutting::pick(s, scenario),
+        Scene::Tbm(s) => crate::scenes::tbm::build(s, scenario),
+        Scene::Ucs(s) => crate::scenes::lab::ucs(s, scenario),
+        Scene::Brazilian(s) => crate::scenes::lab::brazilian(s, scenario),
     }
 }
 
-fn build_generic(
+pub fn build_generic(
     g: &GenericScene,
     scenario: &Scenario,
     given: Option<Packing>,

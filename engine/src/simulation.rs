@@ -35,6 +35,18 @@ pub struct Settings {
     pub domain: Option<(Vec3, Vec3)>,
 }
 
+/// A dashpot that holds a boundary particle: F = −c_n (v·n) n − c_t (v − (v·n) n).
+/// With c = ρ c_p A (normal) and ρ c_s A (tangential) it absorbs waves (Lysmer–Kuhlemeyer).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Damper {
+    pub particle: u32,
+    /// Outward normal of the boundary.
+    pub normal: Vec3,
+    /// N·s/m.
+    pub c_normal: f64,
+    pub c_tangential: f64,
+}
+
 /// Wall time spent in each stage, s.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StageTimers {
@@ -60,6 +72,14 @@ pub struct Simulation {
     pub timers: StageTimers,
     pub rebuilds: u64,
     pub removed: usize,
+    /// Volume of the particles removed by absorbing tools, m³.
+    pub removed_volume_m3: f64,
+    /// Viscous boundary dashpots (absorbing sides); empty when the scene has none.
+    pub dampers: Vec<Damper>,
+    /// Scene-specific scalars for the summary, unit in the key.
+    pub scene_outputs: std::collections::BTreeMap<String, f64>,
+    /// A virtual laboratory test's measurement, sampled by the run loop.
+    pub probe: Option<crate::scenes::lab::LabProbe>,
     /// Bound on how far any particle (tool surface) moved since the last rebuild, m.
     pub(crate) particle_travel: f64,
     pub(crate) tool_travel: f64,
@@ -94,6 +114,10 @@ impl Simulation {
             timers: StageTimers::default(),
             rebuilds: 0,
             removed: 0,
+            removed_volume_m3: 0.0,
+            dampers: Vec::new(),
+            scene_outputs: Default::default(),
+            probe: None,
             particle_travel: 0.0,
             tool_travel: 0.0,
             needs_rebuild: true,
@@ -171,10 +195,21 @@ impl Simulation {
             self.timers.contacts_s += secs(t);
         }
 
-        if !self.tools.is_empty() {
-            let t = Instant::now();
+        let external = !self.tools.is_empty() || !self.dampers.is_empty();
+        if external {
             self.particles.force.fill(Vec3::zeros());
             self.particles.torque.fill(Vec3::zeros());
+            for d in &self.dampers {
+                let i = d.particle as usize;
+                let v = self.particles.vel[i];
+                let vn = d.normal * d.normal.dot(&v);
+                let f = -vn * d.c_normal - (v - vn) * d.c_tangential;
+                self.particles.force[i] += f;
+                self.energy.damping_j -= f.dot(&v) * dt;
+            }
+        }
+        if !self.tools.is_empty() {
+            let t = Instant::now();
             for tool in &mut self.tools {
                 let s = tool.compute(&mut self.particles, dt_slip);
                 self.energy.tool_work_j += s.work_j;
@@ -182,6 +217,7 @@ impl Simulation {
                 self.energy.damping_j += s.damping_j;
                 contact_strain += s.strain_j;
             }
+            self.remove_absorbed();
             self.timers.tools_s += secs(t);
         }
 
@@ -195,7 +231,7 @@ impl Simulation {
                 gravity: self.settings.gravity,
                 local_damping: self.settings.local_damping,
                 domain: self.settings.domain,
-                external: !self.tools.is_empty(),
+                external,
                 measure_kinetic: check,
             },
             &mut self.chunk_sums,
@@ -277,6 +313,36 @@ impl Simulation {
             }
         }
         best.0
+    }
+
+    /// The seed's TBM rule: a particle touching an absorbing tool with no intact bond is removed.
+    fn remove_absorbed(&mut self) {
+        let mut doomed = Vec::new();
+        for t in &self.tools {
+            for &i in &t.touching {
+                let i = i as usize;
+                let free = self.bonds.as_ref().is_none_or(|b| b.intact_on(i) == 0);
+                if free && self.particles.motion[i] == Motion::Free {
+                    doomed.push(i);
+                }
+            }
+        }
+        doomed.sort_unstable();
+        doomed.dedup();
+        for i in doomed {
+            self.removed_volume_m3 += 4.0 / 3.0 * std::f64::consts::PI * self.particles.radius[i].powi(3);
+            self.remove_particle(i);
+        }
+    }
+
+    /// Let every wearing tool's surface recede by the wear booked so far.
+    pub fn apply_wear(&mut self) {
+        for t in &mut self.tools {
+            if let Some(w) = &mut t.wear {
+                w.recede(&mut t.mesh);
+                t.mesh_changed();
+            }
+        }
     }
 
     /// Remove free particles whose centre left the domain (their kinetic energy is booked).

@@ -35,6 +35,26 @@ pub struct Tool {
     /// Load the rock puts on the tool this step: force N, moment about the origin N·m.
     pub force: Vec3,
     pub torque: Vec3,
+    /// The scene's own axes for reporting this tool's loads.
+    pub frame: Option<NaturalFrame>,
+    /// Particles touching this tool with no intact bond are removed (the TBM shield rule).
+    pub absorbs: bool,
+    /// Particles in contact this step (kept only when `absorbs`).
+    pub touching: Vec<u32>,
+    pub wear: Option<crate::wear::Wear>,
+}
+
+/// Named unit axes in global coordinates (e.g. rolling, side, normal).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NaturalFrame {
+    pub axes: [String; 3],
+    pub basis: [Vec3; 3],
+}
+
+impl NaturalFrame {
+    pub fn resolve(&self, v: &Vec3) -> Vec3 {
+        Vec3::new(self.basis[0].dot(v), self.basis[1].dot(v), self.basis[2].dot(v))
+    }
 }
 
 /// Energy terms of one tool pass, J.
@@ -70,7 +90,17 @@ impl Tool {
             ft: Vec::new(),
             force: Vec3::zeros(),
             torque: Vec3::zeros(),
+            frame: None,
+            absorbs: false,
+            touching: Vec::new(),
+            wear: None,
         }
+    }
+
+    /// Recompute the cached normals and reach after the mesh changed (wear).
+    pub fn mesh_changed(&mut self) {
+        self.normals = (0..self.mesh.triangles.len()).map(|t| self.mesh.normal(t)).collect();
+        self.reach = self.mesh.vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
     }
 
     /// Upper bound of how far any point of the surface moves in one step, m.
@@ -135,6 +165,7 @@ impl Tool {
         let mut sums = ToolSums::default();
         self.force = Vec3::zeros();
         self.torque = Vec3::zeros();
+        self.touching.clear();
         let inv = self.rotation.inverse();
         let mut start = 0;
         // Accepted contacts of the current particle: (closest point, feature, triangle).
@@ -231,6 +262,15 @@ impl Tool {
                     vrel: v_tool - v_part,
                 };
                 let out = self.law.apply(&g, &mut self.ft[start + k], dt);
+                if let Some(w) = &mut self.wear {
+                    // Archard: the normal load times the slip speed of this contact.
+                    let vrel = v_tool - v_part;
+                    let slip = (vrel - n * n.dot(&vrel)).norm();
+                    w.add(t as usize, (-out.force.dot(&n)).max(0.0), slip, dt);
+                }
+                if self.absorbs && self.touching.last() != Some(&(i as u32)) {
+                    self.touching.push(i as u32);
+                }
                 p.force[i] += out.force;
                 p.torque[i] += (n * r).cross(&out.force);
                 self.force -= out.force;

@@ -65,7 +65,6 @@ pub fn write_json(dir: &Path, name: &str, v: &serde_json::Value) -> PathBuf {
 pub struct Server {
     child: Child,
     pub url: String,
-    pub data: PathBuf,
 }
 
 impl Server {

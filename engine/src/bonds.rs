@@ -65,6 +65,8 @@ pub struct Bonds {
     pub adjacency: Adjacency,
     pub events: Vec<BreakEvent>,
     pub intact_count: usize,
+    /// Bonds taken out while the scene was built (a pre-cut groove); not part of any result.
+    pub excluded: usize,
     sums: Vec<BondChunkSums>,
 }
 
@@ -80,6 +82,7 @@ impl Bonds {
             adjacency,
             events: Vec::new(),
             intact_count: m,
+            excluded: 0,
             sums: vec![BondChunkSums::default(); m.div_ceil(CHUNK)],
             params,
         }
@@ -87,6 +90,22 @@ impl Bonds {
 
     pub fn len(&self) -> usize {
         self.params.len()
+    }
+
+    /// Bonds the run started with.
+    pub fn initial(&self) -> usize {
+        self.params.len() - self.excluded
+    }
+
+    /// Bonds broken during the run.
+    pub fn broken(&self) -> usize {
+        self.initial() - self.intact_count
+    }
+
+    /// Forget the breaks so far: they belong to the scene's construction.
+    pub fn exclude_broken(&mut self) {
+        self.excluded = self.params.len() - self.intact_count;
+        self.events.clear();
     }
 
     pub fn is_empty(&self) -> bool {

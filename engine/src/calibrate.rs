@@ -1,9 +1,502 @@
-//! Calibration: micro-parameters (bond modulus, strengths) from macroscopic
-//! rock properties by iterating the virtual lab tests.
+//! Calibration: micro-parameters (bond modulus, stiffness ratio, strengths) from
+//! macroscopic rock properties by iterating the virtual lab tests.
+//!
+//! Method (deterministic: fixed seed, one packing per specimen reused by every run):
+//! - Specimens are sized from the particles: UCS cylinder R = 12 r̄ (r̄ the mean
+//!   of radius_min/max), H = 2R (≈1,600 spheres at r_max/r_min = 1.5); Brazilian
+//!   disc of the same radius, thickness R. The model is scale free (stresses do not
+//!   depend on the absolute particle size at fixed geometry in particle radii), so
+//!   the result depends only on the radius ratio.
+//! - Loading: platen speed = [`UCS_SPEED_RATIO`] (UCS) or [`BRAZILIAN_SPEED_RATIO`]
+//!   (Brazilian) × √(E_bond/ρ), local damping [`DAMPING`]. At fixed speed ratio
+//!   the bonded model is self-similar in E_bond: E_macro/E_bond, ν and
+//!   strength/E_bond depend only on kt/kn and s = σ_bond/E_bond.
+//! - Stage 1 (ν → kt/kn): elastic UCS runs (unbreakable bonds, to 5·10⁻⁴ strain)
+//!   at kt/kn = 0.25 and 0.1, interpolation of ν in ln(kt/kn), a run at the
+//!   interpolated ratio and, if needed, one secant refinement; the ratio is kept in
+//!   [0.02, 1] and ν reported as reached. This also gives f = E_macro/E_bond.
+//! - Stage 2 (E and the chosen strength): tensile_strength_pa = shear_strength_pa
+//!   = s · E_bond. Each iteration sets E_bond = E_target / f, runs the strength
+//!   test (UCS to failure, or Brazilian) and updates s by a secant in log–log
+//!   space on strength/E_bond (the first step proportional) and f from the
+//!   measured E. It stops once E and the strength are both within [`TOLERANCE`];
+//!   for a tensile match every candidate is checked by a UCS run for E.
+//! - The other strength is measured with the final parameters; everything
+//!   reported is measured on the final parameters, nothing is extrapolated.
+//!
+//! Results are cached process-wide by (density, radii, target).
 use crate::error::EngineError;
+use crate::packing::{pack, Packing, PackingSpec};
+use crate::scene::region_of;
+use crate::scenes::lab::{build_brazilian, build_ucs, run_lab};
 use rockcut_proto::*;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
+use std::time::Instant;
+
+/// Seed of the calibration specimens' packings.
+pub const CALIBRATION_SEED: u64 = 1;
+/// Specimen radius in mean particle radii.
+pub const SPECIMEN_RADII: f64 = 12.0;
+/// UCS platen speed / √(E_bond/ρ). Halving it changed UCS by ~2 % (see tests/lab.rs).
+pub const UCS_SPEED_RATIO: f64 = 2e-5;
+/// Brazilian platen speed / √(E_bond/ρ).
+pub const BRAZILIAN_SPEED_RATIO: f64 = 1e-5;
+/// Cundall local damping of the calibration runs.
+pub const DAMPING: f64 = 0.7;
+/// Relative tolerance the iteration aims at on E and the matched strength
+/// (the requirement is 5 %; this leaves margin).
+pub const TOLERANCE: f64 = 0.025;
+/// Bond tensile strength / bond shear strength used by the calibration.
+pub const TENSILE_SHEAR_RATIO: f64 = 1.0;
+/// Calibration runs stop once the load fell below this fraction of its peak.
+const DROP: f64 = 0.7;
+const MAX_STRENGTH_ITERATIONS: usize = 8;
+const ALPHA_RANGE: (f64, f64) = (0.02, 1.0);
+const NU_TOLERANCE: f64 = 0.005;
+
+/// One virtual test of the calibration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationStep {
+    /// `elastic`, `ucs` or `brazilian`.
+    pub stage: String,
+    pub bond: BondSpec,
+    pub young_modulus_pa: Option<f64>,
+    pub poisson_ratio: Option<f64>,
+    /// Peak stress (UCS) or σt (Brazilian), Pa.
+    pub strength_pa: f64,
+    pub bonds_broken: usize,
+    pub steps: u64,
+    pub wall_time_s: f64,
+}
+
+/// What the calibration reached, measured with the final parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationReport {
+    pub bond: BondSpec,
+    pub contact: ContactSpec,
+    pub target: MacroProperties,
+    pub young_modulus_pa: f64,
+    pub poisson_ratio: f64,
+    pub ucs_pa: f64,
+    pub tensile_strength_pa: f64,
+    /// Relative errors (achieved / target − 1).
+    pub young_modulus_error: f64,
+    pub poisson_ratio_error: f64,
+    pub ucs_error: f64,
+    pub tensile_strength_error: f64,
+    /// Achieved UCS / σt (Lac du Bonnet in the lab: ≈ 22; bonded spheres: ≈ 5–10).
+    pub ucs_tensile_ratio: f64,
+    /// E, the matched strength within 5 %.
+    pub converged: bool,
+    pub specimen_radius_m: f64,
+    pub specimen_height_m: f64,
+    pub ucs_particles: usize,
+    pub brazilian_particles: usize,
+    pub iterations: Vec<CalibrationStep>,
+    /// Wall time of the calibration when it was computed (not of a cache hit), s.
+    pub wall_time_s: f64,
+}
+
+type Cache = Mutex<HashMap<String, CalibrationReport>>;
+static CACHE: OnceLock<Cache> = OnceLock::new();
+/// Held while a calibration runs, so that concurrent requests for the same input
+/// wait for the first one instead of redoing it.
+static RUNNING: Mutex<()> = Mutex::new(());
+
+fn cache_key(rock: &RockMaterial, target: &MacroProperties) -> String {
+    // Debug of f64 is the shortest round-trip form: equal keys ⇔ equal inputs.
+    format!(
+        "v1|{:?}|{:?}|{:?}|{:?}",
+        rock.density_kg_m3, rock.radius_min_m, rock.radius_max_m, target
+    )
+}
 
 /// Bond and contact micro-parameters for `rock` calibrated to `target`.
-pub fn calibrated(_rock: &RockMaterial, _target: &MacroProperties) -> Result<(BondSpec, ContactSpec), EngineError> {
-    Err(EngineError::invalid("scene.rock.model", "calibration is being built"))
+pub fn calibrated(rock: &RockMaterial, target: &MacroProperties) -> Result<(BondSpec, ContactSpec), EngineError> {
+    let r = calibrate_report(rock, target)?;
+    Ok((r.bond, r.contact))
+}
+
+/// The full calibration report (cached by input).
+pub fn calibrate_report(rock: &RockMaterial, target: &MacroProperties) -> Result<CalibrationReport, EngineError> {
+    let key = cache_key(rock, target);
+    let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
+    let lookup = || cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key).cloned();
+    if let Some(r) = lookup() {
+        return Ok(r);
+    }
+    let _running = RUNNING.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(r) = lookup() {
+        return Ok(r);
+    }
+    let report = run_calibration(rock, target)?;
+    cache
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .insert(key, report.clone());
+    Ok(report)
+}
+
+fn check_inputs(rock: &RockMaterial, t: &MacroProperties) -> Result<(), EngineError> {
+    let pos = |f: &str, x: f64| {
+        if x.is_finite() && x > 0.0 {
+            Ok(())
+        } else {
+            Err(EngineError::invalid(f, "must be finite and > 0"))
+        }
+    };
+    pos("scene.rock.density_kg_m3", rock.density_kg_m3)?;
+    pos("scene.rock.radius_min_m", rock.radius_min_m)?;
+    pos("scene.rock.radius_max_m", rock.radius_max_m)?;
+    if rock.radius_max_m < rock.radius_min_m {
+        return Err(EngineError::invalid("scene.rock.radius_max_m", "must be >= radius_min_m"));
+    }
+    pos("scene.rock.model.young_modulus_pa", t.young_modulus_pa)?;
+    pos("scene.rock.model.ucs_pa", t.ucs_pa)?;
+    pos("scene.rock.model.tensile_strength_pa", t.tensile_strength_pa)?;
+    if !(0.0..0.5).contains(&t.poisson_ratio) {
+        return Err(EngineError::invalid("scene.rock.model.poisson_ratio", "must be in [0, 0.5)"));
+    }
+    if !(t.friction >= 0.0 && t.friction.is_finite()) {
+        return Err(EngineError::invalid("scene.rock.model.friction", "must be finite and >= 0"));
+    }
+    Ok(())
+}
+
+/// The specimens and the bookkeeping of one calibration.
+struct Lab<'a> {
+    rock: &'a RockMaterial,
+    target: &'a MacroProperties,
+    r: f64,
+    h: f64,
+    ucs_packing: Packing,
+    disc_packing: Packing,
+    log: Vec<CalibrationStep>,
+}
+
+fn bond(e_b: f64, alpha: f64, s: f64) -> BondSpec {
+    BondSpec {
+        modulus_pa: e_b,
+        shear_stiffness_ratio: alpha,
+        tensile_strength_pa: s * e_b * TENSILE_SHEAR_RATIO,
+        shear_strength_pa: s * e_b,
+        radius_factor: 1.0,
+        gap_tolerance: 0.1,
+    }
+}
+
+fn contact(b: &BondSpec, t: &MacroProperties) -> ContactSpec {
+    ContactSpec {
+        model: ContactModel::Linear,
+        young_modulus_pa: b.modulus_pa,
+        poisson_ratio: 0.25,
+        friction: t.friction,
+        restitution: 0.5,
+        shear_stiffness_ratio: b.shear_stiffness_ratio,
+    }
+}
+
+fn scenario(scene: Scene) -> Scenario {
+    Scenario {
+        version: SCENARIO_VERSION,
+        name: "calibration".into(),
+        seed: CALIBRATION_SEED,
+        scene,
+        run: RunSpec {
+            duration_s: 1.0,
+            time_step: TimeStepSpec::default(),
+            force_interval_s: 1.0,
+            snapshot_interval_s: 0.0,
+            energy_interval_steps: 100,
+            energy_error_limit: 0.5,
+        },
+    }
+}
+
+impl Lab<'_> {
+    fn material(&self, b: &BondSpec) -> RockMaterial {
+        RockMaterial {
+            model: RockModel::Micro {
+                bond: b.clone(),
+                contact: contact(b, self.target),
+            },
+            ..self.rock.clone()
+        }
+    }
+
+    fn wave_speed(&self, b: &BondSpec) -> f64 {
+        (b.modulus_pa / self.rock.density_kg_m3).sqrt()
+    }
+
+    /// A UCS run to `max_strain` (or failure); returns (E, ν, UCS).
+    fn ucs(&mut self, stage: &str, b: &BondSpec, max_strain: f64) -> Result<LabTestResult, EngineError> {
+        let t0 = Instant::now();
+        let v = UCS_SPEED_RATIO * self.wave_speed(b);
+        let s = UcsScene {
+            rock: self.material(b),
+            specimen_radius_m: self.r,
+            specimen_height_m: self.h,
+            strain_rate_per_s: 2.0 * v / self.h,
+            max_strain,
+            damping: DampingSpec { local: DAMPING },
+        };
+        let mut sc = scenario(Scene::Ucs(s.clone()));
+        sc.run.duration_s = 1.1 * max_strain * self.h / (2.0 * v);
+        let mut built = build_ucs(&s, &sc, Some(self.ucs_packing.clone()))?;
+        self.finish(stage, b, &mut built, t0)
+    }
+
+    /// A Brazilian run to failure; returns σt.
+    fn brazilian(&mut self, b: &BondSpec, max_displacement: f64) -> Result<LabTestResult, EngineError> {
+        let t0 = Instant::now();
+        let v = BRAZILIAN_SPEED_RATIO * self.wave_speed(b);
+        let s = BrazilianScene {
+            rock: self.material(b),
+            disc_radius_m: self.r,
+            thickness_m: self.r,
+            platen_speed_m_s: v,
+            max_displacement_m: max_displacement,
+            damping: DampingSpec { local: DAMPING },
+        };
+        let mut sc = scenario(Scene::Brazilian(s.clone()));
+        sc.run.duration_s = 1.1 * max_displacement / (2.0 * v);
+        let mut built = build_brazilian(&s, &sc, Some(self.disc_packing.clone()))?;
+        self.finish("brazilian", b, &mut built, t0)
+    }
+
+    fn finish(
+        &mut self,
+        stage: &str,
+        b: &BondSpec,
+        built: &mut crate::scene::BuiltScene,
+        t0: Instant,
+    ) -> Result<LabTestResult, EngineError> {
+        built.plan.force_every = (built.plan.total_steps / 500).max(1);
+        if let Some(p) = &mut built.sim.probe {
+            p.drop_fraction = DROP;
+        }
+        let res = run_lab(built)?;
+        self.log.push(CalibrationStep {
+            stage: stage.into(),
+            bond: b.clone(),
+            young_modulus_pa: res.young_modulus_pa,
+            poisson_ratio: res.poisson_ratio,
+            strength_pa: res.strength_pa,
+            bonds_broken: built.sim.bonds_broken(),
+            steps: built.sim.step,
+            wall_time_s: t0.elapsed().as_secs_f64(),
+        });
+        Ok(res)
+    }
+}
+
+fn measured(x: Option<f64>, what: &str) -> Result<f64, EngineError> {
+    x.filter(|v| v.is_finite() && *v > 0.0).ok_or_else(|| {
+        EngineError::invalid(
+            "scene.rock.model",
+            format!("calibration: the virtual test gave no {what}"),
+        )
+    })
+}
+
+/// Secant step in log–log space towards `target` from the last two (x, y) points
+/// (proportional from one point, or when the slope is implausible).
+fn log_secant(points: &[(f64, f64)], target: f64) -> f64 {
+    let (x1, y1) = points[points.len() - 1];
+    let mut slope = 1.0;
+    if points.len() >= 2 {
+        let (x0, y0) = points[points.len() - 2];
+        let k = (y1 / y0).ln() / (x1 / x0).ln();
+        if k.is_finite() && (0.3..=3.0).contains(&k) {
+            slope = k;
+        }
+    }
+    x1 * ((target / y1).ln() / slope).exp()
+}
+
+fn run_calibration(rock: &RockMaterial, t: &MacroProperties) -> Result<CalibrationReport, EngineError> {
+    check_inputs(rock, t)?;
+    let t_start = Instant::now();
+    let r_mean = 0.5 * (rock.radius_min_m + rock.radius_max_m);
+    let r = SPECIMEN_RADII * r_mean;
+    let h = 2.0 * r;
+    let packing = |region: RegionSpec| {
+        pack(&PackingSpec {
+            region: region_of(&region),
+            r_min: rock.radius_min_m,
+            r_max: rock.radius_max_m,
+            seed: CALIBRATION_SEED,
+        })
+        .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
+            EngineError::invalid(format!("scene.rock.{field}"), reason)
+        })
+    };
+    let ucs_packing = packing(RegionSpec::Cylinder {
+        base_m: [0.0; 3],
+        axis: [0.0, 0.0, 1.0],
+        radius_m: r,
+        length_m: h,
+    })?;
+    let disc_packing = packing(RegionSpec::Cylinder {
+        base_m: [0.0; 3],
+        axis: [0.0, 1.0, 0.0],
+        radius_m: r,
+        length_m: r,
+    })?;
+    let mut lab = Lab {
+        rock,
+        target: t,
+        r,
+        h,
+        ucs_packing,
+        disc_packing,
+        log: Vec::new(),
+    };
+    let e_t = t.young_modulus_pa;
+
+    // Stage 1: ν → shear stiffness ratio, elastic runs with unbreakable bonds.
+    let elastic = |lab: &mut Lab, alpha: f64| -> Result<(f64, f64, f64), EngineError> {
+        let b = bond(e_t, alpha, 1.0);
+        let res = lab.ucs("elastic", &b, 5e-4)?;
+        let e = measured(res.young_modulus_pa, "Young's modulus")?;
+        let nu = res.poisson_ratio.unwrap_or(0.0);
+        Ok((alpha, e / e_t, nu))
+    };
+    let mut pts = vec![elastic(&mut lab, 0.25)?];
+    if (pts[0].2 - t.poisson_ratio).abs() > NU_TOLERANCE {
+        let a1 = if pts[0].2 > t.poisson_ratio { 0.5 } else { 0.1 };
+        pts.push(elastic(&mut lab, a1)?);
+        for _ in 0..2 {
+            // Interpolate ν in ln α between the two points closest to the target.
+            pts.sort_by(|p, q| {
+                let d = |x: &(f64, f64, f64)| (x.2 - t.poisson_ratio).abs();
+                d(p).total_cmp(&d(q))
+            });
+            if (pts[0].2 - t.poisson_ratio).abs() <= NU_TOLERANCE {
+                break;
+            }
+            let (p, q) = (pts[0], pts[1]);
+            let dnu = q.2 - p.2;
+            if dnu.abs() < 1e-4 {
+                break;
+            }
+            let ln_a = p.0.ln() + (t.poisson_ratio - p.2) * (q.0.ln() - p.0.ln()) / dnu;
+            let a = ln_a.exp().clamp(ALPHA_RANGE.0, ALPHA_RANGE.1);
+            if pts.iter().any(|x| (x.0 / a - 1.0).abs() < 1e-3) {
+                break;
+            }
+            pts.push(elastic(&mut lab, a)?);
+        }
+        pts.sort_by(|p, q| {
+            let d = |x: &(f64, f64, f64)| (x.2 - t.poisson_ratio).abs();
+            d(p).total_cmp(&d(q))
+        });
+    }
+    let (alpha, f_elastic, _) = pts[0];
+
+    // Stage 2: E and the chosen strength.
+    let match_ucs = t.match_strength == StrengthTarget::Ucs;
+    let s_t = if match_ucs { t.ucs_pa } else { t.tensile_strength_pa };
+    let (e_tol, s_tol) = (TOLERANCE, TOLERANCE);
+    let mut f = f_elastic;
+    // First guesses of strength / σ_bond for these models (UCS ≈ 1.5 σb, σt ≈ 0.2 σb).
+    let mut s = if match_ucs { s_t / 1.5 } else { s_t / 0.2 } / (e_t / f);
+    let mut secant: Vec<(f64, f64)> = Vec::new(); // (s, strength / E_bond)
+    // Best candidate: (max relative error, bond, E, ν, UCS, σt if known).
+    struct Cand {
+        err: f64,
+        bond: BondSpec,
+        e: f64,
+        nu: f64,
+        ucs: f64,
+        st: Option<f64>,
+    }
+    let mut best: Option<Cand> = None;
+    let ucs_strain = |ucs_est: f64| (3.0 * ucs_est / e_t).clamp(2e-3, 0.05);
+    let disp = |st_est: f64| (40.0 * st_est / e_t * 2.0 * r).clamp(1e-3 * r, 0.2 * r);
+    for _ in 0..MAX_STRENGTH_ITERATIONS {
+        let e_b = e_t / f;
+        let b = bond(e_b, alpha, s);
+        let (strength, e, nu, ucs, st);
+        if match_ucs {
+            let res = lab.ucs("ucs", &b, ucs_strain(t.ucs_pa))?;
+            e = measured(res.young_modulus_pa, "Young's modulus")?;
+            nu = res.poisson_ratio.unwrap_or(0.0);
+            strength = res.strength_pa;
+            ucs = strength;
+            st = None;
+        } else {
+            let res = lab.brazilian(&b, disp(t.tensile_strength_pa))?;
+            strength = res.strength_pa;
+            st = Some(strength);
+            let s_err = (strength / s_t - 1.0).abs();
+            if s_err <= s_tol {
+                let u = lab.ucs("ucs", &b, ucs_strain(10.0 * t.tensile_strength_pa))?;
+                e = measured(u.young_modulus_pa, "Young's modulus")?;
+                nu = u.poisson_ratio.unwrap_or(0.0);
+                ucs = u.strength_pa;
+            } else {
+                (e, nu, ucs) = (e_b * f, f64::NAN, f64::NAN);
+            }
+        }
+        if !(strength > 0.0) {
+            return Err(EngineError::invalid(
+                "scene.rock.model",
+                "calibration: the virtual test measured no strength",
+            ));
+        }
+        let err = (e / e_t - 1.0).abs().max((strength / s_t - 1.0).abs());
+        if ucs.is_finite() && best.as_ref().is_none_or(|c| err < c.err) {
+            best = Some(Cand {
+                err,
+                bond: b.clone(),
+                e,
+                nu,
+                ucs,
+                st,
+            });
+        }
+        if (e / e_t - 1.0).abs() <= e_tol && (strength / s_t - 1.0).abs() <= s_tol {
+            break;
+        }
+        // Update f from the measured E (same s ⇒ exact by similarity), then s.
+        f = e / e_b;
+        secant.push((s, strength / e_b));
+        s = log_secant(&secant, s_t / (e_t / f));
+    }
+    let Some(best) = best else {
+        return Err(EngineError::invalid(
+            "scene.rock.model",
+            "calibration: no candidate reached the tensile target",
+        ));
+    };
+    let st = match best.st {
+        Some(x) => x,
+        None => lab.brazilian(&best.bond, disp(best.ucs / 8.0))?.strength_pa,
+    };
+    let rel = |a: f64, b: f64| a / b - 1.0;
+    let converged = best.err <= 0.05;
+    Ok(CalibrationReport {
+        contact: contact(&best.bond, t),
+        bond: best.bond,
+        target: t.clone(),
+        young_modulus_pa: best.e,
+        poisson_ratio: best.nu,
+        ucs_pa: best.ucs,
+        tensile_strength_pa: st,
+        young_modulus_error: rel(best.e, e_t),
+        poisson_ratio_error: rel(best.nu, t.poisson_ratio.max(f64::MIN_POSITIVE)),
+        ucs_error: rel(best.ucs, t.ucs_pa),
+        tensile_strength_error: rel(st, t.tensile_strength_pa),
+        ucs_tensile_ratio: best.ucs / st,
+        converged,
+        specimen_radius_m: r,
+        specimen_height_m: h,
+        ucs_particles: lab.ucs_packing.centers.len(),
+        brazilian_particles: lab.disc_packing.centers.len(),
+        iterations: lab.log,
+        wall_time_s: t_start.elapsed().as_secs_f64(),
+    })
 }

@@ -31,6 +31,7 @@ pub struct Checkpoint {
     pub bond_ut: Vec<Vec3>,
     pub bond_intact: Vec<bool>,
     pub bond_events: Vec<BreakEvent>,
+    pub bonds_excluded: usize,
     pub contact_pairs: Vec<(u32, u32)>,
     pub contact_ft: Vec<Vec3>,
     pub tools: Vec<ToolState>,
@@ -57,6 +58,7 @@ impl Simulation {
             bond_ut: self.bonds.as_ref().map_or(Vec::new(), |b| b.ut.clone()),
             bond_intact: self.bonds.as_ref().map_or(Vec::new(), |b| b.intact.clone()),
             bond_events: self.bonds.as_ref().map_or(Vec::new(), |b| b.events.clone()),
+            bonds_excluded: self.bonds.as_ref().map_or(0, |b| b.excluded),
             contact_pairs: self
                 .contacts
                 .as_ref()
@@ -137,6 +139,7 @@ impl Simulation {
             b.ut = c.bond_ut;
             b.intact = c.bond_intact;
             b.intact_count = b.intact.iter().filter(|&&x| x).count();
+            b.excluded = c.bonds_excluded;
             b.events = c.bond_events;
         }
         if let Some(ct) = &mut self.contacts {
@@ -150,7 +153,9 @@ impl Simulation {
         for (t, s) in self.tools.iter_mut().zip(c.tools) {
             t.position = s.position;
             t.rotation = s.rotation;
-            if s.mesh.triangles.len() != t.mesh.triangles.len() || s.mesh.vertices.len() != t.mesh.vertices.len() {
+            if s.mesh.triangles.len() != t.mesh.triangles.len()
+                || s.mesh.vertices.len() != t.mesh.vertices.len()
+            {
                 return bad("tool mesh");
             }
             t.candidates = s.candidates;

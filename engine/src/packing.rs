@@ -99,6 +99,8 @@ pub struct PackingSpec {
     pub seed: u64,
 }
 
+/// Centres and radii in metres; radii are the drawn ones times a common factor just
+/// below 1 (see [`pack`]).
 #[derive(Clone, Debug)]
 pub struct Packing {
     pub centers: Vec<Vector3<f64>>,

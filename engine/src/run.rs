@@ -1,8 +1,8 @@
 //! Running a simulation to its end, reporting through an [`Observer`].
 use crate::error::EngineError;
 use crate::observer::{Observer, Progress};
-use crate::simulation::Simulation;
 use crate::particles::Vec3;
+use crate::simulation::Simulation;
 use rockcut_proto::{ForceSample, NaturalLoads, RunSpec, RunSummary, ToolSummary};
 use std::time::Instant;
 
@@ -93,7 +93,7 @@ impl Simulation {
     }
 
     pub fn bonds_broken(&self) -> usize {
-        self.bonds.as_ref().map_or(0, |b| b.len() - b.intact_count)
+        self.bonds.as_ref().map_or(0, |b| b.broken())
     }
 
     /// The result summary of the run so far.
@@ -113,7 +113,7 @@ impl Simulation {
             wall_time_s,
             time_step_s: self.settings.dt,
             particles: self.particles.len(),
-            bonds_initial: self.bonds.as_ref().map_or(0, |b| b.len()),
+            bonds_initial: self.bonds.as_ref().map_or(0, |b| b.initial()),
             bonds_broken: self.bonds_broken(),
             bonds_broken_tension: tension,
             bonds_broken_shear: shear,
@@ -145,7 +145,13 @@ impl Simulation {
                 })
                 .collect(),
             particles_freed: self.particles_freed(),
-            scene_outputs: self.scene_outputs.clone(),
+            scene_outputs: {
+                let mut o = self.scene_outputs.clone();
+                if self.removed_volume_m3 > 0.0 {
+                    o.insert("removed_volume_m3".into(), self.removed_volume_m3);
+                }
+                o
+            },
             lab_test: self.probe.as_ref().map(|p| p.result()),
         }
     }

@@ -83,7 +83,7 @@ pub struct Simulation {
     /// Bound on how far any particle (tool surface) moved since the last rebuild, m.
     pub(crate) particle_travel: f64,
     pub(crate) tool_travel: f64,
-    pub(crate) needs_rebuild: bool,
+    pub needs_rebuild: bool,
     grid: CellGrid,
     chunk_sums: Vec<IntegrateSums>,
 }
@@ -330,7 +330,8 @@ impl Simulation {
         doomed.sort_unstable();
         doomed.dedup();
         for i in doomed {
-            self.removed_volume_m3 += 4.0 / 3.0 * std::f64::consts::PI * self.particles.radius[i].powi(3);
+            self.removed_volume_m3 +=
+                4.0 / 3.0 * std::f64::consts::PI * self.particles.radius[i].powi(3);
             self.remove_particle(i);
         }
     }

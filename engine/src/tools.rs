@@ -53,7 +53,11 @@ pub struct NaturalFrame {
 
 impl NaturalFrame {
     pub fn resolve(&self, v: &Vec3) -> Vec3 {
-        Vec3::new(self.basis[0].dot(v), self.basis[1].dot(v), self.basis[2].dot(v))
+        Vec3::new(
+            self.basis[0].dot(v),
+            self.basis[1].dot(v),
+            self.basis[2].dot(v),
+        )
     }
 }
 
@@ -99,8 +103,15 @@ impl Tool {
 
     /// Recompute the cached normals and reach after the mesh changed (wear).
     pub fn mesh_changed(&mut self) {
-        self.normals = (0..self.mesh.triangles.len()).map(|t| self.mesh.normal(t)).collect();
-        self.reach = self.mesh.vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        self.normals = (0..self.mesh.triangles.len())
+            .map(|t| self.mesh.normal(t))
+            .collect();
+        self.reach = self
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0, f64::max);
     }
 
     /// Upper bound of how far any point of the surface moves in one step, m.

@@ -35,7 +35,9 @@ impl Wear {
     /// Book one contact on triangle `t`: normal force N, slip speed m/s, over dt.
     #[inline]
     pub fn add(&mut self, t: usize, normal_force_n: f64, slip_m_s: f64, dt: f64) {
-        self.volume_m3[t] += self.acceleration * self.wear_constant * normal_force_n * slip_m_s * dt / self.hardness_pa;
+        self.volume_m3[t] +=
+            self.acceleration * self.wear_constant * normal_force_n * slip_m_s * dt
+                / self.hardness_pa;
         self.sliding_m += slip_m_s * dt;
     }
 
@@ -49,7 +51,11 @@ impl Wear {
             .map(|t| {
                 let [a, b, c] = mesh.triangles[t].map(|v| mesh.vertices[v as usize]);
                 let area = 0.5 * (b - a).cross(&(c - a)).norm();
-                if area > 0.0 { self.volume_m3[t] / area } else { 0.0 }
+                if area > 0.0 {
+                    self.volume_m3[t] / area
+                } else {
+                    0.0
+                }
             })
             .collect()
     }
@@ -66,7 +72,10 @@ impl Wear {
                 area[v as usize] += at / 3.0;
             }
         }
-        vol.iter().zip(&area).map(|(v, a)| if *a > 0.0 { v / a } else { 0.0 }).collect()
+        vol.iter()
+            .zip(&area)
+            .map(|(v, a)| if *a > 0.0 { v / a } else { 0.0 })
+            .collect()
     }
 
     /// Move the surface inward by the depth worn since the last call.

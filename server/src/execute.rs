@@ -354,3 +354,144 @@ fn run_in_pool(
     let _ = std::fs::remove_file(files.checkpoint());
     Ok(outcome)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::snapshots::{read_messages, TOPIC_CHECKPOINTS};
+    use rockcut_proto::job::parse_forces_csv_row;
+
+    struct Collect(Vec<ForceSample>);
+    impl Observer for Collect {
+        fn forces(&mut self, s: &[ForceSample]) {
+            self.0.extend_from_slice(s);
+        }
+    }
+
+    struct Counted(u32);
+    impl Hooks for Counted {
+        fn checkpointed(&mut self, _n: u64, _p: &JobProgress) {
+            self.0 += 1;
+        }
+    }
+
+    fn scenario() -> Scenario {
+        let mut s: Scenario =
+            serde_json::from_str(include_str!("../../scenarios/tiny-cut.json")).unwrap();
+        s.run.duration_s = 0.0005;
+        s
+    }
+
+    /// Every checkpoint in the MCAP restores onto a freshly built scene and the
+    /// run continues to exactly the force samples of the uninterrupted run.
+    #[test]
+    fn mcap_checkpoints_continue_bit_identically() {
+        let dir = std::env::temp_dir().join(format!("rockcut-exec-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let files = RunFiles::new(&dir);
+        let cfg = ExecConfig {
+            threads: 2,
+            checkpoint_every_s: None,
+            checkpoint_every_intervals: Some(7),
+        };
+        let sc = scenario();
+        let mut hooks = Counted(0);
+        assert!(matches!(
+            execute(&sc, &files, &cfg, false, &mut hooks),
+            Outcome::Succeeded(_)
+        ));
+        assert!(hooks.0 >= 2, "checkpoints were taken");
+        assert!(
+            !files.checkpoint().exists() && files.mcap().exists() && !files.mcap_partial().exists()
+        );
+        let text = std::fs::read_to_string(files.forces_csv()).unwrap();
+        let all: Vec<ForceSample> = text
+            .lines()
+            .skip(1)
+            .map(|l| parse_forces_csv_row(l).unwrap())
+            .collect();
+        let checkpoints: Vec<_> = read_messages(&files.mcap())
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == TOPIC_CHECKPOINTS)
+            .collect();
+        assert_eq!(checkpoints.len() as u32, hooks.0);
+        for m in checkpoints.iter().take(2) {
+            let c = decode_checkpoint(&m.data).unwrap();
+            assert_eq!(c.sim.step, m.publish_time);
+            let n = c.forces_count as usize;
+            let mut built = rockcut_engine::build(&sc).unwrap();
+            built.sim.restore(c.sim).unwrap();
+            let mut rest = Collect(Vec::new());
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .unwrap()
+                .install(|| {
+                    assert_eq!(
+                        built.sim.run(&built.plan, &mut rest).unwrap(),
+                        RunEnd::Finished
+                    );
+                });
+            assert_eq!(rest.0, all[n..], "continued from sample {n}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A partial MCAP cut anywhere after a checkpoint rebuilds to exactly the
+    /// messages up to that checkpoint.
+    #[test]
+    fn recover_truncated_mcap() {
+        let dir = std::env::temp_dir().join(format!("rockcut-recover-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let files = RunFiles::new(&dir);
+        let cfg = ExecConfig {
+            threads: 1,
+            checkpoint_every_s: None,
+            checkpoint_every_intervals: Some(5),
+        };
+        let sc = scenario();
+        assert!(matches!(
+            execute(&sc, &files, &cfg, false, &mut Counted(0)),
+            Outcome::Succeeded(_)
+        ));
+        let full = std::fs::read(files.mcap()).unwrap();
+        let msgs: Vec<_> = read_messages(&files.mcap())
+            .unwrap()
+            .map(|m| m.unwrap())
+            .collect();
+        let ck = msgs
+            .iter()
+            .filter(|m| m.channel.topic == TOPIC_CHECKPOINTS)
+            .nth(1)
+            .unwrap()
+            .publish_time;
+        let want: Vec<_> = msgs
+            .iter()
+            .filter(|m| m.publish_time <= ck)
+            .map(|m| (m.channel.topic.clone(), m.log_time))
+            .collect();
+        let built = rockcut_engine::build(&sc).unwrap();
+        let meta = RunMeta::of(&sc, &built);
+        for cut in [full.len() - 1, full.len() * 3 / 4] {
+            let partial = dir.join("cut.mcap.partial");
+            std::fs::write(&partial, &full[..cut]).unwrap();
+            let sink = McapSink::recover(&partial, &meta, ck, 0).unwrap();
+            sink.finish(&partial, &dir.join("cut.mcap")).unwrap();
+            let got: Vec<_> = read_messages(&dir.join("cut.mcap"))
+                .unwrap()
+                .map(|m| m.unwrap())
+                .map(|m| (m.channel.topic.clone(), m.log_time))
+                .collect();
+            if cut == full.len() - 1 {
+                assert_eq!(got, want, "cut at {cut}");
+            } else {
+                assert!(
+                    got.len() <= want.len() && got[..] == want[..got.len()],
+                    "cut at {cut}: a prefix"
+                );
+            }
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

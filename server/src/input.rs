@@ -22,6 +22,7 @@ fn field_of(path: &str, msg: &str) -> String {
         .strip_prefix("missing field `")
         .and_then(|r| r.split('`').next());
     match (path, missing) {
+        ("?", _) => ".".to_string(),
         (".", Some(f)) => f.to_string(),
         (p, Some(f)) => format!("{p}.{f}"),
         (p, None) => p.to_string(),
@@ -66,6 +67,14 @@ mod tests {
         let mut v = example();
         v["version"] = serde_json::json!(99);
         assert_eq!(field(&v), "version");
+
+        let mut v = example();
+        v["run"]["typo_s"] = serde_json::json!(1);
+        assert_eq!(field(&v), "run.typo_s");
+
+        let mut v = example();
+        v["scene"]["rock"]["density_kg_m3"] = serde_json::json!("heavy");
+        assert!(field(&v).starts_with("scene"), "{}", field(&v));
 
         let e = parse_scenario(b"{ not json").unwrap_err();
         assert_eq!(e.field, ".");

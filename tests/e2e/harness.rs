@@ -95,11 +95,7 @@ impl Server {
                 panic!("the server did not print its address");
             }
         };
-        Server {
-            child,
-            url,
-            data: data.to_path_buf(),
-        }
+        Server { child, url }
     }
 
     /// SIGKILL: a crash, no checkpoint, no cleanup.

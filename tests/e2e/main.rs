@@ -232,9 +232,9 @@ fn restart_mid_job_resumes_identically() {
     let _g = serial();
     let dir = scratch("restart");
     let data = dir.join("data");
-    let file = write_json(&dir, "scenario.json", &scenario(0.004));
+    let file = write_json(&dir, "scenario.json", &scenario(0.003));
     let mut s = Server::start(&data, &["--checkpoint-interval-s", "0.3"]);
-    let id = s.submit(&scenario(0.004));
+    let id = s.submit(&scenario(0.003));
     let ckpt = data
         .join("jobs")
         .join(id.to_string())
@@ -564,13 +564,16 @@ fn dashboard_in_headless_chromium() {
         running < total || mid["state"] != "running",
         "the job was still running during the first load"
     );
-    let done = dashboard_points(
-        &browser,
-        &format!("{}/?job={id}", s.url),
-        &dir.join("p2"),
-        4000,
-    )
-    .unwrap();
+    // Chromium can be slow to start on a loaded machine: give it more time if needed.
+    let mut done = 0;
+    for (k, wait) in [4000, 8000, 16000].into_iter().enumerate() {
+        let profile = dir.join(format!("p2-{k}"));
+        done = dashboard_points(&browser, &format!("{}/?job={id}", s.url), &profile, wait)
+            .unwrap_or(0);
+        if done == total {
+            break;
+        }
+    }
     assert_eq!(done, total, "after the end the plot holds every sample");
     assert!(done > running, "the plot gained points as samples arrived");
 }

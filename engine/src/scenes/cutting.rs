@@ -1,12 +1,211 @@
 //! Linear cutting with a disc cutter, and roadheader pick cutting.
+//!
+//! Both cut along +x through a block [0, Lx] × [0, Ly] × [0, Lz] whose top face
+//! is z = Lz. The base is fixed; the far end and the sides (y) are fixed or
+//! absorbing; the entry face x = 0 is free. The run lasts
+//! until the tool has travelled `cutting_length_m` (`run.duration_s` is replaced).
+use super::rock_spec;
 use crate::error::EngineError;
-use crate::scene::BuiltScene;
+use crate::particles::{Motion, Vec3};
+use crate::scene::{build_generic, BuiltScene};
+use crate::simulation::{Damper, Simulation};
+use crate::tools::NaturalFrame;
+use crate::wear::Wear;
 use rockcut_proto::*;
 
-pub fn linear(_s: &LinearCuttingScene, _scenario: &Scenario) -> Result<BuiltScene, EngineError> {
-    Err(EngineError::invalid("scene.kind", "linear_cutting is being built"))
+/// Forces on the tool as the rock pushes it: resisting the cut (−x), sideways (y), upward (z).
+fn cutting_frame(first: &str) -> NaturalFrame {
+    NaturalFrame {
+        axes: [first.into(), "side".into(), "normal".into()],
+        basis: [-Vec3::x(), Vec3::y(), Vec3::z()],
+    }
 }
 
-pub fn pick(_s: &PickCuttingScene, _scenario: &Scenario) -> Result<BuiltScene, EngineError> {
-    Err(EngineError::invalid("scene.kind", "pick_cutting is being built"))
+fn block(b: &[f64; 3]) -> RegionSpec {
+    RegionSpec::Box {
+        min_m: [0.0; 3],
+        max_m: *b,
+    }
+}
+
+/// A generic scene around one tool, with the run set by travel distance.
+fn scene_with_tool(
+    rock: RockSpec,
+    tool: ToolSpec,
+    absorbing: bool,
+    damping: &DampingSpec,
+    scenario: &Scenario,
+    travel_s: f64,
+) -> (GenericScene, Scenario) {
+    // The entry face (x = 0) stays free: the tool enters through it.
+    let sides = [Face::XMax, Face::YMin, Face::YMax];
+    let mut fixed = vec![Face::ZMin];
+    if !absorbing {
+        fixed.extend(sides);
+    }
+    let g = GenericScene {
+        rock,
+        tools: vec![tool],
+        fixed_faces: fixed,
+        damping: damping.clone(),
+        gravity_m_s2: [0.0; 3],
+        initial_velocity_m_s: 0.0,
+        domain: None,
+    };
+    let mut sc = scenario.clone();
+    sc.run.duration_s = travel_s;
+    (g, sc)
+}
+
+/// Dashpots on the particles within one largest radius of the far end and the two sides:
+/// c_n = ρ c_p A, c_t = ρ c_s A with A = π r², c_p = √(E/ρ), c_s = c_p / √3.
+fn absorbing_sides(sim: &mut Simulation, b: &[f64; 3], rock: &RockSpec) {
+    let e = rock.bond.as_ref().map_or(0.0, |b| b.modulus_pa);
+    let rho = rock.density_kg_m3;
+    let cp = (e / rho).sqrt();
+    let p = &sim.particles;
+    let rmax = rock.radius_max_m;
+    for i in 0..p.len() {
+        if p.motion[i] != Motion::Free {
+            continue;
+        }
+        let x = p.pos[i];
+        let normal = if b[0] - x.x < rmax {
+            Vec3::x()
+        } else if x.y < rmax {
+            -Vec3::y()
+        } else if b[1] - x.y < rmax {
+            Vec3::y()
+        } else {
+            continue;
+        };
+        let area = std::f64::consts::PI * p.radius[i] * p.radius[i];
+        sim.dampers.push(Damper {
+            particle: i as u32,
+            normal,
+            c_normal: rho * cp * area,
+            c_tangential: rho * cp / 3f64.sqrt() * area,
+        });
+    }
+}
+
+pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+    let b = s.block_m;
+    let rock = rock_spec(&s.rock, block(&b))?;
+    let (r, p) = (s.cutter.radius_m, s.penetration_m);
+    // Two grooves side by side when a spacing is given, centred in the block.
+    let spacing = s.spacing_m.unwrap_or(0.0);
+    if spacing > 0.0 && (spacing + s.cutter.tip_width_m) >= b[1] {
+        return Err(EngineError::invalid(
+            "scene.spacing_m",
+            "the two grooves do not fit across the block",
+        ));
+    }
+    let y_cut = 0.5 * (b[1] + spacing);
+    let half_chord = (2.0 * r * p - p * p).sqrt();
+    let x0 = -half_chord - rock.radius_max_m;
+    let tool = ToolSpec {
+        name: "cutter".into(),
+        shape: ToolShape::DiscCutter {
+            radius_m: r,
+            tip_width_m: s.cutter.tip_width_m,
+            flank_half_angle_rad: s.cutter.flank_half_angle_rad,
+            hub_radius_m: 0.5 * r,
+            segments: s.cutter.segments,
+        },
+        position_m: [x0, y_cut, b[2] + r - p],
+        rotation_rad: [0.0; 3],
+        velocity_m_s: [s.speed_m_s, 0.0, 0.0],
+        // Rolling without slip on the rock surface.
+        angular_velocity_rad_s: [0.0, s.speed_m_s / r, 0.0],
+        contact: s.contact.clone(),
+    };
+    let travel = (s.cutting_length_m + (x0.abs())) / s.speed_m_s;
+    let (g, sc) = scene_with_tool(
+        rock.clone(),
+        tool,
+        s.absorbing_sides,
+        &s.damping,
+        scenario,
+        travel,
+    );
+    let mut built = build_generic(&g, &sc, None)?;
+    let sim = &mut built.sim;
+    if s.absorbing_sides {
+        absorbing_sides(sim, &b, &rock);
+    }
+    if spacing > 0.0 {
+        // The previous groove: remove the rock the same cutter would have taken out.
+        let yg = y_cut - spacing;
+        let tan = s.cutter.flank_half_angle_rad.tan();
+        for i in 0..sim.particles.len() {
+            let x = sim.particles.pos[i];
+            let depth = b[2] - x.z;
+            let half_width = 0.5 * s.cutter.tip_width_m + (p - depth).max(0.0) * tan;
+            if depth < p && (x.y - yg).abs() < half_width && sim.particles.motion[i] == Motion::Free
+            {
+                sim.remove_particle(i);
+            }
+        }
+        // Pre-cut material is not a result of this run.
+        sim.removed = 0;
+        sim.energy = Default::default();
+        if let Some(bonds) = &mut sim.bonds {
+            bonds.exclude_broken();
+        }
+    }
+    let tool = &mut sim.tools[0];
+    tool.frame = Some(cutting_frame("rolling"));
+    if let Some(w) = &s.wear {
+        tool.wear = Some(Wear::new(
+            &tool.mesh,
+            w.wear_constant,
+            w.hardness_pa,
+            w.acceleration,
+        ));
+    }
+    sim.scene_outputs.insert("penetration_m".into(), p);
+    sim.scene_outputs.insert("cutter_radius_m".into(), r);
+    sim.scene_outputs
+        .insert("tip_width_m".into(), s.cutter.tip_width_m);
+    if spacing > 0.0 {
+        sim.scene_outputs.insert("spacing_m".into(), spacing);
+    }
+    built.info.kind = "linear_cutting".into();
+    Ok(built)
+}
+
+pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+    let b = s.block_m;
+    let rock = rock_spec(&s.rock, block(&b))?;
+    let (a, half) = (s.attack_angle_rad, 0.5 * s.tip_angle_rad);
+    let d = s.depth_of_cut_m;
+    // The cone's front generatrix leans forward when the attack angle is below half the tip angle.
+    let lead = d * (half - a).max(0.0).tan();
+    let x0 = -lead - rock.radius_max_m;
+    let tool = ToolSpec {
+        name: "pick".into(),
+        shape: ToolShape::Cone {
+            half_angle_rad: half,
+            height_m: s.tip_length_m,
+            segments: 48,
+        },
+        position_m: [x0, 0.5 * b[1], b[2] - d],
+        // Tip at the origin, body up and back: the cone axis tilted from +z by the attack angle.
+        rotation_rad: [0.0, -a, 0.0],
+        velocity_m_s: [s.speed_m_s, 0.0, 0.0],
+        angular_velocity_rad_s: [0.0; 3],
+        contact: s.contact.clone(),
+    };
+    let travel = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
+    let (g, sc) = scene_with_tool(rock, tool, false, &s.damping, scenario, travel);
+    let mut built = build_generic(&g, &sc, None)?;
+    built.sim.tools[0].frame = Some(cutting_frame("cutting"));
+    built.sim.scene_outputs.insert("depth_of_cut_m".into(), d);
+    built
+        .sim
+        .scene_outputs
+        .insert("tip_angle_rad".into(), s.tip_angle_rad);
+    built.info.kind = "pick_cutting".into();
+    Ok(built)
 }

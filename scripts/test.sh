@@ -3,4 +3,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tests/setup.sh
-cargo test --workspace --no-fail-fast 2>&1
+ROCKCUT_E2E_STRICT=1 cargo test --workspace --no-fail-fast 2>&1

@@ -24,7 +24,8 @@
 //! - The other strength is measured with the final parameters; everything
 //!   reported is measured on the final parameters, nothing is extrapolated.
 //!
-//! Results are cached process-wide by (density, radii, target).
+//! Results are cached process-wide by (density, radii, target); calibrations run
+//! one at a time, so a concurrent request for the same input waits and reuses it.
 use crate::error::EngineError;
 use crate::packing::{pack, Packing, PackingSpec};
 use crate::scene::region_of;
@@ -114,16 +115,28 @@ fn cache_key(rock: &RockMaterial, target: &MacroProperties) -> String {
 }
 
 /// Bond and contact micro-parameters for `rock` calibrated to `target`.
-pub fn calibrated(rock: &RockMaterial, target: &MacroProperties) -> Result<(BondSpec, ContactSpec), EngineError> {
+pub fn calibrated(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+) -> Result<(BondSpec, ContactSpec), EngineError> {
     let r = calibrate_report(rock, target)?;
     Ok((r.bond, r.contact))
 }
 
 /// The full calibration report (cached by input).
-pub fn calibrate_report(rock: &RockMaterial, target: &MacroProperties) -> Result<CalibrationReport, EngineError> {
+pub fn calibrate_report(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+) -> Result<CalibrationReport, EngineError> {
     let key = cache_key(rock, target);
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
-    let lookup = || cache.lock().unwrap_or_else(|e| e.into_inner()).get(&key).cloned();
+    let lookup = || {
+        cache
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&key)
+            .cloned()
+    };
     if let Some(r) = lookup() {
         return Ok(r);
     }
@@ -151,16 +164,28 @@ fn check_inputs(rock: &RockMaterial, t: &MacroProperties) -> Result<(), EngineEr
     pos("scene.rock.radius_min_m", rock.radius_min_m)?;
     pos("scene.rock.radius_max_m", rock.radius_max_m)?;
     if rock.radius_max_m < rock.radius_min_m {
-        return Err(EngineError::invalid("scene.rock.radius_max_m", "must be >= radius_min_m"));
+        return Err(EngineError::invalid(
+            "scene.rock.radius_max_m",
+            "must be >= radius_min_m",
+        ));
     }
     pos("scene.rock.model.young_modulus_pa", t.young_modulus_pa)?;
     pos("scene.rock.model.ucs_pa", t.ucs_pa)?;
-    pos("scene.rock.model.tensile_strength_pa", t.tensile_strength_pa)?;
+    pos(
+        "scene.rock.model.tensile_strength_pa",
+        t.tensile_strength_pa,
+    )?;
     if !(0.0..0.5).contains(&t.poisson_ratio) {
-        return Err(EngineError::invalid("scene.rock.model.poisson_ratio", "must be in [0, 0.5)"));
+        return Err(EngineError::invalid(
+            "scene.rock.model.poisson_ratio",
+            "must be in [0, 0.5)",
+        ));
     }
     if !(t.friction >= 0.0 && t.friction.is_finite()) {
-        return Err(EngineError::invalid("scene.rock.model.friction", "must be finite and >= 0"));
+        return Err(EngineError::invalid(
+            "scene.rock.model.friction",
+            "must be finite and >= 0",
+        ));
     }
     Ok(())
 }
@@ -231,7 +256,12 @@ impl Lab<'_> {
     }
 
     /// A UCS run to `max_strain` (or failure); returns (E, ν, UCS).
-    fn ucs(&mut self, stage: &str, b: &BondSpec, max_strain: f64) -> Result<LabTestResult, EngineError> {
+    fn ucs(
+        &mut self,
+        stage: &str,
+        b: &BondSpec,
+        max_strain: f64,
+    ) -> Result<LabTestResult, EngineError> {
         let t0 = Instant::now();
         let v = UCS_SPEED_RATIO * self.wave_speed(b);
         let s = UcsScene {
@@ -249,7 +279,11 @@ impl Lab<'_> {
     }
 
     /// A Brazilian run to failure; returns σt.
-    fn brazilian(&mut self, b: &BondSpec, max_displacement: f64) -> Result<LabTestResult, EngineError> {
+    fn brazilian(
+        &mut self,
+        b: &BondSpec,
+        max_displacement: f64,
+    ) -> Result<LabTestResult, EngineError> {
         let t0 = Instant::now();
         let v = BRAZILIAN_SPEED_RATIO * self.wave_speed(b);
         let s = BrazilianScene {
@@ -316,7 +350,10 @@ fn log_secant(points: &[(f64, f64)], target: f64) -> f64 {
     x1 * ((target / y1).ln() / slope).exp()
 }
 
-fn run_calibration(rock: &RockMaterial, t: &MacroProperties) -> Result<CalibrationReport, EngineError> {
+fn run_calibration(
+    rock: &RockMaterial,
+    t: &MacroProperties,
+) -> Result<CalibrationReport, EngineError> {
     check_inputs(rock, t)?;
     let t_start = Instant::now();
     let r_mean = 0.5 * (rock.radius_min_m + rock.radius_max_m);
@@ -398,13 +435,17 @@ fn run_calibration(rock: &RockMaterial, t: &MacroProperties) -> Result<Calibrati
 
     // Stage 2: E and the chosen strength.
     let match_ucs = t.match_strength == StrengthTarget::Ucs;
-    let s_t = if match_ucs { t.ucs_pa } else { t.tensile_strength_pa };
+    let s_t = if match_ucs {
+        t.ucs_pa
+    } else {
+        t.tensile_strength_pa
+    };
     let (e_tol, s_tol) = (TOLERANCE, TOLERANCE);
     let mut f = f_elastic;
     // First guesses of strength / σ_bond for these models (UCS ≈ 1.5 σb, σt ≈ 0.2 σb).
     let mut s = if match_ucs { s_t / 1.5 } else { s_t / 0.2 } / (e_t / f);
     let mut secant: Vec<(f64, f64)> = Vec::new(); // (s, strength / E_bond)
-    // Best candidate: (max relative error, bond, E, ν, UCS, σt if known).
+                                                  // Best candidate: (max relative error, bond, E, ν, UCS, σt if known).
     struct Cand {
         err: f64,
         bond: BondSpec,

@@ -545,24 +545,32 @@ fn dashboard_in_headless_chromium() {
     };
     let dir = scratch("dashboard");
     let s = Server::start(&dir.join("data"), &[]);
-    let id = s.submit(&scenario(0.006));
+    let id = s.submit(&scenario(0.012));
     s.wait_for(id, 60, |j| {
         j["progress"]["force_samples"].as_u64().unwrap() >= 5
     });
-    let running = dashboard_points(
-        &browser,
-        &format!("{}/?job={id}", s.url),
-        &dir.join("p1"),
-        2500,
-    )
-    .expect("the page shows a point count");
-    let mid = s.json(&format!("/v1/jobs/{id}"));
+    // Chromium can be slow to start on a loaded machine: retry with more time
+    // while the job still runs.
+    let mut running = 0;
+    for (k, wait) in [3000, 6000, 12000].into_iter().enumerate() {
+        let profile = dir.join(format!("p1-{k}"));
+        running = dashboard_points(&browser, &format!("{}/?job={id}", s.url), &profile, wait)
+            .expect("the page shows a point count");
+        let mid = s.json(&format!("/v1/jobs/{id}"));
+        assert_eq!(
+            mid["state"], "running",
+            "the job ended before the page got points (make it longer)"
+        );
+        if running > 0 {
+            break;
+        }
+    }
     assert!(running > 0, "the plot got points from the live stream");
     let job = s.wait_final(id, 120);
     let total = job["progress"]["force_samples"].as_u64().unwrap();
     assert!(
-        running < total || mid["state"] != "running",
-        "the job was still running during the first load"
+        running < total,
+        "the first load saw only part of the samples"
     );
     // Chromium can be slow to start on a loaded machine: give it more time if needed.
     let mut done = 0;

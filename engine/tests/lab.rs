@@ -257,3 +257,23 @@ fn probe_state_round_trips_and_is_sampled() {
     let x: Vec<f64> = probe.curve.iter().map(|p| p[0]).collect();
     assert!(x.windows(2).all(|w| w[1] > w[0]));
 }
+
+#[test]
+fn the_run_loop_gives_the_lab_result() {
+    // Through Simulation::run and the summary, as a job runs it. The duration is
+    // cut to 0.6 % strain (failure is near 0.35 %) to keep the test short.
+    let mut sc = ucs_scenario(50e9, 50e6, 2e-5);
+    sc.run.duration_s *= 0.3;
+    let mut a = build(&sc).unwrap();
+    let direct = run_lab(&mut a).unwrap();
+    let mut b = build(&sc).unwrap();
+    let plan = b.plan.clone();
+    b.sim.run(&plan, &mut rockcut_engine::NullObserver).unwrap();
+    let via_loop = b.sim.summary("ucs", 0.0).lab_test.unwrap();
+    println!(
+        "run_lab stopped at step {}, the run loop at step {} (of {})",
+        a.sim.step, b.sim.step, plan.total_steps
+    );
+    assert!(b.sim.probe.as_ref().unwrap().finished());
+    assert_eq!(via_loop, direct);
+}

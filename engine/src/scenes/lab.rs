@@ -98,7 +98,12 @@ impl LabProbe {
         }
     }
 
+    /// Record one point; once finished, further calls change nothing (a loop
+    /// that keeps stepping does not alter the result).
     pub fn sample(&mut self, sim: &Simulation) {
+        if self.done {
+            return;
+        }
         let (top, bottom) = (&sim.tools[self.top], &sim.tools[self.bottom]);
         let gap = top.position.z - bottom.position.z;
         let x = (self.gap0_m - gap) * self.x_scale;

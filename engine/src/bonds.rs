@@ -33,6 +33,8 @@ pub struct BondParams {
 pub enum BreakMode {
     Tension,
     Shear,
+    /// Broken because one of its particles was taken out of the simulation.
+    Removed,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -204,7 +206,7 @@ impl Bonds {
         let mid = (p.pos[bp.i as usize] + p.pos[bp.j as usize]) * 0.5;
         self.events.push(BreakEvent {
             bond: b as u32,
-            mode: BreakMode::Tension,
+            mode: BreakMode::Removed,
             time_s,
             position_m: [mid.x, mid.y, mid.z],
             released_j: strain_energy(&bp, p, &self.ut[b]),

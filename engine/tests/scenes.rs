@@ -26,7 +26,12 @@ fn micro() -> RockModel {
 }
 
 fn rock(r: f64) -> RockMaterial {
-    RockMaterial { density_kg_m3: 2630.0, radius_min_m: r, radius_max_m: 1.5 * r, model: micro() }
+    RockMaterial {
+        density_kg_m3: 2630.0,
+        radius_min_m: r,
+        radius_max_m: 1.5 * r,
+        model: micro(),
+    }
 }
 
 fn tool_contact() -> ToolContactSpec {
@@ -58,14 +63,23 @@ fn linear_cutting(wear_constant: f64) -> Scenario {
         scene: Scene::LinearCutting(LinearCuttingScene {
             rock: rock(0.002),
             block_m: [0.06, 0.03, 0.02],
-            cutter: DiscCutterSpec { radius_m: 0.04, tip_width_m: 0.005, flank_half_angle_rad: 0.3, segments: 48 },
+            cutter: DiscCutterSpec {
+                radius_m: 0.04,
+                tip_width_m: 0.005,
+                flank_half_angle_rad: 0.3,
+                segments: 48,
+            },
             penetration_m: 0.004,
             spacing_m: None,
             speed_m_s: 10.0,
             cutting_length_m: 0.03,
             contact: tool_contact(),
             absorbing_sides: false,
-            wear: Some(WearSpec { wear_constant, hardness_pa: 1.4e10, acceleration: 1.0 }),
+            wear: Some(WearSpec {
+                wear_constant,
+                hardness_pa: 1.4e10,
+                acceleration: 1.0,
+            }),
             damping: DampingSpec { local: 0.05 },
         }),
         run: run_spec(),
@@ -84,10 +98,16 @@ fn run(s: &Scenario) -> (Simulation, RunSummary) {
 fn disc_cutter_forces_resist_the_cut_and_push_the_cutter_up() {
     let (_, r) = run(&linear_cutting(1e-6));
     let n = r.tools[0].natural.as_ref().unwrap();
-    assert_eq!(n.axes, ["rolling".to_string(), "side".into(), "normal".into()]);
+    assert_eq!(
+        n.axes,
+        ["rolling".to_string(), "side".into(), "normal".into()]
+    );
     let [rolling, side, normal] = n.mean_force_n;
     assert!(normal > 100.0, "mean normal force {normal} N");
-    assert!(rolling > 0.0, "the rolling force must resist the cut: {rolling} N");
+    assert!(
+        rolling > 0.0,
+        "the rolling force must resist the cut: {rolling} N"
+    );
     assert!(side.abs() < normal, "side {side} N vs normal {normal} N");
     assert!(r.bonds_broken > 0 && r.energy_balance_error < 0.05, "{r:?}");
 }
@@ -105,12 +125,17 @@ fn archard_wear_of_a_sliding_contact_is_k_f_s_over_h() {
         p.prescribe(0, Vec3::zeros(), Vec3::zeros());
         let spec = ToolSpec {
             name: "plate".into(),
-            shape: ToolShape::Box { half_extents_m: [0.05, 0.05, 0.01] },
+            shape: ToolShape::Box {
+                half_extents_m: [0.05, 0.05, 0.01],
+            },
             position_m: [0.0, 0.0, -0.01],
             rotation_rad: [0.0; 3],
             velocity_m_s: [v, 0.0, 0.0],
             angular_velocity_rad_s: [0.0; 3],
-            contact: ToolContactSpec { friction: 0.0, ..tool_contact() },
+            contact: ToolContactSpec {
+                friction: 0.0,
+                ..tool_contact()
+            },
         };
         let mut tool = rockcut_engine::scene::tool_of(&spec, "tool", None).unwrap();
         tool.wear = Some(Wear::new(&tool.mesh, k, 1.4e10, 10.0));
@@ -129,12 +154,18 @@ fn archard_wear_of_a_sliding_contact_is_k_f_s_over_h() {
             sim.step().unwrap();
         }
         let f = 1e10 * r * delta; // kn δ with kn = E_tool · r
-        // The first step books no slip (nothing has moved yet).
-        (sim.tools[0].wear.as_ref().unwrap().total_volume_m3(), 10.0 * k * f * v * ((steps - 1) as f64 * dt) / 1.4e10)
+                                  // The first step books no slip (nothing has moved yet).
+        (
+            sim.tools[0].wear.as_ref().unwrap().total_volume_m3(),
+            10.0 * k * f * v * ((steps - 1) as f64 * dt) / 1.4e10,
+        )
     };
     for (k, steps) in [(1e-6, 1000), (2e-6, 1000), (1e-6, 2000)] {
         let (got, want) = worn(k, steps);
-        assert!((got - want).abs() <= 1e-9 * want, "K = {k:e}, {steps} steps: {got:e} vs Archard {want:e}");
+        assert!(
+            (got - want).abs() <= 1e-9 * want,
+            "K = {k:e}, {steps} steps: {got:e} vs Archard {want:e}"
+        );
     }
 }
 
@@ -150,7 +181,10 @@ fn cutter_wear_grows_with_sliding_distance() {
     let (v_half, s_half) = (w.total_volume_m3(), w.sliding_m);
     sim.run(&built.plan, &mut NullObserver).unwrap();
     let w = sim.tools[0].wear.as_ref().unwrap();
-    assert!(v_half > 0.0 && w.total_volume_m3() > v_half && w.sliding_m > s_half, "wear must grow with sliding");
+    assert!(
+        v_half > 0.0 && w.total_volume_m3() > v_half && w.sliding_m > s_half,
+        "wear must grow with sliding"
+    );
     // The surface receded: some vertex moved inward.
     assert!(w.applied_depth_m.iter().any(|&d| d > 0.0));
 }
@@ -193,7 +227,12 @@ fn tbm(time_scaling: f64) -> Scenario {
             rock_length_m: 0.3,
             tbm_radius_m: 0.25,
             cutter_positions_m: vec![0.06, 0.12, 0.18, 0.22],
-            cutter: DiscCutterSpec { radius_m: 0.06, tip_width_m: 0.01, flank_half_angle_rad: 0.35, segments: 24 },
+            cutter: DiscCutterSpec {
+                radius_m: 0.06,
+                tip_width_m: 0.01,
+                flank_half_angle_rad: 0.35,
+                segments: 24,
+            },
             cutter_protrusion_m: 0.04,
             advance_rate_m_h: 5.0,
             rotation_rpm: 10.0,
@@ -208,27 +247,47 @@ fn tbm(time_scaling: f64) -> Scenario {
 
 #[test]
 fn tbm_removes_only_bond_free_particles_touching_it() {
+    use rockcut_engine::bonds::BreakMode;
+    use rockcut_engine::particles::Motion;
     let built = rockcut_engine::build(&tbm(100.0)).unwrap();
     let mut sim = built.sim;
-    let mut removed_before = 0;
     for _ in 0..built.plan.total_steps {
-        // Removal happens in the tool stage: whoever was removed this step touched the
-        // TBM this step, and must have had no intact bond left.
+        let before: Vec<Motion> = sim.particles.motion.clone();
         sim.step().unwrap();
-        if sim.removed > removed_before {
-            let b = sim.bonds.as_ref().unwrap();
-            for &i in &sim.tools[0].touching {
-                let i = i as usize;
-                if sim.particles.motion[i] == rockcut_engine::particles::Motion::Removed {
-                    assert_eq!(b.intact_on(i), 0, "particle {i} removed with intact bonds");
-                }
+        // Whoever was removed this step touched the TBM this step.
+        for i in 0..sim.particles.len() {
+            if sim.particles.motion[i] == Motion::Removed && before[i] != Motion::Removed {
+                assert!(
+                    sim.tools[0].touching.contains(&(i as u32)),
+                    "particle {i} removed without touching the TBM"
+                );
             }
-            removed_before = sim.removed;
         }
     }
-    assert!(sim.removed > 0, "the TBM must have absorbed freed particles");
-    let thrust = sim.summary("tbm", 0.0).tools[0].natural.as_ref().unwrap().mean_force_n[0];
-    assert!(thrust > 0.0, "the rock pushes back on the TBM: thrust {thrust} N");
+    assert!(
+        sim.removed > 0,
+        "the TBM must have absorbed freed particles"
+    );
+    // A removal breaks the removed particle's intact bonds with mode `Removed`: there must be none.
+    let b = sim.bonds.as_ref().unwrap();
+    let by_removal = b
+        .events
+        .iter()
+        .filter(|e| e.mode == BreakMode::Removed)
+        .count();
+    assert_eq!(
+        by_removal, 0,
+        "{by_removal} bonds were still intact on removed particles"
+    );
+    let thrust = sim.summary("tbm", 0.0).tools[0]
+        .natural
+        .as_ref()
+        .unwrap()
+        .mean_force_n[0];
+    assert!(
+        thrust > 0.0,
+        "the rock pushes back on the TBM: thrust {thrust} N"
+    );
 }
 
 #[test]
@@ -254,5 +313,10 @@ fn tbm_damage_concentrates_at_the_face_and_the_tunnel_wall() {
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     assert!(!near.is_empty() && !far.is_empty());
-    assert!(mean(&near) > 3.0 * mean(&far) && mean(&near) > 0.0, "near {} far {}", mean(&near), mean(&far));
+    assert!(
+        mean(&near) > 3.0 * mean(&far) && mean(&near) > 0.0,
+        "near {} far {}",
+        mean(&near),
+        mean(&far)
+    );
 }

@@ -109,6 +109,26 @@ impl ContactLaw {
         }
     }
 
+    /// Strain energy held by a contact at this overlap with this tangential force, J.
+    pub fn stored_energy(&self, overlap: f64, r_eff: f64, ft: &Vec3) -> f64 {
+        match self.model {
+            ContactModel::Linear => {
+                0.5 * self.stiffness_modulus * 2.0 * r_eff * overlap * overlap
+                    + self.released_tangential_energy(ft, r_eff)
+            }
+            ContactModel::HertzMindlin => {
+                let kh = 4.0 / 3.0 * self.stiffness_modulus * r_eff.sqrt();
+                let kt = 8.0 * self.g_star * (r_eff * overlap).sqrt();
+                0.4 * kh * overlap.powf(2.5)
+                    + if kt > 0.0 {
+                        ft.norm_squared() / (2.0 * kt)
+                    } else {
+                        0.0
+                    }
+            }
+        }
+    }
+
     /// Energy held by a tangential spring that is let go (the contact opened), J.
     /// Booked as friction loss. Hertz–Mindlin holds none: |F_t| ≤ μ F_n → 0 as the overlap closes.
     pub fn released_tangential_energy(&self, ft: &Vec3, r_eff: f64) -> f64 {

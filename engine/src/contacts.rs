@@ -173,6 +173,26 @@ impl Contacts {
         (f, t)
     }
 
+    /// Drop every contact of particle i (it was removed); returns the strain energy they held, J.
+    pub fn release_particle(&mut self, i: usize, p: &Particles) -> f64 {
+        let mut held = 0.0;
+        for k in 0..self.pairs.len() {
+            let (a, b) = (self.pairs[k].0 as usize, self.pairs[k].1 as usize);
+            if a != i && b != i {
+                continue;
+            }
+            let reach = p.radius[a] + p.radius[b];
+            let overlap = reach - (p.pos[b] - p.pos[a]).norm();
+            if overlap > 0.0 {
+                held +=
+                    self.law
+                        .stored_energy(overlap, p.radius[a] * p.radius[b] / reach, &self.ft[k]);
+            }
+            self.ft[k] = Vec3::zeros();
+        }
+        held
+    }
+
     /// Number of pairs currently touching.
     pub fn touching(&self) -> usize {
         self.slots

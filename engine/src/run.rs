@@ -71,6 +71,9 @@ impl Simulation {
                     bonds_broken: self.bonds_broken(),
                 });
             }
+            if probe_done {
+                break;
+            }
             if !last && self.step % plan.force_every == 0 && obs.should_stop(self) {
                 return Ok(RunEnd::Stopped);
             }

@@ -361,11 +361,18 @@ impl Simulation {
         }
     }
 
-    /// Take particle i out of the simulation: its bonds break, its kinetic energy is booked as removed.
+    /// Take particle i out of the simulation: its bonds break, its kinetic energy
+    /// and the strain energy of its contacts are booked as removed.
     pub fn remove_particle(&mut self, i: usize) {
         let p = &mut self.particles;
         self.energy.removed_j += 0.5 * p.mass[i] * p.vel[i].norm_squared()
             + 0.5 * p.moment_of_inertia(i) * p.omega[i].norm_squared();
+        if let Some(c) = &mut self.contacts {
+            self.energy.removed_j += c.release_particle(i, p);
+        }
+        for t in &mut self.tools {
+            t.release_particle(i as u32);
+        }
         if let Some(b) = &mut self.bonds {
             let row: Vec<u32> = b.adjacency.row(i).to_vec();
             for e in row {

@@ -204,7 +204,10 @@ impl Tool {
                 let tri = self.mesh.triangles[t];
                 let v = |q: usize| &self.mesh.vertices[tri[q] as usize];
                 let (c, f) = closest_point_on_triangle(&xb, v(0), v(1), v(2));
-                if (xb - c).norm_squared() < r * r {
+                // Faces are one-sided: a centre behind a face's plane belongs to
+                // another face (the far flank of a thin disc), not to this one.
+                let behind = f == Feature::Face && (xb - c).dot(&self.normals[t]) <= 0.0;
+                if !behind && (xb - c).norm_squared() < r * r {
                     hits[k] = Some((c, f));
                 }
             }
@@ -294,6 +297,13 @@ impl Tool {
             start = end;
         }
         sums
+    }
+
+    /// Let go of particle i (it was removed): its contact histories are dropped.
+    pub fn release_particle(&mut self, i: u32) {
+        let from = self.candidates.partition_point(|c| c.0 < i);
+        let to = self.candidates.partition_point(|c| c.0 <= i);
+        self.ft[from..to].fill(Vec3::zeros());
     }
 
     /// World coordinates of the mesh vertices at the current pose.

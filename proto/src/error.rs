@@ -3,6 +3,7 @@ use serde::{Deserialize, Serialize};
 
 /// A problem with one input value; `field` is its JSON path (`scene.rock.radius_min_m`).
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct FieldError {
     pub field: String,
     pub reason: String,
@@ -26,6 +27,7 @@ impl std::fmt::Display for FieldError {
 impl std::error::Error for FieldError {}
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ErrorBody {
     /// Stable machine-readable code, e.g. `invalid_scenario`, `not_found`.
     pub code: String,
@@ -36,6 +38,7 @@ pub struct ErrorBody {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ApiError {
     pub error: ErrorBody,
 }

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 /// Where a job is in its life. `succeeded`, `failed` and `cancelled` are final.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum JobState {
     Queued,
@@ -54,6 +55,7 @@ impl std::fmt::Display for JobState {
 
 /// Where a running job stands. Times in seconds.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct JobProgress {
     /// step / total_steps, in [0, 1].
     pub fraction: f64,
@@ -76,6 +78,7 @@ pub struct JobProgress {
 
 /// Paths of the job's resources, relative to the server root.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct JobLinks {
     #[serde(rename = "self")]
     pub self_: String,
@@ -104,6 +107,7 @@ impl JobLinks {
 
 /// A job as `GET /v1/jobs/{id}` returns it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct Job {
     pub id: u64,
     /// The scenario's name.
@@ -130,12 +134,14 @@ pub struct Job {
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct JobList {
     pub jobs: Vec<Job>,
 }
 
 /// `GET /v1/jobs/{id}/forces` as JSON.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ForceHistory {
     /// Index of `samples[0]` in the job's whole force history.
     pub first: u64,
@@ -148,6 +154,7 @@ pub type ForceBatch = ForceHistory;
 
 /// Data of the final SSE `end` event.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct StreamEnd {
     pub state: JobState,
     /// Total samples of the job.

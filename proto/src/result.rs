@@ -3,6 +3,7 @@ use serde::{Deserialize, Serialize};
 
 /// Resultant load on one tool, averaged over one sampling interval.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ForceSample {
     /// Simulated time at the end of the interval, s.
     pub time_s: f64,
@@ -15,6 +16,7 @@ pub struct ForceSample {
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct ToolSummary {
     pub name: String,
     /// Time average over the whole run, N.
@@ -31,6 +33,7 @@ pub struct ToolSummary {
 
 /// Tool loads resolved along the scene's own axes.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct NaturalLoads {
     /// Names of the three axes, e.g. ["rolling", "side", "normal"].
     pub axes: [String; 3],
@@ -43,6 +46,7 @@ pub struct NaturalLoads {
 
 /// Outcome of a virtual laboratory test.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct LabTestResult {
     /// `ucs` or `brazilian`.
     pub test: String,
@@ -59,6 +63,7 @@ pub struct LabTestResult {
 /// Energy balance terms, J. `error` is the relative imbalance
 /// |E_now - E_0 - W_in + D| / max(E_0 + |W_in| + D, tiny).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct EnergyReport {
     pub kinetic_j: f64,
     pub bond_strain_j: f64,
@@ -76,6 +81,7 @@ pub struct EnergyReport {
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 pub struct RunSummary {
     /// Scenario kind, e.g. `generic`.
     pub scenario: String,

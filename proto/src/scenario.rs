@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 pub const SCENARIO_VERSION: u32 = 1;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// Must equal [`SCENARIO_VERSION`].
@@ -23,6 +24,7 @@ pub struct Scenario {
 
 /// The scene to build. Tagged by `kind`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Scene {
     /// A packed, bonded rock region, optional fixed faces, any number of moving tools.
@@ -53,6 +55,7 @@ impl Scene {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct GenericScene {
     pub rock: RockSpec,
@@ -76,6 +79,7 @@ pub struct GenericScene {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Face {
     XMin,
@@ -87,6 +91,7 @@ pub enum Face {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct BoxSpec {
     pub min_m: [f64; 3],
@@ -94,6 +99,7 @@ pub struct BoxSpec {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RegionSpec {
     Box {
@@ -111,6 +117,7 @@ pub enum RegionSpec {
 
 /// The rock: a dense random packing of spheres, bonded to their neighbours.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RockSpec {
     pub region: RegionSpec,
@@ -133,6 +140,7 @@ pub struct RockSpec {
 ///   kn = modulus_pa · A / L  [N/m],   kt = shear_stiffness_ratio · kn,
 ///   Rn = tensile_strength_pa · A [N], Rt = shear_strength_pa · A [N].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct BondSpec {
     pub modulus_pa: f64,
@@ -148,6 +156,7 @@ pub struct BondSpec {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum ContactModel {
     /// kn = 2 E R* (E·r for equal radii), kt = shear_stiffness_ratio · kn.
@@ -158,6 +167,7 @@ pub enum ContactModel {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct ContactSpec {
     #[serde(default)]
@@ -176,6 +186,7 @@ pub struct ContactSpec {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct DampingSpec {
     /// Cundall's local non-viscous damping coefficient α in [0, 1).
@@ -184,6 +195,7 @@ pub struct DampingSpec {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "shape", rename_all = "snake_case", deny_unknown_fields)]
 pub enum ToolShape {
     /// Axis-aligned (in the tool frame) box with half extents.
@@ -222,6 +234,7 @@ pub enum ToolShape {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct ToolContactSpec {
     /// Contact stiffness modulus: kn = stiffness_modulus_pa · r for a sphere of radius r, N/m.
@@ -238,6 +251,7 @@ pub struct ToolContactSpec {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct ToolSpec {
     pub name: String,
@@ -257,6 +271,7 @@ pub struct ToolSpec {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct TimeStepSpec {
     /// Fraction of the computed critical step used when `fixed_s` is absent.
@@ -280,6 +295,7 @@ impl Default for TimeStepSpec {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RunSpec {
     /// Simulated time to run, s.

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 /// The rock of a named scene: sizes, density, and its micro-parameters, given
 /// directly or calibrated from macroscopic properties.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RockMaterial {
     pub density_kg_m3: f64,
@@ -15,6 +16,7 @@ pub struct RockMaterial {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(tag = "from", rename_all = "snake_case", deny_unknown_fields)]
 pub enum RockModel {
     /// Micro-parameters given directly.
@@ -27,6 +29,7 @@ pub enum RockModel {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum StrengthTarget {
     /// Match the uniaxial compressive strength; report the tensile one.
@@ -38,6 +41,7 @@ pub enum StrengthTarget {
 
 /// Macroscopic rock properties. Default: Lac du Bonnet granite.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct MacroProperties {
     pub young_modulus_pa: f64,
@@ -69,6 +73,7 @@ fn half() -> f64 {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct DiscCutterSpec {
     pub radius_m: f64,
@@ -86,6 +91,7 @@ fn default_segments() -> u32 {
 
 /// Archard wear: a surface element wears at ẇ = acceleration · K · p · v_slip / H (m/s).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct WearSpec {
     /// Dimensionless Archard coefficient K.
@@ -103,6 +109,7 @@ fn one() -> f64 {
 /// Linear cutting test: a disc cutter rolls along x over a block, penetration p.
 /// Natural frame: rolling (x), side (y), normal (z, up).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct LinearCuttingScene {
     pub rock: RockMaterial,
@@ -130,6 +137,7 @@ pub struct LinearCuttingScene {
 /// Roadheader pick: a cone of tip angle θ, tilted by the attack angle, cutting
 /// along x at depth d. Natural frame: cutting (x), side (y), normal (z, up).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct PickCuttingScene {
     pub rock: RockMaterial,
@@ -151,6 +159,7 @@ pub struct PickCuttingScene {
 /// TBM advance into a rock cylinder along −z, rotating about its axis.
 /// Natural frame: thrust along the axis, torque about it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct TbmScene {
     pub rock: RockMaterial,
@@ -179,6 +188,7 @@ pub struct TbmScene {
 /// Virtual uniaxial compression: a cylinder between two platens closing at a
 /// constant strain rate. Outputs the stress–strain curve, E, ν and UCS.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct UcsScene {
     pub rock: RockMaterial,
@@ -195,6 +205,7 @@ pub struct UcsScene {
 /// Virtual Brazilian test: a disc loaded across a diameter by two platens.
 /// Outputs the load–displacement curve and σt = 2 F_max / (π D t).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct BrazilianScene {
     pub rock: RockMaterial,

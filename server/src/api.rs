@@ -123,12 +123,24 @@ async fn healthz() -> Json<serde_json::Value> {
     Json(serde_json::json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }))
 }
 
-async fn openapi_json() -> Json<serde_json::Value> {
-    Json(openapi::document())
+/// A document built once and kept as text.
+fn static_json(text: &'static str) -> Response {
+    (
+        [(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/json"),
+        )],
+        text,
+    )
+        .into_response()
 }
 
-async fn scenario_schema() -> Json<serde_json::Value> {
-    Json(openapi::scenario_schema())
+async fn openapi_json() -> Response {
+    static_json(openapi::document_text())
+}
+
+async fn scenario_schema() -> Response {
+    static_json(openapi::scenario_schema_text())
 }
 
 #[derive(Deserialize)]

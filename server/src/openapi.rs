@@ -1,35 +1,59 @@
 //! `GET /openapi.json` (OpenAPI 3.1) and the JSON Schema of `Scenario`
-//! (`GET /v1/schema/scenario`). Both are written here by hand: the proto types
-//! carry no schema derive. A test checks the schema against serde's view of a
-//! fully populated scenario, so a field added to `Scenario` and not to the schema fails it.
+//! (`GET /v1/schema/scenario`). The schemas are derived from the proto types
+//! (`schemars`, proto feature `schema`), so a field or scene kind added to the
+//! proto shows up here with no edit; the paths of the OpenAPI document are
+//! written by hand below. Both documents are built once and served as text.
+use rockcut_proto::{
+    ApiError, ForceHistory, ForceSample, Job, JobList, JobProgress, JobState, RunSummary, Scenario,
+    StreamEnd, ToolSummary, SCENARIO_VERSION,
+};
+use schemars::generate::SchemaSettings;
+use schemars::JsonSchema;
 use serde_json::{json, Map, Value};
+use std::sync::OnceLock;
 
-pub fn scenario_schema() -> Value {
-    serde_json::from_str(include_str!("schemas/scenario.schema.json"))
-        .expect("the scenario schema is JSON")
+const SCENARIO_DESCRIPTION: &str = "A rockcut scenario. Every quantity is SI; units are in the field names. Unknown fields are refused.";
+
+/// Pin `version` to the one this build reads (the derive only knows it is a `u32`).
+fn pin_version(scenario: &mut Value) {
+    if let Some(o) = scenario.as_object_mut() {
+        o.entry("description")
+            .or_insert_with(|| SCENARIO_DESCRIPTION.into());
+    }
+    if let Some(v) = scenario
+        .pointer_mut("/properties/version")
+        .and_then(Value::as_object_mut)
+    {
+        v.insert("const".into(), SCENARIO_VERSION.into());
+    }
 }
 
-fn rewrite_refs(v: &mut Value) {
-    match v {
-        Value::Object(m) => {
-            if let Some(Value::String(r)) = m.get_mut("$ref") {
-                if let Some(name) = r.strip_prefix("#/$defs/") {
-                    *r = format!("#/components/schemas/{name}");
-                }
-            }
-            m.values_mut().for_each(rewrite_refs);
-        }
-        Value::Array(a) => a.iter_mut().for_each(rewrite_refs),
-        _ => {}
-    }
+/// The JSON Schema (2020-12) of `Scenario`, as a request body is read
+/// (serde's deserialize view: fields with a default are optional).
+pub fn scenario_schema() -> &'static Value {
+    static SCHEMA: OnceLock<Value> = OnceLock::new();
+    SCHEMA.get_or_init(|| {
+        let mut v =
+            serde_json::to_value(schemars::schema_for!(Scenario)).expect("a schema is JSON");
+        pin_version(&mut v);
+        v
+    })
+}
+
+/// [`scenario_schema`] serialised, for `GET /v1/schema/scenario`.
+pub fn scenario_schema_text() -> &'static str {
+    static TEXT: OnceLock<String> = OnceLock::new();
+    TEXT.get_or_init(|| serde_json::to_string(scenario_schema()).expect("JSON"))
+}
+
+/// [`document`] serialised, for `GET /openapi.json`.
+pub fn document_text() -> &'static str {
+    static TEXT: OnceLock<String> = OnceLock::new();
+    TEXT.get_or_init(|| serde_json::to_string(&document()).expect("JSON"))
 }
 
 fn reference(name: &str) -> Value {
     json!({ "$ref": format!("#/components/schemas/{name}") })
-}
-
-fn v3() -> Value {
-    json!({ "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 })
 }
 
 fn error_response(desc: &str) -> Value {
@@ -44,71 +68,57 @@ fn id_param() -> Value {
     json!({ "name": "id", "in": "path", "required": true, "schema": { "type": "integer", "minimum": 1 } })
 }
 
-fn components() -> Map<String, Value> {
-    let mut s = Map::new();
-    let mut scenario = scenario_schema();
-    let defs = scenario
-        .as_object_mut()
-        .and_then(|o| o.remove("$defs"))
-        .unwrap_or(json!({}));
-    if let Some(o) = scenario.as_object_mut() {
-        o.remove("$schema");
-        o.remove("$id");
-    }
-    rewrite_refs(&mut scenario);
-    s.insert("Scenario".into(), scenario);
-    if let Value::Object(defs) = defs {
-        for (k, mut v) in defs {
-            rewrite_refs(&mut v);
-            s.insert(k, v);
-        }
-    }
-    let state = json!({ "type": "string", "enum": ["queued", "running", "succeeded", "failed", "cancelled"] });
-    s.insert("JobState".into(), state);
-    s.insert("JobProgress".into(), json!({ "type": "object", "properties": {
-        "fraction": { "type": "number", "minimum": 0, "maximum": 1 }, "step": { "type": "integer" },
-        "total_steps": { "type": "integer" }, "simulated_time_s": { "type": "number" },
-        "wall_time_s": { "type": "number" }, "eta_s": { "type": "number" }, "energy_error": { "type": "number" },
-        "bonds_broken": { "type": "integer" }, "force_samples": { "type": "integer" }, "snapshots": { "type": "integer" } },
-        "required": ["fraction", "step", "total_steps", "simulated_time_s", "wall_time_s", "energy_error", "bonds_broken", "force_samples", "snapshots"] }));
-    let link = json!({ "type": "string" });
-    s.insert("Job".into(), json!({ "type": "object", "properties": {
-        "id": { "type": "integer" }, "name": { "type": "string" }, "kind": { "type": "string" },
-        "state": reference("JobState"), "priority": { "type": "integer" },
-        "created_unix_s": { "type": "number" }, "started_unix_s": { "type": "number" }, "finished_unix_s": { "type": "number" },
-        "progress": reference("JobProgress"), "error": { "type": "string" }, "resumes": { "type": "integer" },
-        "links": { "type": "object", "properties": { "self": link, "cancel": link, "forces": link, "forces_csv": link,
-            "forces_stream": link, "result": link, "snapshots": link } } },
-        "required": ["id", "name", "kind", "state", "priority", "created_unix_s", "progress", "links"] }));
-    s.insert("JobList".into(), json!({ "type": "object", "properties": { "jobs": { "type": "array", "items": reference("Job") } }, "required": ["jobs"] }));
-    s.insert("ForceSample".into(), json!({ "type": "object", "properties": {
-        "time_s": { "type": "number" }, "tool": { "type": "string" }, "force_n": v3(), "torque_nm": v3() },
-        "required": ["time_s", "tool", "force_n", "torque_nm"] }));
-    s.insert("ForceHistory".into(), json!({ "type": "object", "description": "Also the data of an SSE `forces` event.",
-        "properties": { "first": { "type": "integer", "description": "index of samples[0]" },
-        "samples": { "type": "array", "items": reference("ForceSample") } }, "required": ["first", "samples"] }));
-    s.insert("StreamEnd".into(), json!({ "type": "object", "description": "Data of the final SSE `end` event.",
-        "properties": { "state": reference("JobState"), "samples": { "type": "integer" }, "error": { "type": "string" } },
-        "required": ["state", "samples"] }));
-    s.insert("ToolSummary".into(), json!({ "type": "object", "properties": {
-        "name": { "type": "string" }, "mean_force_n": v3(), "peak_force_n": v3(), "mean_torque_nm": v3(),
-        "wear_volume_m3": { "type": "number" } } }));
-    s.insert("RunSummary".into(), json!({ "type": "object", "properties": {
-        "scenario": { "type": "string" }, "steps": { "type": "integer" }, "simulated_time_s": { "type": "number" },
-        "wall_time_s": { "type": "number" }, "time_step_s": { "type": "number" }, "particles": { "type": "integer" },
-        "bonds_initial": { "type": "integer" }, "bonds_broken": { "type": "integer" },
-        "bonds_broken_tension": { "type": "integer" }, "bonds_broken_shear": { "type": "integer" },
-        "particles_removed": { "type": "integer" }, "energy_balance_error": { "type": "number" },
-        "energy": { "type": "object", "additionalProperties": { "type": "number" } },
-        "tools": { "type": "array", "items": reference("ToolSummary") } } }));
-    s.insert(
-        "ApiError".into(),
-        json!({ "type": "object", "properties": { "error": { "type": "object", "properties": {
-        "code": { "type": "string" }, "message": { "type": "string" },
-        "field": { "type": "string", "description": "JSON path of the offending input" } },
-        "required": ["code", "message"] } }, "required": ["error"] }),
+/// Add `T` and everything it references to `out` under its type name.
+fn add<T: JsonSchema>(generator: &mut schemars::SchemaGenerator) {
+    // A referenceable type comes back as a `$ref` and lands in the definitions.
+    let r = generator.subschema_for::<T>();
+    let name = T::schema_name();
+    assert_eq!(
+        r.get("$ref").and_then(Value::as_str),
+        Some(format!("#/components/schemas/{name}").as_str()),
+        "{name} is not referenceable"
     );
-    s
+}
+
+fn merge(out: &mut Map<String, Value>, defs: Map<String, Value>) {
+    for (k, v) in defs {
+        if let Some(old) = out.get(&k) {
+            assert_eq!(old, &v, "two different schemas named {k}");
+        }
+        out.insert(k, v);
+    }
+}
+
+/// `components.schemas`: the request body as serde reads it, the responses as
+/// serde writes them (so a field that is always written is `required`).
+fn components() -> Map<String, Value> {
+    let settings = SchemaSettings::draft2020_12().with(|s| {
+        s.definitions_path = "/components/schemas".into();
+        s.meta_schema = None;
+    });
+    let mut out = Map::new();
+
+    let mut input = settings.clone().for_deserialize().into_generator();
+    add::<Scenario>(&mut input);
+    let mut defs = input.take_definitions(true);
+    if let Some(s) = defs.get_mut("Scenario") {
+        pin_version(s);
+    }
+    merge(&mut out, defs);
+
+    let mut output = settings.for_serialize().into_generator();
+    add::<Job>(&mut output);
+    add::<JobList>(&mut output);
+    add::<JobState>(&mut output);
+    add::<JobProgress>(&mut output);
+    add::<ForceSample>(&mut output);
+    add::<ForceHistory>(&mut output);
+    add::<StreamEnd>(&mut output);
+    add::<RunSummary>(&mut output);
+    add::<ToolSummary>(&mut output);
+    add::<ApiError>(&mut output);
+    merge(&mut out, output.take_definitions(true));
+    out
 }
 
 pub fn document() -> Value {
@@ -175,62 +185,64 @@ pub fn document() -> Value {
 mod tests {
     use super::*;
     use rockcut_proto::*;
+    use std::path::PathBuf;
 
-    /// Resolve a schema node: follow `$ref`, pick the `oneOf` branch whose const
-    /// tag matches the value (or that is an object).
-    fn resolve<'a>(root: &'a Value, node: &'a Value, value: &Value) -> &'a Value {
-        if let Some(r) = node.get("$ref").and_then(|r| r.as_str()) {
-            let name = r.trim_start_matches("#/$defs/");
-            return resolve(root, &root["$defs"][name], value);
-        }
-        if let Some(branches) = node.get("oneOf").and_then(|b| b.as_array()) {
-            for b in branches {
-                let b = resolve(root, b, value);
-                let tags_match = b
-                    .get("properties")
-                    .and_then(|p| p.as_object())
-                    .is_some_and(|p| {
-                        p.iter()
-                            .all(|(k, s)| s.get("const").is_none_or(|c| value.get(k) == Some(c)))
-                    });
-                if b.get("type") == Some(&json!("object")) && value.is_object() && tags_match {
-                    return b;
-                }
-                if value.is_null() && b.get("type") == Some(&json!("null")) {
-                    return b;
-                }
-                if value.is_number() && b.get("type") == Some(&json!("number")) {
-                    return b;
-                }
-            }
-            panic!("no oneOf branch fits {value}");
-        }
-        node
+    fn examples() -> Vec<(String, Value)> {
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        let mut out: Vec<(String, Value)> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.extension().is_some_and(|e| e == "json"))
+            .map(|p| {
+                let text = std::fs::read_to_string(&p).unwrap();
+                (
+                    p.display().to_string(),
+                    serde_json::from_str(&text).unwrap(),
+                )
+            })
+            .collect();
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
     }
 
-    fn check(root: &Value, node: &Value, value: &Value, path: &str) {
-        let node = resolve(root, node, value);
-        match value {
-            Value::Object(m) => {
-                assert_eq!(
-                    node["additionalProperties"],
-                    json!(false),
-                    "{path}: schema must refuse unknown fields"
-                );
-                for (k, v) in m {
-                    let sub = node["properties"]
-                        .get(k)
-                        .unwrap_or_else(|| panic!("schema lacks {path}.{k}"));
-                    check(root, sub, v, &format!("{path}.{k}"));
-                }
-            }
-            Value::Array(a) => {
-                for (i, v) in a.iter().enumerate() {
-                    check(root, &node["items"], v, &format!("{path}[{i}]"));
-                }
-            }
-            _ => {}
-        }
+    fn validator(schema: &Value) -> jsonschema::Validator {
+        jsonschema::draft202012::new(schema).expect("the schema compiles")
+    }
+
+    fn errors(v: &jsonschema::Validator, value: &Value) -> Vec<String> {
+        v.iter_errors(value)
+            .map(|e| format!("{}: {e}", e.instance_path))
+            .collect()
+    }
+
+    /// The served schema and the `Scenario` component of the OpenAPI document.
+    fn validators() -> Vec<(&'static str, jsonschema::Validator)> {
+        let doc = document();
+        let via_openapi = json!({
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "$ref": "#/components/schemas/Scenario",
+            "components": doc["components"],
+        });
+        vec![
+            ("served schema", validator(scenario_schema())),
+            ("openapi component", validator(&via_openapi)),
+        ]
+    }
+
+    /// Valid per schema exactly when serde reads it (validate.rs range checks aside).
+    fn assert_valid(v: &(&str, jsonschema::Validator), name: &str, value: &Value) {
+        serde_json::from_value::<Scenario>(value.clone())
+            .unwrap_or_else(|e| panic!("{name}: serde refuses it: {e}"));
+        let errs = errors(&v.1, value);
+        assert!(errs.is_empty(), "{name} against the {}: {errs:#?}", v.0);
+    }
+
+    fn assert_invalid(v: &(&str, jsonschema::Validator), name: &str, value: &Value) {
+        assert!(
+            serde_json::from_value::<Scenario>(value.clone()).is_err(),
+            "{name}: serde reads it"
+        );
+        assert!(!v.1.is_valid(value), "{name}: the {} accepts it", v.0);
     }
 
     fn full_scenario(shape: ToolShape) -> Scenario {
@@ -254,9 +266,64 @@ mod tests {
         s
     }
 
+    /// A lab-test scenario (no example file has one) on the rock of `base`.
+    fn lab_scenarios(base: &Value) -> Vec<Value> {
+        let rock = base["scene"]["rock"].clone();
+        let mut macro_rock = rock.clone();
+        macro_rock["model"] = json!({ "from": "macro", "young_modulus_pa": 69e9, "poisson_ratio": 0.26,
+            "ucs_pa": 200e6, "tensile_strength_pa": 9e6, "match_strength": "tensile", "friction": 0.5 });
+        let ucs = json!({ "kind": "ucs", "rock": rock, "specimen_radius_m": 0.01, "specimen_height_m": 0.04,
+            "strain_rate_per_s": 0.1, "max_strain": 0.01, "damping": { "local": 0.1 } });
+        let brazilian = json!({ "kind": "brazilian", "rock": macro_rock, "disc_radius_m": 0.01,
+            "thickness_m": 0.01, "platen_speed_m_s": 0.01, "max_displacement_m": 1e-4 });
+        [ucs, brazilian]
+            .into_iter()
+            .map(|scene| {
+                let mut s = base.clone();
+                s["scene"] = scene;
+                s
+            })
+            .collect()
+    }
+
     #[test]
     fn schema_covers_every_field() {
         let root = scenario_schema();
+        assert_eq!(root["title"], "Scenario");
+        for f in ["version", "scene", "run"] {
+            assert!(root["required"].as_array().unwrap().contains(&json!(f)));
+        }
+        let kinds: Vec<&str> = root["$defs"]["Scene"]["oneOf"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b["properties"]["kind"]["const"].as_str().unwrap())
+            .collect();
+        assert_eq!(
+            kinds,
+            [
+                "generic",
+                "linear_cutting",
+                "tbm",
+                "pick_cutting",
+                "ucs",
+                "brazilian"
+            ]
+        );
+
+        let examples = examples();
+        let found: Vec<&str> = examples
+            .iter()
+            .map(|(_, v)| v["scene"]["kind"].as_str().unwrap())
+            .collect();
+        for k in ["generic", "linear_cutting", "pick_cutting", "tbm"] {
+            assert!(found.contains(&k), "no example of {k} in scenarios/");
+        }
+        let tbm = &examples
+            .iter()
+            .find(|(_, v)| v["scene"]["kind"] == "tbm")
+            .unwrap()
+            .1;
         let shapes = [
             ToolShape::Box {
                 half_extents_m: [1.0; 3],
@@ -283,13 +350,82 @@ mod tests {
                 scale: 1.0,
             },
         ];
-        for shape in shapes {
-            let v = serde_json::to_value(full_scenario(shape)).unwrap();
-            check(&root, &root, &v, "");
+
+        for v in validators() {
+            for (name, value) in &examples {
+                assert_valid(&v, name, value);
+                // Written back by serde, every defaulted field spelled out.
+                let full = serde_json::to_value(
+                    serde_json::from_value::<Scenario>(value.clone()).unwrap(),
+                )
+                .unwrap();
+                assert_valid(&v, &format!("{name} (round trip)"), &full);
+            }
+            for shape in shapes.clone() {
+                let value = serde_json::to_value(full_scenario(shape)).unwrap();
+                assert_valid(&v, "full generic scenario", &value);
+            }
+            for value in lab_scenarios(tbm) {
+                let kind = value["scene"]["kind"].as_str().unwrap().to_string();
+                assert_valid(&v, &kind, &value);
+            }
         }
-        for f in ["version", "scene", "run"] {
-            assert!(root["required"].as_array().unwrap().contains(&json!(f)));
+    }
+
+    #[test]
+    fn schema_refuses_unknown_fields_and_kinds() {
+        for v in validators() {
+            for (name, value) in examples() {
+                let mut bad = value.clone();
+                bad["colour"] = json!("red");
+                assert_invalid(&v, &format!("{name} + top-level field"), &bad);
+
+                let mut bad = value.clone();
+                bad["scene"]["speed_km_h"] = json!(3.0);
+                assert_invalid(&v, &format!("{name} + scene field"), &bad);
+
+                let mut bad = value.clone();
+                bad["scene"]["rock"]["colour"] = json!("grey");
+                assert_invalid(&v, &format!("{name} + rock field"), &bad);
+
+                let mut bad = value.clone();
+                bad["run"]["time_step"] = json!({ "safety_factr": 0.5 });
+                assert_invalid(&v, &format!("{name} + misspelt run field"), &bad);
+
+                let mut bad = value.clone();
+                bad["scene"]["kind"] = json!("drilling");
+                assert_invalid(&v, &format!("{name} with an unknown kind"), &bad);
+
+                let mut bad = value.clone();
+                bad["scene"].as_object_mut().unwrap().remove("kind");
+                assert_invalid(&v, &format!("{name} without a kind"), &bad);
+
+                let other = if value["scene"]["kind"] == "tbm" {
+                    "linear_cutting"
+                } else {
+                    "tbm"
+                };
+                let mut bad = value.clone();
+                bad["scene"]["kind"] = json!(other);
+                assert_invalid(&v, &format!("{name} as kind {other}"), &bad);
+
+                let mut bad = value.clone();
+                bad.as_object_mut().unwrap().remove("run");
+                assert_invalid(&v, &format!("{name} without run"), &bad);
+            }
         }
+    }
+
+    #[test]
+    fn served_text_is_the_schema() {
+        let parsed: Value = serde_json::from_str(scenario_schema_text()).unwrap();
+        assert_eq!(&parsed, scenario_schema());
+        let doc: Value = serde_json::from_str(document_text()).unwrap();
+        assert_eq!(doc, document());
+        assert_eq!(
+            scenario_schema()["properties"]["version"]["const"],
+            json!(SCENARIO_VERSION)
+        );
     }
 
     #[test]
@@ -307,5 +443,22 @@ mod tests {
             );
         }
         assert!(doc["paths"]["/v1/jobs/{id}/forces/stream"]["get"].is_object());
+        for name in [
+            "Scenario",
+            "Scene",
+            "Job",
+            "JobList",
+            "JobState",
+            "ForceHistory",
+            "ForceSample",
+            "StreamEnd",
+            "RunSummary",
+            "ApiError",
+        ] {
+            assert!(
+                doc["components"]["schemas"].get(name).is_some(),
+                "no component {name}"
+            );
+        }
     }
 }

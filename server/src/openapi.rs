@@ -211,7 +211,7 @@ mod tests {
 
     fn errors(v: &jsonschema::Validator, value: &Value) -> Vec<String> {
         v.iter_errors(value)
-            .map(|e| format!("{}: {e}", e.instance_path))
+            .map(|e| format!("{}: {e}", e.instance_path()))
             .collect()
     }
 
@@ -426,6 +426,62 @@ mod tests {
             scenario_schema()["properties"]["version"]["const"],
             json!(SCENARIO_VERSION)
         );
+    }
+
+    /// What the server writes fits the response components.
+    #[test]
+    fn responses_fit_their_components() {
+        let doc = document();
+        let fits = |name: &str, value: Value| {
+            let schema = json!({ "$ref": format!("#/components/schemas/{name}"), "components": doc["components"] });
+            let v = validator(&schema);
+            let errs = errors(&v, &value);
+            assert!(errs.is_empty(), "{name}: {errs:#?}");
+        };
+        let job = Job {
+            id: 7,
+            name: "cut".into(),
+            kind: "tbm".into(),
+            state: JobState::Running,
+            priority: -1,
+            created_unix_s: 1.5e9,
+            started_unix_s: Some(1.5e9),
+            finished_unix_s: None,
+            progress: JobProgress {
+                eta_s: Some(3.0),
+                ..Default::default()
+            },
+            error: None,
+            resumes: 0,
+            links: JobLinks::for_id(7),
+        };
+        fits("Job", serde_json::to_value(&job).unwrap());
+        fits(
+            "JobList",
+            serde_json::to_value(JobList { jobs: vec![job] }).unwrap(),
+        );
+        let mut summary = RunSummary {
+            tools: vec![ToolSummary {
+                natural: Some(NaturalLoads::default()),
+                ..Default::default()
+            }],
+            lab_test: Some(LabTestResult::default()),
+            ..Default::default()
+        };
+        summary.scene_outputs.insert("time_scaling".into(), 2.0);
+        fits("RunSummary", serde_json::to_value(summary).unwrap());
+        let err = ApiError::new("not_found", "no job 3", Some("id".into()));
+        fits("ApiError", serde_json::to_value(err).unwrap());
+        fits(
+            "ApiError",
+            serde_json::to_value(ApiError::new("x", "y", None)).unwrap(),
+        );
+        let end = StreamEnd {
+            state: JobState::Failed,
+            samples: 3,
+            error: Some("boom".into()),
+        };
+        fits("StreamEnd", serde_json::to_value(end).unwrap());
     }
 
     #[test]

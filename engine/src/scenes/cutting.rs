@@ -89,6 +89,31 @@ fn absorbing_sides(sim: &mut Simulation, b: &[f64; 3], rock: &RockSpec) {
     }
 }
 
+/// Macro strengths of the rock when it was given by them (σc, σt in Pa).
+fn strengths(rock: &RockMaterial) -> Option<(f64, f64)> {
+    match &rock.model {
+        RockModel::Macro(m) => Some((m.ucs_pa, m.tensile_strength_pa)),
+        RockModel::Micro { .. } => None,
+    }
+}
+
+/// CSM model (Rostami 1997), verification.md: normal force on a disc cutter, N.
+/// All lengths in m, strengths in Pa; the formula itself works in mm and MPa.
+pub fn csm_normal_force(r: f64, tip: f64, spacing: f64, p: f64, ucs: f64, tensile: f64) -> f64 {
+    let (r, t, s, p) = (r * 1e3, tip * 1e3, spacing * 1e3, p * 1e3);
+    let (sc, st) = (ucs * 1e-6, tensile * 1e-6);
+    let phi = ((r - p) / r).acos();
+    let p0 = 2.12 * (s * sc * sc * st / (phi * (r * t).sqrt())).cbrt();
+    let total = t * r * phi * p0 / 1.1;
+    total * (0.5 * phi).cos()
+}
+
+/// Evans (1984), verification.md: cutting force on a conical pick, N.
+pub fn evans_cutting_force(tip_angle: f64, depth: f64, ucs: f64, tensile: f64) -> f64 {
+    16.0 * std::f64::consts::PI * tensile * tensile * depth * depth
+        / (ucs * (0.5 * tip_angle).cos().powi(2))
+}
+
 pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
     let b = s.block_m;
     let rock = rock_spec(&s.rock, block(&b))?;
@@ -171,6 +196,10 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
     if spacing > 0.0 {
         sim.scene_outputs.insert("spacing_m".into(), spacing);
     }
+    if let (Some((ucs, tensile)), true) = (strengths(&s.rock), spacing > 0.0) {
+        let csm = csm_normal_force(r, s.cutter.tip_width_m, spacing, p, ucs, tensile);
+        sim.scene_outputs.insert("csm_normal_force_n".into(), csm);
+    }
     built.info.kind = "linear_cutting".into();
     Ok(built)
 }
@@ -206,6 +235,29 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
         .sim
         .scene_outputs
         .insert("tip_angle_rad".into(), s.tip_angle_rad);
+    if let Some((ucs, tensile)) = strengths(&s.rock) {
+        let evans = evans_cutting_force(s.tip_angle_rad, d, ucs, tensile);
+        built
+            .sim
+            .scene_outputs
+            .insert("evans_cutting_force_n".into(), evans);
+    }
     built.info.kind = "pick_cutting".into();
     Ok(built)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_formulas_reproduce_the_verification_examples() {
+        let csm = csm_normal_force(0.216, 0.0127, 0.076, 0.006, 150e6, 8e6);
+        assert!((csm / 128e3 - 1.0).abs() < 0.01, "CSM {csm} N vs 128 kN");
+        let evans = evans_cutting_force(80f64.to_radians(), 0.010, 150e6, 8e6);
+        assert!(
+            (evans / 3.65e3 - 1.0).abs() < 0.01,
+            "Evans {evans} N vs 3.65 kN"
+        );
+    }
 }

@@ -182,3 +182,40 @@ pub fn run(args: &BenchArgs) -> Result<serde_json::Value, String> {
         }))
     })
 }
+
+/// Build a scenario and time `steps` steps of it: the cost of a real scene.
+pub fn scene(file: &Path, steps: u64, threads: usize) -> Result<serde_json::Value, String> {
+    let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
+    let scenario: Scenario =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", file.display()))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| e.to_string())?;
+    pool.install(|| {
+        let t_build = Instant::now();
+        let built = rockcut_engine::build(&scenario).map_err(|e| e.to_string())?;
+        let build_s = t_build.elapsed().as_secs_f64();
+        let mut sim = built.sim;
+        let t = Instant::now();
+        for _ in 0..steps.min(built.plan.total_steps) {
+            sim.step().map_err(|e| e.to_string())?;
+        }
+        let wall = t.elapsed().as_secs_f64();
+        let n = sim.particles.len();
+        Ok(serde_json::json!({
+            "scenario": scenario.scene.kind(),
+            "particles": n,
+            "bonds": sim.bonds.as_ref().map_or(0, |b| b.len()),
+            "steps": sim.step,
+            "threads": threads,
+            "time_step_s": sim.settings.dt,
+            "build_s": build_s,
+            "wall_s": wall,
+            "particle_steps_per_s": n as f64 * sim.step as f64 / wall,
+            "wall_s_per_simulated_ms": wall / (sim.time_s * 1e3),
+            "steps_for_whole_run": built.plan.total_steps,
+            "estimated_whole_run_wall_s": wall / sim.step as f64 * built.plan.total_steps as f64,
+        }))
+    })
+}

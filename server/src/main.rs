@@ -81,6 +81,9 @@ enum Command {
         /// Use this packing (`x y z r` per line, metres) instead of generating one.
         #[arg(long)]
         packing: Option<PathBuf>,
+        /// Time K steps of this scenario instead of the bonded block (wall time per simulated ms).
+        #[arg(long, conflicts_with = "packing")]
+        scenario: Option<PathBuf>,
         #[arg(long, default_value_t = 40_000)]
         particles: usize,
         #[arg(long, default_value_t = 200)]
@@ -127,6 +130,20 @@ fn try_main(cli: Cli) -> Result<(), String> {
         ),
         Command::Bench {
             packing,
+            scenario: Some(file),
+            steps,
+            threads,
+            ..
+        } => {
+            let threads = threads.unwrap_or_else(default_threads);
+            let out = bench::scene(&file, steps, threads)?;
+            println!("{out}");
+            let _ = packing;
+            Ok(())
+        }
+        Command::Bench {
+            packing,
+            scenario: None,
             particles,
             steps,
             threads,

@@ -5,6 +5,8 @@
 //! pair list, never on the thread count, so results are bit-identical for any
 //! number of threads.
 
+use crate::particles::Vec3;
+
 /// Compressed rows: `entries[start[i]..start[i+1]]` are particle i's slots, each
 /// `slot << 1 | side`, side 0 when i is the pair's first particle, 1 when second.
 #[derive(Clone, Debug, Default)]
@@ -41,6 +43,24 @@ impl Adjacency {
         &self.entries[self.start[i] as usize..self.start[i + 1] as usize]
     }
 
+    /// Sum particle i's slots in ascending slot order: +force on a pair's first
+    /// particle, −force on its second; moment n × F_t times its own radius.
+    #[inline]
+    pub fn gather(&self, slots: &[PairSlot], i: usize, radius: f64) -> (Vec3, Vec3) {
+        let mut f = Vec3::zeros();
+        let mut t = Vec3::zeros();
+        for &e in self.row(i) {
+            let s = &slots[(e >> 1) as usize];
+            if e & 1 == 0 {
+                f += s.force;
+            } else {
+                f -= s.force;
+            }
+            t += s.n_cross_ft * radius;
+        }
+        (f, t)
+    }
+
     pub fn degree(&self, i: usize) -> usize {
         (self.start[i + 1] - self.start[i]) as usize
     }
@@ -51,6 +71,6 @@ impl Adjacency {
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C)]
 pub struct PairSlot {
-    pub force: crate::particles::Vec3,
-    pub n_cross_ft: crate::particles::Vec3,
+    pub force: Vec3,
+    pub n_cross_ft: Vec3,
 }

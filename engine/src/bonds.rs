@@ -217,18 +217,7 @@ impl Bonds {
     /// Sum of this particle's bond contributions, in ascending bond order.
     #[inline]
     pub fn gather(&self, i: usize, radius: f64) -> (Vec3, Vec3) {
-        let mut f = Vec3::zeros();
-        let mut t = Vec3::zeros();
-        for &e in self.adjacency.row(i) {
-            let s = &self.slots[(e >> 1) as usize];
-            if e & 1 == 0 {
-                f += s.force;
-            } else {
-                f -= s.force;
-            }
-            t += s.n_cross_ft * radius;
-        }
-        (f, t)
+        self.adjacency.gather(&self.slots, i, radius)
     }
 
     /// Fraction of each particle's initial bonds that are broken (0 for none).

@@ -159,18 +159,7 @@ impl Contacts {
     /// Sum of this particle's contact contributions, in ascending list order.
     #[inline]
     pub fn gather(&self, i: usize, radius: f64) -> (Vec3, Vec3) {
-        let mut f = Vec3::zeros();
-        let mut t = Vec3::zeros();
-        for &e in self.adjacency.row(i) {
-            let s = &self.slots[(e >> 1) as usize];
-            if e & 1 == 0 {
-                f += s.force;
-            } else {
-                f -= s.force;
-            }
-            t += s.n_cross_ft * radius;
-        }
-        (f, t)
+        self.adjacency.gather(&self.slots, i, radius)
     }
 
     /// Drop every contact of particle i (it was removed); returns the strain energy they held, J.

@@ -160,41 +160,10 @@ impl RockSpec {
         }
         positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
         if let Some(b) = &self.bond {
-            let q = format!("{p}.bond");
-            positive(&format!("{q}.modulus_pa"), b.modulus_pa)?;
-            in_range(
-                &format!("{q}.shear_stiffness_ratio"),
-                b.shear_stiffness_ratio,
-                0.0,
-                10.0,
-            )?;
-            in_range(
-                &format!("{q}.tensile_strength_pa"),
-                b.tensile_strength_pa,
-                0.0,
-                f64::MAX,
-            )?;
-            in_range(
-                &format!("{q}.shear_strength_pa"),
-                b.shear_strength_pa,
-                0.0,
-                f64::MAX,
-            )?;
-            in_range(&format!("{q}.radius_factor"), b.radius_factor, 1e-3, 2.0)?;
-            in_range(&format!("{q}.gap_tolerance"), b.gap_tolerance, 0.0, 1.0)?;
+            bond_ok(&format!("{p}.bond"), b)?;
         }
         if let Some(c) = &self.contact {
-            let q = format!("{p}.contact");
-            positive(&format!("{q}.young_modulus_pa"), c.young_modulus_pa)?;
-            in_range(&format!("{q}.poisson_ratio"), c.poisson_ratio, -0.99, 0.49)?;
-            in_range(&format!("{q}.friction"), c.friction, 0.0, 10.0)?;
-            in_range(&format!("{q}.restitution"), c.restitution, 0.0, 1.0)?;
-            in_range(
-                &format!("{q}.shear_stiffness_ratio"),
-                c.shear_stiffness_ratio,
-                0.0,
-                10.0,
-            )?;
+            contact_ok(&format!("{p}.contact"), c)?;
         }
         Ok(())
     }
@@ -271,24 +240,7 @@ impl ToolSpec {
             &format!("{p}.angular_velocity_rad_s"),
             &self.angular_velocity_rad_s,
         )?;
-        let c = format!("{p}.contact");
-        positive(
-            &format!("{c}.stiffness_modulus_pa"),
-            self.contact.stiffness_modulus_pa,
-        )?;
-        in_range(&format!("{c}.friction"), self.contact.friction, 0.0, 10.0)?;
-        in_range(
-            &format!("{c}.restitution"),
-            self.contact.restitution,
-            0.0,
-            1.0,
-        )?;
-        in_range(
-            &format!("{c}.shear_stiffness_ratio"),
-            self.contact.shear_stiffness_ratio,
-            0.0,
-            10.0,
-        )
+        tool_contact_ok(&format!("{p}.contact"), &self.contact)
     }
 }
 

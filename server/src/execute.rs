@@ -343,6 +343,7 @@ fn run_in_pool(
         Err(e) => Outcome::Failed(e.to_string()),
         Ok(end) => {
             let summary = sim.summary(kind, wall);
+            crate::maps::write(&sim, scenario, &files.dir).map_err(std::io::Error::other)?;
             write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?)?;
             if end == RunEnd::Stopped && stop == Some(Stop::Cancel) {
                 Outcome::Cancelled(summary)

@@ -16,6 +16,7 @@ mod execute;
 mod input;
 mod jobs;
 mod local_run;
+mod maps;
 mod openapi;
 mod snapshots;
 mod store;

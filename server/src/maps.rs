@@ -58,17 +58,20 @@ pub fn write(sim: &Simulation, scenario: &Scenario, dir: &Path) -> Result<Vec<Pa
         let depth = wear.triangle_depth(&tool.mesh);
         let m = &tool.mesh;
         let (lo, hi) = m.aabb();
-        let cells = rasterise(m.triangles.iter().zip(&depth).map(|(t, d)| {
-            let c = t
-                .iter()
-                .map(|&v| m.vertices[v as usize])
-                .sum::<nalgebra::Vector3<f64>>()
-                / 3.0;
-            // Disc cutters turn about their tool-frame y axis.
-            let angle = c.z.atan2(c.x);
-            let u = (angle + std::f64::consts::PI) / (2.0 * std::f64::consts::PI);
-            let v = (c.y - lo.y) / (hi.y - lo.y).max(f64::MIN_POSITIVE);
-            (u, v, *d)
+        // Sample every triangle on a barycentric grid so it covers its cells.
+        const K: usize = 6;
+        let cells = rasterise(m.triangles.iter().zip(&depth).flat_map(|(t, d)| {
+            let [a, b, c] = t.map(|v| m.vertices[v as usize]);
+            (0..=K)
+                .flat_map(move |i| (0..=K - i).map(move |j| (i, j)))
+                .map(move |(i, j)| {
+                    let (s, r) = (i as f64 / K as f64, j as f64 / K as f64);
+                    let x = a + (b - a) * s + (c - a) * r;
+                    // Disc cutters turn about their tool-frame y axis.
+                    let u = (x.z.atan2(x.x) + std::f64::consts::PI) / (2.0 * std::f64::consts::PI);
+                    let v = (x.y - lo.y) / (hi.y - lo.y).max(f64::MIN_POSITIVE);
+                    (u, v, *d)
+                })
         }));
         let path = dir.join("wear.png");
         draw(&path, &cells)?;

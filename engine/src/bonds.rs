@@ -160,9 +160,9 @@ impl Bonds {
         (breaks, strain)
     }
 
-    /// Record this step's breaks (ascending bond index) and return their pairs.
-    /// Released energy is the strain energy the bond held at the break.
-    pub fn collect_breaks(&mut self, p: &Particles, time_s: f64) -> Vec<(u32, u32)> {
+    /// Record this step's breaks (ascending bond index) and return their pairs,
+    /// booking the energy each bond gives up ([`released_energy`]).
+    pub fn collect_breaks(&mut self, p: &Particles, time_s: f64, dt: f64) -> Vec<(u32, u32)> {
         let mut pairs = Vec::new();
         for c in 0..self.sums.len() {
             if self.sums[c].breaks == 0 {
@@ -186,7 +186,7 @@ impl Bonds {
                     mode,
                     time_s,
                     position_m: [mid.x, mid.y, mid.z],
-                    released_j: strain_energy(&bp, p, &self.ut[b]),
+                    released_j: released_energy(&bp, p, &self.ut[b], dt),
                 });
                 self.intact_count -= 1;
                 pairs.push((bp.i, bp.j));
@@ -252,28 +252,31 @@ pub enum BondOutcome {
     Broken(BreakMode),
 }
 
+/// The shear displacement after this step: the accumulated one kept in the
+/// current contact plane (normal `n`), plus this step's slip of the contact points.
+#[inline(always)]
+fn shear_after_step(b: &BondParams, p: &Particles, n: &Vec3, ut: &Vec3, dt: f64) -> Vec3 {
+    let (i, j) = (b.i as usize, b.j as usize);
+    // Relative velocity of j's contact point with respect to i's (half-step values).
+    let vrel = p.vel[j] - p.vel[i] - (p.omega[i] * p.radius[i] + p.omega[j] * p.radius[j]).cross(n);
+    let vt = vrel - n * n.dot(&vrel);
+    (ut - n * n.dot(ut)) + vt * dt
+}
+
 /// The law for one bond: updates its tangential displacement and returns the slot.
 #[inline(always)]
 pub fn bond_law(b: &BondParams, p: &Particles, ut: &mut Vec3, dt: f64) -> BondOutcome {
-    let (i, j) = (b.i as usize, b.j as usize);
-    let d = p.pos[j] - p.pos[i];
+    let d = p.pos[b.j as usize] - p.pos[b.i as usize];
     let dist = d.norm();
     let n = d / dist;
     let f_n = b.kn * (dist - b.d0);
     if f_n > b.rn {
         return BondOutcome::Broken(BreakMode::Tension);
     }
-    // Relative velocity of j's contact point with respect to i's (half-step values).
-    let (ri, rj) = (p.radius[i], p.radius[j]);
-    let vrel = p.vel[j] - p.vel[i] - (p.omega[i] * ri + p.omega[j] * rj).cross(&n);
-    let vt = vrel - n * n.dot(&vrel);
-    // Keep the accumulated shear in the current plane, then add this step's slip.
-    let mut u = *ut;
-    u -= n * n.dot(&u);
-    u += vt * dt;
+    let u = shear_after_step(b, p, &n, ut, dt);
     let ft = u * b.kt;
     if ft.norm_squared() > b.rt * b.rt {
-        *ut = u;
+        // `ut` keeps its last applied value: the release is booked from both.
         return BondOutcome::Broken(BreakMode::Shear);
     }
     *ut = u;
@@ -281,6 +284,21 @@ pub fn bond_law(b: &BondParams, p: &Particles, ut: &mut Vec3, dt: f64) -> BondOu
         force: n * f_n + ft,
         n_cross_ft: n.cross(&ft),
     })
+}
+
+/// Energy a bond gives up when it breaks in this step: ½ k s_prev · s_now for
+/// each spring, with s_prev its last applied state (positions x − v dt and the
+/// stored shear) and s_now this step's. For central differences this is exactly
+/// the drop of the conserved energy when a linear spring is removed.
+fn released_energy(b: &BondParams, p: &Particles, ut_prev: &Vec3, dt: f64) -> f64 {
+    let (i, j) = (b.i as usize, b.j as usize);
+    let d = p.pos[j] - p.pos[i];
+    let dist = d.norm();
+    let n = d / dist;
+    let un_now = dist - b.d0;
+    let un_prev = (d - (p.vel[j] - p.vel[i]) * dt).norm() - b.d0;
+    let ut_now = shear_after_step(b, p, &n, ut_prev, dt);
+    0.5 * b.kn * un_prev * un_now + 0.5 * b.kt * ut_prev.dot(&ut_now)
 }
 
 /// ½ kn un² + ½ kt |ut|², J.

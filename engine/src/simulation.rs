@@ -175,10 +175,23 @@ impl Simulation {
             bond_strain = strain;
             if breaks > 0 {
                 let first = b.events.len();
-                let pairs = b.collect_breaks(&self.particles, self.time_s);
+                let pairs = b.collect_breaks(&self.particles, self.time_s, dt_slip);
                 self.energy.break_released_j +=
                     b.events[first..].iter().map(|e| e.released_j).sum::<f64>();
                 if let Some(c) = &mut self.contacts {
+                    // A bond that breaks while its spheres overlap hands them to the
+                    // contact law, which starts with strain of its own: not a loss.
+                    for &(i, j) in &pairs {
+                        let p = &self.particles;
+                        let (i, j) = (i as usize, j as usize);
+                        let reach = p.radius[i] + p.radius[j];
+                        let overlap = reach - (p.pos[j] - p.pos[i]).norm();
+                        if overlap > 0.0 {
+                            let r_eff = p.radius[i] * p.radius[j] / reach;
+                            self.energy.break_released_j -=
+                                c.law.stored_energy(overlap, r_eff, &Vec3::zeros());
+                        }
+                    }
                     c.add_pairs(&pairs);
                 }
             }

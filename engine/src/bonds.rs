@@ -125,9 +125,10 @@ impl Bonds {
             .zip(self.broke.par_chunks_mut(CHUNK))
             .zip(self.sums.par_iter_mut())
             .enumerate()
-            .for_each(|(c, ((((slots, ut), intact), broke), sums))| {
+            .for_each(|(c, ((((slots, ut), intact), broke), chunk_out))| {
                 let base = c * CHUNK;
-                *sums = BondChunkSums::default();
+                let mut local = BondChunkSums::default();
+                let sums = &mut local;
                 for k in 0..slots.len() {
                     if !intact[k] {
                         slots[k] = PairSlot::default();
@@ -150,6 +151,7 @@ impl Bonds {
                         }
                     }
                 }
+                *chunk_out = local;
             });
         let mut breaks = 0;
         let mut strain = 0.0;

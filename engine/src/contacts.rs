@@ -109,8 +109,9 @@ impl Contacts {
             .zip(self.ft.par_chunks_mut(CHUNK))
             .zip(self.sums.par_iter_mut())
             .enumerate()
-            .for_each(|(c, ((slots, ft), sums))| {
-                *sums = ContactChunkSums::default();
+            .for_each(|(c, ((slots, ft), chunk_out))| {
+                let mut local = ContactChunkSums::default();
+                let sums = &mut local;
                 for k in 0..slots.len() {
                     let (i, j) = pairs[c * CHUNK + k];
                     let (i, j) = (i as usize, j as usize);
@@ -146,6 +147,7 @@ impl Contacts {
                     sums.friction_j += out.friction_j;
                     sums.damping_j += out.damping_j;
                 }
+                *chunk_out = local;
             });
         let mut total = ContactChunkSums::default();
         for s in &self.sums {

@@ -64,8 +64,10 @@ pub fn integrate(
         .zip(p.omega.par_chunks_mut(CHUNK))
         .zip(sums.par_iter_mut())
         .enumerate()
-        .for_each(|(c, (((pos, vel), omega), s))| {
-            *s = IntegrateSums::default();
+        .for_each(|(c, (((pos, vel), omega), out))| {
+            // Accumulate locally: `out` sits next to other chunks' sums in memory.
+            let mut sums = IntegrateSums::default();
+            let s = &mut sums;
             for k in 0..pos.len() {
                 let i = c * CHUNK + k;
                 if motion[i] == Motion::Removed {
@@ -135,6 +137,7 @@ pub fn integrate(
                     }
                 }
             }
+            *out = sums;
         });
     let mut total = IntegrateSums::default();
     for s in sums.iter() {

@@ -44,21 +44,19 @@ impl Adjacency {
     }
 
     /// Sum particle i's slots in ascending slot order: +force on a pair's first
-    /// particle, −force on its second; moment n × F_t times its own radius.
+    /// particle, −force on its second; moment: its own radius × Σ n × F_t.
+    /// The side enters as a sign, not a branch: sides alternate unpredictably.
     #[inline]
     pub fn gather(&self, slots: &[PairSlot], i: usize, radius: f64) -> (Vec3, Vec3) {
         let mut f = Vec3::zeros();
         let mut t = Vec3::zeros();
         for &e in self.row(i) {
             let s = &slots[(e >> 1) as usize];
-            if e & 1 == 0 {
-                f += s.force;
-            } else {
-                f -= s.force;
-            }
-            t += s.n_cross_ft * radius;
+            let sign = 1.0 - 2.0 * (e & 1) as f64;
+            f += s.force * sign;
+            t += s.n_cross_ft;
         }
-        (f, t)
+        (f, t * radius)
     }
 
     pub fn degree(&self, i: usize) -> usize {

@@ -204,11 +204,24 @@ impl Tool {
                 let tri = self.mesh.triangles[t];
                 let v = |q: usize| &self.mesh.vertices[tri[q] as usize];
                 let (c, f) = closest_point_on_triangle(&xb, v(0), v(1), v(2));
-                // Faces are one-sided: a centre behind a face's plane belongs to
-                // another face (the far flank of a thin disc), not to this one.
-                let behind = f == Feature::Face && (xb - c).dot(&self.normals[t]) <= 0.0;
-                if !behind && (xb - c).norm_squared() < r * r {
+                if (xb - c).norm_squared() < r * r {
                     hits[k] = Some((c, f));
+                }
+            }
+            // A face seen from behind belongs to the far side of a thin part (the
+            // other flank of a disc rim) when the sphere also touches something
+            // from the front: drop it then. With nothing else the centre is inside
+            // the tool, and the behind faces push it out along their normals.
+            let behind = |k: usize, hit: &(Vec3, Feature)| {
+                let t = self.candidates[start + k].1 as usize;
+                hit.1 == Feature::Face && (xb - hit.0).dot(&self.normals[t]) <= 0.0
+            };
+            let front = (0..group).any(|k| hits[k].is_some_and(|h| !behind(k, &h)));
+            if front {
+                for k in 0..group {
+                    if hits[k].is_some_and(|h| behind(k, &h)) {
+                        hits[k] = None;
+                    }
                 }
             }
             // Faces first, then edges/vertices not already represented.

@@ -141,23 +141,7 @@ impl RockSpec {
                 positive(&format!("{p}.region.length_m"), *length_m)?;
             }
         }
-        positive(&format!("{p}.radius_min_m"), self.radius_min_m)?;
-        positive(&format!("{p}.radius_max_m"), self.radius_max_m)?;
-        if self.radius_max_m < self.radius_min_m {
-            return Err(FieldError::new(
-                format!("{p}.radius_max_m"),
-                "must be >= radius_min_m",
-            ));
-        }
-        if self.radius_max_m > MAX_RADIUS_RATIO * self.radius_min_m {
-            return Err(FieldError::new(
-                format!("{p}.radius_max_m"),
-                format!(
-                    "radius ratio {:.3} exceeds the supported {MAX_RADIUS_RATIO}",
-                    self.radius_max_m / self.radius_min_m
-                ),
-            ));
-        }
+        radii_ok(p, self.radius_min_m, self.radius_max_m)?;
         positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
         if let Some(b) = &self.bond {
             bond_ok(&format!("{p}.bond"), b)?;
@@ -284,6 +268,28 @@ impl RunSpec {
     }
 }
 
+/// Particle radii: positive, ordered, ratio within what the neighbour search is verified for.
+fn radii_ok(p: &str, r_min: f64, r_max: f64) -> Check {
+    positive(&format!("{p}.radius_min_m"), r_min)?;
+    positive(&format!("{p}.radius_max_m"), r_max)?;
+    if r_max < r_min {
+        return Err(FieldError::new(
+            format!("{p}.radius_max_m"),
+            "must be >= radius_min_m",
+        ));
+    }
+    if r_max > MAX_RADIUS_RATIO * r_min {
+        return Err(FieldError::new(
+            format!("{p}.radius_max_m"),
+            format!(
+                "radius ratio {:.3} exceeds the supported {MAX_RADIUS_RATIO}",
+                r_max / r_min
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn bond_ok(q: &str, b: &BondSpec) -> Check {
     positive(&format!("{q}.modulus_pa"), b.modulus_pa)?;
     in_range(
@@ -336,23 +342,7 @@ fn tool_contact_ok(c: &str, t: &ToolContactSpec) -> Check {
 impl RockMaterial {
     fn validate(&self, p: &str) -> Check {
         positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
-        positive(&format!("{p}.radius_min_m"), self.radius_min_m)?;
-        positive(&format!("{p}.radius_max_m"), self.radius_max_m)?;
-        if self.radius_max_m < self.radius_min_m {
-            return Err(FieldError::new(
-                format!("{p}.radius_max_m"),
-                "must be >= radius_min_m",
-            ));
-        }
-        if self.radius_max_m > MAX_RADIUS_RATIO * self.radius_min_m {
-            return Err(FieldError::new(
-                format!("{p}.radius_max_m"),
-                format!(
-                    "radius ratio {:.3} exceeds the supported {MAX_RADIUS_RATIO}",
-                    self.radius_max_m / self.radius_min_m
-                ),
-            ));
-        }
+        radii_ok(p, self.radius_min_m, self.radius_max_m)?;
         match &self.model {
             RockModel::Micro { bond, contact } => {
                 bond_ok(&format!("{p}.model.bond"), bond)?;

@@ -70,6 +70,24 @@ impl Region {
         }
     }
 
+    /// Axis-aligned bounding box (lo, hi), m.
+    pub fn bounds(&self) -> (Vector3<f64>, Vector3<f64>) {
+        match self {
+            Region::Box { min, max } => (*min, *max),
+            Region::Cylinder {
+                base,
+                axis,
+                radius,
+                length,
+            } => {
+                let a = axis / axis.norm();
+                let top = base + a * *length;
+                let ext = Vector3::from_fn(|k, _| radius * (1.0 - a[k] * a[k]).max(0.0).sqrt());
+                (base.inf(&top) - ext, base.sup(&top) + ext)
+            }
+        }
+    }
+
     /// True when the sphere (centre `c`, radius `r >= 0`, metres) lies wholly inside.
     pub fn contains_sphere(&self, c: &Vector3<f64>, r: f64) -> bool {
         match self {

@@ -60,22 +60,6 @@ pub fn region_of(spec: &RegionSpec) -> Region {
     }
 }
 
-fn region_bounds(r: &Region) -> (Vec3, Vec3) {
-    match r {
-        Region::Box { min, max } => (*min, *max),
-        Region::Cylinder {
-            base,
-            axis,
-            radius,
-            length,
-        } => {
-            let top = base + axis * *length;
-            let ext = Vec3::from_fn(|k, _| radius * (1.0 - axis[k] * axis[k]).max(0.0).sqrt());
-            (base.inf(&top) - ext, base.sup(&top) + ext)
-        }
-    }
-}
-
 /// Order particles along a Morton curve so neighbours sit close in memory.
 fn morton_order(centers: &[Vec3], cell: f64) -> Vec<u32> {
     let lo = centers
@@ -296,7 +280,7 @@ pub fn build_generic(
         .map(|c| Contacts::new(rock_contact_law(c)));
 
     // Fixed faces: particles within one largest radius of a face of the bounding box.
-    let (lo, hi) = region_bounds(&region);
+    let (lo, hi) = region.bounds();
     for i in 0..particles.len() {
         let x = particles.pos[i];
         let r = rock.radius_max_m;

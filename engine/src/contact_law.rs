@@ -42,6 +42,8 @@ pub struct ContactOutcome {
     pub strain_j: f64,
     pub friction_j: f64,
     pub damping_j: f64,
+    /// Normal force of the dashpot alone (f_n − f_el), N: on the first body along −n.
+    pub dashpot_n: f64,
 }
 
 impl ContactLaw {
@@ -106,6 +108,7 @@ impl ContactLaw {
             strain_j,
             friction_j,
             damping_j,
+            dashpot_n: f_n - f_el,
         }
     }
 

@@ -1,6 +1,6 @@
 //! The energy ledger: stored energies are measured at check steps, dissipation
 //! and external work are accumulated every step, so
-//! E_now − E_0 = W_tools + W_boundary + W_gravity − D_damping − D_friction − D_breaks − E_removed.
+//! E_now − E_0 = W_tools + W_boundary + W_gravity − D_damping − D_friction − D_breaks − E_removed − E_worn.
 use rockcut_proto::EnergyReport;
 use serde::{Deserialize, Serialize};
 
@@ -15,24 +15,48 @@ pub struct EnergyLedger {
     pub gravity_work_j: f64,
     pub removed_j: f64,
     pub break_released_j: f64,
+    /// Contact strain released when worn tool surfaces receded.
+    #[serde(default)]
+    pub worn_j: f64,
+    /// Stored − initial − work + losses at the last check, J.
+    #[serde(default)]
+    pub imbalance_j: f64,
     /// Largest |error| seen at any check.
     pub worst_error: f64,
     pub last: EnergyReport,
 }
 
 impl EnergyLedger {
+    /// The continuous flows (work in, dissipation out) booked so far, J.
+    pub fn flows(&self) -> (f64, f64) {
+        (
+            self.tool_work_j + self.boundary_work_j + self.gravity_work_j,
+            self.damping_j + self.friction_j,
+        )
+    }
+
     /// Close the books at a check step with the stored energies measured now.
+    /// `flows_before` is [`Self::flows`] at the start of this step. A step's flows
+    /// (F(t)·v dt) stand for the interval t ± dt/2, of which only the first half
+    /// has passed at t: they count half. That makes the sums trapezoid rules,
+    /// exact for a linear spring, instead of left-point rules ahead by ½ F v dt.
     pub fn check(
         &mut self,
         kinetic_j: f64,
         bond_strain_j: f64,
         contact_strain_j: f64,
+        flows_before: (f64, f64),
     ) -> &EnergyReport {
         let stored = kinetic_j + bond_strain_j + contact_strain_j;
         let e0 = *self.initial_j.get_or_insert(stored);
-        let work = self.tool_work_j + self.boundary_work_j + self.gravity_work_j;
-        let lost = self.damping_j + self.friction_j + self.removed_j + self.break_released_j;
+        let (work_now, loss_now) = self.flows();
+        let work = work_now - 0.5 * (work_now - flows_before.0);
+        let lost = loss_now - 0.5 * (loss_now - flows_before.1)
+            + self.removed_j
+            + self.break_released_j
+            + self.worn_j;
         let imbalance = stored - e0 - work + lost;
+        self.imbalance_j = imbalance;
         let scale = e0.abs().max(stored.abs()).max(work.abs()).max(lost.abs());
         let error = if scale > 0.0 {
             imbalance.abs() / scale
@@ -51,6 +75,7 @@ impl EnergyLedger {
             boundary_work_j: self.boundary_work_j,
             gravity_work_j: self.gravity_work_j,
             removed_j: self.removed_j,
+            worn_j: self.worn_j,
             error,
         };
         &self.last

@@ -47,6 +47,14 @@ pub struct Damper {
     pub c_tangential: f64,
 }
 
+/// Energy booked by one particle removal, J: its kinetic energy, and the strain
+/// energy its contacts and bonds held.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Removal {
+    pub kinetic_j: f64,
+    pub held_j: f64,
+}
+
 /// Wall time spent in each stage, s.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StageTimers {
@@ -152,6 +160,7 @@ impl Simulation {
     pub fn step(&mut self) -> Result<(), EngineError> {
         let dt = self.settings.dt;
         let check = self.step % self.settings.energy_interval == 0;
+        let flows_before = self.energy.flows();
 
         if self.needs_neighbours() {
             let t = Instant::now();
@@ -230,7 +239,9 @@ impl Simulation {
                 self.energy.damping_j += s.damping_j;
                 contact_strain += s.strain_j;
             }
-            self.remove_absorbed();
+            // The strain a removed particle held is booked as removed; take it out
+            // of this step's measurement so that it is not counted twice.
+            contact_strain -= self.remove_absorbed();
             self.timers.tools_s += secs(t);
         }
 
@@ -253,6 +264,9 @@ impl Simulation {
 
         let t = Instant::now();
         self.energy.damping_j += sums.damping_j;
+        for tool in &self.tools {
+            self.energy.damping_j += tool.dashpot_correction(&self.particles, dt);
+        }
         self.energy.gravity_work_j += sums.gravity_j;
         self.energy.boundary_work_j += sums.boundary_j;
         if let Some(i) = sums.first_bad {
@@ -280,13 +294,14 @@ impl Simulation {
             tool.advance(dt);
         }
         if sums.escaped > 0 {
-            self.remove_escaped();
+            // Removed after this step's measurement: its kinetic energy too was counted.
+            contact_strain -= self.remove_escaped();
         }
         self.recorder.accumulate(&self.tools);
         if check {
-            let report = self
-                .energy
-                .check(sums.kinetic_j, bond_strain, contact_strain);
+            let report =
+                self.energy
+                    .check(sums.kinetic_j, bond_strain, contact_strain, flows_before);
             let error = report.error;
             if error > self.settings.energy_error_limit {
                 let i = self.fastest_particle();
@@ -329,7 +344,8 @@ impl Simulation {
     }
 
     /// The seed's TBM rule: a particle touching an absorbing tool with no intact bond is removed.
-    fn remove_absorbed(&mut self) {
+    /// Returns the contact strain energy the removed particles held, J.
+    fn remove_absorbed(&mut self) -> f64 {
         let mut doomed = Vec::new();
         for t in &self.tools {
             for &i in &t.touching {
@@ -342,61 +358,83 @@ impl Simulation {
         }
         doomed.sort_unstable();
         doomed.dedup();
+        let mut held = 0.0;
         for i in doomed {
             self.removed_volume_m3 +=
                 4.0 / 3.0 * std::f64::consts::PI * self.particles.radius[i].powi(3);
-            self.remove_particle(i);
+            held += self.remove_particle(i).held_j;
         }
+        held
     }
 
-    /// Let every wearing tool's surface recede by the wear booked so far.
+    /// Let every wearing tool's surface recede by the wear booked so far. The
+    /// contact strain the receding surface lets go of is booked as worn.
     pub fn apply_wear(&mut self) {
         for t in &mut self.tools {
+            if t.wear.is_none() {
+                continue;
+            }
+            let before = t.stored_energy(&self.particles);
             if let Some(w) = &mut t.wear {
                 w.recede(&mut t.mesh);
-                t.mesh_changed();
             }
+            t.mesh_changed();
+            self.energy.worn_j += before - t.stored_energy(&self.particles);
         }
     }
 
     /// Remove free particles whose centre left the domain (their kinetic energy is booked).
-    fn remove_escaped(&mut self) {
+    /// Returns the energy booked for them (kinetic and held), J.
+    fn remove_escaped(&mut self) -> f64 {
         let Some((lo, hi)) = self.settings.domain else {
-            return;
+            return 0.0;
         };
+        let mut held = 0.0;
         for i in 0..self.particles.len() {
             let x = self.particles.pos[i];
             let inside = (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
             if inside || self.particles.motion[i] != Motion::Free {
                 continue;
             }
-            self.remove_particle(i);
+            let booked = self.remove_particle(i);
+            held += booked.kinetic_j + booked.held_j;
         }
+        held
     }
 
     /// Take particle i out of the simulation: its bonds break, its kinetic energy
-    /// and the strain energy of its contacts are booked as removed.
-    pub fn remove_particle(&mut self, i: usize) {
+    /// and the strain energy of its contacts are booked as removed, what its bonds
+    /// held as released. Returns what was booked, so that a step that measured
+    /// it already can leave it out.
+    pub fn remove_particle(&mut self, i: usize) -> Removal {
         let p = &mut self.particles;
-        self.energy.removed_j += 0.5 * p.mass[i] * p.vel[i].norm_squared()
+        let kinetic_j = 0.5 * p.mass[i] * p.vel[i].norm_squared()
             + 0.5 * p.moment_of_inertia(i) * p.omega[i].norm_squared();
+        self.energy.removed_j += kinetic_j;
+        let mut held = 0.0;
         if let Some(c) = &mut self.contacts {
-            self.energy.removed_j += c.release_particle(i, p);
+            held += c.release_particle(i, p);
         }
         for t in &mut self.tools {
-            t.release_particle(i as u32);
+            held += t.release_particle(i as u32);
         }
+        self.energy.removed_j += held;
         if let Some(b) = &mut self.bonds {
             let row: Vec<u32> = b.adjacency.row(i).to_vec();
             for e in row {
                 let before = b.events.len();
                 b.force_break((e >> 1) as usize, p, self.time_s);
-                self.energy.break_released_j +=
-                    b.events[before..].iter().map(|e| e.released_j).sum::<f64>();
+                let released = b.events[before..].iter().map(|e| e.released_j).sum::<f64>();
+                self.energy.break_released_j += released;
+                held += released;
             }
         }
         p.remove(i);
         self.removed += 1;
+        Removal {
+            kinetic_j,
+            held_j: held,
+        }
     }
 
     /// Number of particles (all, removed included).

@@ -42,6 +42,44 @@ pub struct Tool {
     /// Particles in contact this step (kept only when `absorbs`).
     pub touching: Vec<u32>,
     pub wear: Option<crate::wear::Wear>,
+    /// Strain energy of each touching particle's contacts this step (particle, J), by particle.
+    held: Vec<(u32, f64)>,
+    /// This step's dashpot forces, to book their dissipation at mid-step velocity.
+    dashpots: Vec<Dashpot>,
+    scratch: Scratch,
+}
+
+/// One contact's dashpot force on its particle this step, the lever arm of its
+/// contact point and that point's velocity (from v(t − dt/2)) the law saw.
+#[derive(Clone, Copy, Debug)]
+struct Dashpot {
+    particle: u32,
+    force: Vec3,
+    arm: Vec3,
+    v_before: Vec3,
+}
+
+/// Reused buffers of the per-sphere contact selection.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    hits: Vec<Option<(Vec3, Feature)>>,
+    order: Vec<(f64, usize, Vec3, Vec3)>,
+    accepted: Vec<Accepted>,
+}
+
+/// Two contact normals closer than this (cos 60°) belong to one surface patch: wide
+/// enough that a deep sphere on a faceted curve sees one patch, narrow enough that
+/// a disc rim and its flank (70° apart) stay two.
+const SAME_PATCH_COS: f64 = 0.5;
+
+/// A contact kept for this step: candidate index in the particle's group, closest
+/// point (tool frame), normal towards the sphere (tool frame), overlap.
+#[derive(Clone, Copy, Debug)]
+struct Accepted {
+    k: usize,
+    c: Vec3,
+    nb: Vec3,
+    depth: f64,
 }
 
 /// Named unit axes in global coordinates (e.g. rolling, side, normal).
@@ -98,6 +136,9 @@ impl Tool {
             absorbs: false,
             touching: Vec::new(),
             wear: None,
+            held: Vec::new(),
+            dashpots: Vec::new(),
+            scratch: Scratch::default(),
         }
     }
 
@@ -179,9 +220,9 @@ impl Tool {
         self.touching.clear();
         let inv = self.rotation.inverse();
         let mut start = 0;
-        // Accepted contacts of the current particle: (closest point, feature, triangle).
-        let mut accepted: Vec<(Vec3, Feature, u32)> = Vec::with_capacity(8);
-        let mut hits: Vec<Option<(Vec3, Feature)>> = Vec::with_capacity(16);
+        self.held.clear();
+        self.dashpots.clear();
+        let mut scratch = std::mem::take(&mut self.scratch);
         while start < self.candidates.len() {
             let i = self.candidates[start].0 as usize;
             let mut end = start;
@@ -195,60 +236,27 @@ impl Tool {
             }
             let r = p.radius[i];
             let xb = inv * (p.pos[i] - self.position);
-            accepted.clear();
             let group = end - start;
-            hits.clear();
-            hits.resize(group, None);
-            for k in 0..group {
-                let t = self.candidates[start + k].1 as usize;
-                let tri = self.mesh.triangles[t];
-                let v = |q: usize| &self.mesh.vertices[tri[q] as usize];
-                let (c, f) = closest_point_on_triangle(&xb, v(0), v(1), v(2));
-                if (xb - c).norm_squared() < r * r {
-                    hits[k] = Some((c, f));
+            self.select(start, end, &xb, r, &mut scratch);
+            let accepted = &scratch.accepted;
+            // A contact that moved to a neighbouring facet keeps its tangential
+            // history: hand the history of a dropped candidate to a new one.
+            for a in 0..accepted.len() {
+                let ka = start + accepted[a].k;
+                if self.ft[ka] != Vec3::zeros() {
+                    continue;
                 }
-            }
-            // A face seen from behind belongs to the far side of a thin part (the
-            // other flank of a disc rim) when the sphere also touches something
-            // from the front: drop it then. With nothing else the centre is inside
-            // the tool, and the behind faces push it out along their normals.
-            let behind = |k: usize, hit: &(Vec3, Feature)| {
-                let t = self.candidates[start + k].1 as usize;
-                hit.1 == Feature::Face && (xb - hit.0).dot(&self.normals[t]) <= 0.0
-            };
-            let front = (0..group).any(|k| hits[k].is_some_and(|h| !behind(k, &h)));
-            if front {
-                for k in 0..group {
-                    if hits[k].is_some_and(|h| behind(k, &h)) {
-                        hits[k] = None;
-                    }
-                }
-            }
-            // Faces first, then edges/vertices not already represented.
-            for pass_faces in [true, false] {
-                for k in 0..group {
-                    let Some((c, f)) = hits[k] else { continue };
-                    if (f == Feature::Face) != pass_faces {
-                        continue;
-                    }
-                    let t = self.candidates[start + k].1;
-                    let tol = 1e-9 * r;
-                    let duplicate = accepted.iter().any(|(c2, f2, t2)| {
-                        (c - c2).norm_squared() < tol * tol
-                            || (*f2 == Feature::Face && f != Feature::Face && {
-                                let a = self.mesh.vertices
-                                    [self.mesh.triangles[*t2 as usize][0] as usize];
-                                (c - a).dot(&self.normals[*t2 as usize]).abs() < tol
-                            })
-                    });
-                    if !duplicate {
-                        accepted.push((c, f, t));
-                    }
+                let donor = (start..end).find(|&q| {
+                    self.ft[q] != Vec3::zeros() && accepted.iter().all(|b| start + b.k != q)
+                });
+                if let Some(q) = donor {
+                    self.ft[ka] = self.ft[q];
+                    self.ft[q] = Vec3::zeros();
                 }
             }
             for k in 0..group {
                 let t = self.candidates[start + k].1;
-                let Some(&(c, f, _)) = accepted.iter().find(|a| a.2 == t) else {
+                let Some(a) = accepted.iter().find(|a| a.k == k) else {
                     let r_eff = if self.law.model == ContactModel::Linear {
                         0.5 * r
                     } else {
@@ -260,23 +268,11 @@ impl Tool {
                     self.ft[start + k] = Vec3::zeros();
                     continue;
                 };
-                let d = xb - c;
-                let dist = d.norm();
-                // Normal from the particle towards the tool, world frame.
-                let nb = if f == Feature::Face || dist < 1e-12 * r {
-                    self.normals[t as usize]
-                } else {
-                    d / dist
-                };
+                let (c, nb, overlap) = (a.c, a.nb, a.depth);
                 let n = -(self.rotation * nb);
                 let cw = self.rotation * c + self.position;
                 let v_tool = self.velocity + self.angular_velocity.cross(&(cw - self.position));
                 let v_part = p.vel[i] + p.omega[i].cross(&(n * r));
-                let overlap = if f == Feature::Face {
-                    r - d.dot(&nb)
-                } else {
-                    r - dist
-                };
                 let r_eff = match self.law.model {
                     ContactModel::Linear => 0.5 * r, // kn = modulus · r
                     ContactModel::HertzMindlin => r, // sphere on a rigid half-space
@@ -304,19 +300,140 @@ impl Tool {
                 self.torque -= (cw - self.position).cross(&out.force);
                 sums.work_j += out.force.dot(&v_tool) * dt;
                 sums.strain_j += out.strain_j;
+                match self.held.last_mut() {
+                    Some(h) if h.0 == i as u32 => h.1 += out.strain_j,
+                    _ => self.held.push((i as u32, out.strain_j)),
+                }
                 sums.friction_j += out.friction_j;
                 sums.damping_j += out.damping_j;
+                if out.dashpot_n != 0.0 {
+                    self.dashpots.push(Dashpot {
+                        particle: i as u32,
+                        force: -n * out.dashpot_n,
+                        arm: n * r,
+                        v_before: v_part,
+                    });
+                }
             }
             start = end;
         }
+        self.scratch = scratch;
         sums
     }
 
+    /// The contacts sphere (centre `xb` in the tool frame, radius r) makes with
+    /// its candidates `start..end`, into `s.accepted`.
+    fn select(&self, start: usize, end: usize, xb: &Vec3, r: f64, s: &mut Scratch) {
+        let group = end - start;
+        let (hits, order, accepted) = (&mut s.hits, &mut s.order, &mut s.accepted);
+        hits.clear();
+        accepted.clear();
+        hits.resize(group, None);
+        for k in 0..group {
+            let t = self.candidates[start + k].1 as usize;
+            let tri = self.mesh.triangles[t];
+            let v = |q: usize| &self.mesh.vertices[tri[q] as usize];
+            let (c, f) = closest_point_on_triangle(&xb, v(0), v(1), v(2));
+            if (xb - c).norm_squared() < r * r {
+                hits[k] = Some((c, f));
+            }
+        }
+        // A face seen from behind belongs to the far side of a thin part (the
+        // other flank of a disc rim) when the sphere also touches something
+        // from the front: drop it then. With nothing else the centre is inside
+        // the tool, and the behind faces push it out along their normals.
+        let behind = |k: usize, hit: &(Vec3, Feature)| {
+            let t = self.candidates[start + k].1 as usize;
+            hit.1 == Feature::Face && (xb - hit.0).dot(&self.normals[t]) <= 0.0
+        };
+        let front = (0..group).any(|k| hits[k].is_some_and(|h| !behind(k, &h)));
+        if front {
+            for k in 0..group {
+                if hits[k].is_some_and(|h| behind(k, &h)) {
+                    hits[k] = None;
+                }
+            }
+        }
+        // One contact per surface patch: deepest first, and a hit whose normal
+        // lies within SAME_PATCH_COS of an accepted one is the same patch seen
+        // through a neighbouring facet (or the same point via a shared edge or
+        // vertex) and is dropped. Concave corners keep one contact per side.
+        // The potential stays continuous: a switch between near-equal depths.
+        order.clear();
+        for k in 0..group {
+            let Some((c, f)) = hits[k] else { continue };
+            let t = self.candidates[start + k].1 as usize;
+            let d = xb - c;
+            let dist = d.norm();
+            let (depth, nb) = if f == Feature::Face || dist < 1e-12 * r {
+                (r - d.dot(&self.normals[t]), self.normals[t])
+            } else {
+                (r - dist, d / dist)
+            };
+            order.push((depth, k, c, nb));
+        }
+        order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        for &(depth, k, c, nb) in order.iter() {
+            if accepted.iter().all(|a| a.nb.dot(&nb) < SAME_PATCH_COS) {
+                accepted.push(Accepted { k, c, nb, depth });
+            }
+        }
+    }
+
+    /// Strain energy the tool's contacts hold at the current positions, J (normal
+    /// springs at their overlaps, tangential springs at their histories).
+    pub fn stored_energy(&self, p: &Particles) -> f64 {
+        let inv = self.rotation.inverse();
+        let mut scratch = Scratch::default();
+        let mut total = 0.0;
+        let mut start = 0;
+        while start < self.candidates.len() {
+            let i = self.candidates[start].0 as usize;
+            let end = start + self.candidates[start..].partition_point(|c| c.0 as usize == i);
+            if p.is_active(i) {
+                let r = p.radius[i];
+                let xb = inv * (p.pos[i] - self.position);
+                self.select(start, end, &xb, r, &mut scratch);
+                let r_eff = match self.law.model {
+                    ContactModel::Linear => 0.5 * r,
+                    ContactModel::HertzMindlin => r,
+                };
+                for a in &scratch.accepted {
+                    total += self
+                        .law
+                        .stored_energy(a.depth, r_eff, &self.ft[start + a.k]);
+                }
+            }
+            start = end;
+        }
+        total
+    }
+
+    /// Correction to this step's booked dashpot dissipation, J, once the particles
+    /// have moved: the law used the contact-point velocity at t − dt/2; the
+    /// central-difference power uses the mean of t ∓ dt/2. Without it a fast tool
+    /// hitting resting spheres books too much by ½ F_d·Δv dt every step.
+    pub fn dashpot_correction(&self, p: &Particles, dt: f64) -> f64 {
+        self.dashpots
+            .iter()
+            .map(|d| {
+                let i = d.particle as usize;
+                let v_after = p.vel[i] + p.omega[i].cross(&d.arm);
+                -0.5 * d.force.dot(&(v_after - d.v_before)) * dt
+            })
+            .sum()
+    }
+
     /// Let go of particle i (it was removed): its contact histories are dropped.
-    pub fn release_particle(&mut self, i: u32) {
+    /// Returns the strain energy its contacts with this tool held this step, J.
+    pub fn release_particle(&mut self, i: u32) -> f64 {
         let from = self.candidates.partition_point(|c| c.0 < i);
         let to = self.candidates.partition_point(|c| c.0 <= i);
         self.ft[from..to].fill(Vec3::zeros());
+        match self.held.binary_search_by_key(&i, |h| h.0) {
+            Ok(k) => std::mem::take(&mut self.held[k].1),
+            Err(_) => 0.0,
+        }
     }
 
     /// World coordinates of the mesh vertices at the current pose.

@@ -77,6 +77,9 @@ pub struct EnergyReport {
     pub gravity_work_j: f64,
     /// Kinetic energy carried away by particles that left the domain or were removed, J.
     pub removed_j: f64,
+    /// Contact strain energy given up when worn tool surfaces receded, J.
+    #[serde(default)]
+    pub worn_j: f64,
     pub error: f64,
 }
 

@@ -21,6 +21,7 @@ def main(path):
         clouds = []
         forces = []
         checkpoints = []
+        wear = {}
         for schema, channel, message in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/particles":
@@ -38,6 +39,16 @@ def main(path):
                                "log_time": message.log_time, "step": message.publish_time})
             elif channel.topic == "/forces":
                 forces.append(json.loads(message.data))
+            elif channel.topic.endswith("/wear"):
+                assert schema.name == "rockcut.ToolWear", schema.name
+                m = json.loads(message.data)
+                depth = m["triangle_depth_m"]
+                assert len(m["triangles"]) == 3 * len(depth), "one depth per triangle"
+                assert len(m["vertices_m"]) % 3 == 0
+                assert all(d >= 0.0 for d in depth), "worn depth is never negative"
+                wear[channel.topic] = {"worn_volume_m3": m["worn_volume_m3"],
+                                       "deepest_m": max(depth, default=0.0),
+                                       "triangles": len(depth)}
             elif channel.topic == "/checkpoints":
                 checkpoints.append({"bytes": len(message.data), "step": message.publish_time})
         metadata = {}
@@ -48,6 +59,7 @@ def main(path):
     md = metadata.get("rockcut", {})
     report = {
         "topics": counts,
+        "wear": wear,
         "schemas": schemas,
         "metadata_keys": sorted(md.keys()),
         "scenario_version": json.loads(md["scenario"])["version"] if "scenario" in md else None,

@@ -148,6 +148,7 @@ impl Simulation {
                 })
                 .collect(),
             particles_freed: self.particles_freed(),
+            damaged_volume_m3: self.damaged_volume_m3(),
             scene_outputs: {
                 let mut o = self.scene_outputs.clone();
                 if self.removed_volume_m3 > 0.0 {
@@ -157,6 +158,17 @@ impl Simulation {
             },
             lab_test: self.probe.as_ref().map(|p| p.result()),
         }
+    }
+
+    /// Volume of the particles that lost at least one bond, m³.
+    pub fn damaged_volume_m3(&self) -> f64 {
+        self.bonds.as_ref().map_or(0.0, |b| {
+            let damage = b.damage(self.particles.len());
+            (0..self.particles.len())
+                .filter(|&i| damage[i] > 0.0)
+                .map(|i| 4.0 / 3.0 * std::f64::consts::PI * self.particles.radius[i].powi(3))
+                .sum()
+        })
     }
 
     /// Particles that had bonds and lost all of them.

@@ -104,6 +104,9 @@ pub struct RunSummary {
     /// Particles that lost every bond they had (chips), count.
     #[serde(default)]
     pub particles_freed: usize,
+    /// Volume of the particles with at least one broken bond (removed ones included), m³.
+    #[serde(default)]
+    pub damaged_volume_m3: f64,
     /// Scene-specific scalars with their unit in the key (e.g. `time_scaling`, `removed_volume_m3`).
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub scene_outputs: std::collections::BTreeMap<String, f64>,

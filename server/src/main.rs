@@ -21,6 +21,7 @@ mod openapi;
 mod snapshots;
 mod store;
 mod stream;
+mod study;
 mod vtk;
 
 #[derive(Parser)]
@@ -77,6 +78,19 @@ enum Command {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run variants of one scenario (resolution, time step, model) and write
+    /// DIR/report.md with the speed/error front and convergence orders.
+    Study {
+        scenario: PathBuf,
+        /// Families to vary, comma-separated: resolution, dt, model.
+        #[arg(long, value_delimiter = ',', default_value = "resolution,dt")]
+        vary: Vec<String>,
+        #[arg(long, short)]
+        out: PathBuf,
+        /// Worker threads per run (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// Run the bonded-block benchmark and print one JSON line.
     Bench {
         /// Use this packing (`x y z r` per line, metres) instead of generating one.
@@ -128,6 +142,17 @@ fn try_main(cli: Cli) -> Result<(), String> {
             &out,
             threads.unwrap_or_else(default_threads),
             quiet,
+        ),
+        Command::Study {
+            scenario,
+            vary,
+            out,
+            threads,
+        } => study::run(
+            &scenario,
+            &vary,
+            &out,
+            threads.unwrap_or_else(default_threads),
         ),
         Command::Bench {
             packing,

@@ -2,7 +2,9 @@
 //!
 //! Channels: `/particles` (`foxglove.PointCloud`, JSON, one message per snapshot:
 //! x, y, z, radius, speed, damage, vx, vy, vz as float32), `/tools/{name}/pose`
-//! (`foxglove.PoseInFrame`, at every snapshot), `/forces` (`rockcut.ForceSample`,
+//! (`foxglove.PoseInFrame`, at every snapshot), `/tools/{name}/wear`
+//! (`rockcut.ToolWear`: the receded mesh and each triangle's worn depth, at every
+//! snapshot, only for wearing tools), `/forces` (`rockcut.ForceSample`,
 //! JSON, one message per sample) and `/checkpoints` (postcard [`CheckpointFile`]).
 //! Tool meshes are attachments `tools/{name}.stl` (binary STL, tool frame). The
 //! metadata record `rockcut` holds the scenario, the version, the scene info and
@@ -39,6 +41,11 @@ const FIELDS: [&str; 9] = ["x", "y", "z", "radius", "speed", "damage", "vx", "vy
 
 pub fn tool_topic(name: &str) -> String {
     format!("/tools/{name}/pose")
+}
+
+/// Topic of a wearing tool's accumulated wear map.
+pub fn wear_topic(name: &str) -> String {
+    format!("/tools/{name}/wear")
 }
 
 pub type Error = Box<dyn std::error::Error + Send + Sync>;
@@ -114,6 +121,9 @@ struct Channels {
     forces: u16,
     checkpoints: u16,
     tools: BTreeMap<String, u16>,
+    /// Schema of the wear channels, which open when a tool first reports wear.
+    wear_schema: u16,
+    wear: BTreeMap<String, u16>,
 }
 
 /// The MCAP writer of one run.
@@ -182,6 +192,11 @@ impl McapSink {
             "rockcut.ForceSample",
             include_str!("schemas/ForceSample.json"),
         )?;
+        let wear_schema = schema(
+            &mut w,
+            "rockcut.ToolWear",
+            include_str!("schemas/ToolWear.json"),
+        )?;
         let none = BTreeMap::new();
         let particles = w.add_channel(pc, TOPIC_PARTICLES, "json", &none)?;
         let forces = w.add_channel(fs, TOPIC_FORCES, "json", &none)?;
@@ -206,6 +221,8 @@ impl McapSink {
                 forces,
                 checkpoints,
                 tools,
+                wear_schema,
+                wear: BTreeMap::new(),
             },
             sequence: 0,
         })
@@ -231,6 +248,7 @@ impl McapSink {
                     TOPIC_PARTICLES => Some(sink.ch.particles),
                     TOPIC_FORCES => Some(sink.ch.forces),
                     TOPIC_CHECKPOINTS => Some(sink.ch.checkpoints),
+                    t if t.ends_with("/wear") => Some(sink.wear_channel(t)?),
                     t => sink.ch.tools.get(t).copied(),
                 };
                 if let Some(id) = id {
@@ -250,6 +268,18 @@ impl McapSink {
         sink.sync()?;
         std::fs::rename(&tmp, partial)?;
         Ok(sink)
+    }
+
+    /// The channel of a wear topic, opened on first use.
+    fn wear_channel(&mut self, topic: &str) -> Result<u16, Error> {
+        if let Some(&id) = self.ch.wear.get(topic) {
+            return Ok(id);
+        }
+        let id = self
+            .w
+            .add_channel(self.ch.wear_schema, topic, "json", &BTreeMap::new())?;
+        self.ch.wear.insert(topic.to_string(), id);
+        Ok(id)
     }
 
     fn put(&mut self, channel_id: u16, time_s: f64, step: u64, data: &[u8]) -> Result<(), Error> {
@@ -286,6 +316,19 @@ impl McapSink {
                 },
             });
             if let Some(&id) = self.ch.tools.get(&tool_topic(&t.name)) {
+                self.put(id, sim.time_s, sim.step, msg.to_string().as_bytes())?;
+            }
+            if let Some(w) = &t.wear {
+                let msg = json!({
+                    "time_s": sim.time_s,
+                    "tool": t.name,
+                    "worn_volume_m3": w.total_volume_m3(),
+                    "sliding_distance_m": w.sliding_m,
+                    "vertices_m": t.mesh.vertices.iter().flat_map(|v| [v.x, v.y, v.z]).collect::<Vec<_>>(),
+                    "triangles": t.mesh.triangles.iter().flatten().collect::<Vec<_>>(),
+                    "triangle_depth_m": w.triangle_depth(&t.mesh),
+                });
+                let id = self.wear_channel(&wear_topic(&t.name))?;
                 self.put(id, sim.time_s, sim.step, msg.to_string().as_bytes())?;
             }
         }

@@ -1,0 +1,452 @@
+//! `rockcut-server study SCENARIO.json --vary resolution,dt,model --out DIR`:
+//! run a family of variants of one scene and write `DIR/report.md` with the
+//! speed/error front (`front.png`) and convergence plots.
+//!
+//! Families, each measured against its own finest member (the reference):
+//! - `resolution`: particle radii × 1, ×√2, ×2 (the scenario's own radii are the
+//!   finest); observed order of convergence of the mean forces in particle size;
+//! - `dt`: time-step safety factor × ½, × 1, × 2 (capped at 0.9 of critical); the
+//!   finest is half the scenario's step;
+//! - `model`: `dem` against `hybrid` (for scenes with a `model` field).
+//!
+//! Variants are edits of the scenario's JSON, so any scene kind whose rock has
+//! `radius_min_m`/`radius_max_m` can be studied. Runs go to `DIR/runs/NAME/`
+//! through the same `execute` path as jobs.
+use crate::execute::{execute, ExecConfig, Hooks, Outcome};
+use crate::input::parse_scenario;
+use crate::snapshots::RunFiles;
+use plotters::prelude::*;
+use rockcut_proto::RunSummary;
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::Path;
+
+struct Quiet;
+impl Hooks for Quiet {}
+
+/// One variant: its family, the value varied, its scenario.
+struct Variant {
+    family: &'static str,
+    name: String,
+    /// Particle radius scale, time-step safety factor, or 0/1 for dem/hybrid.
+    level: f64,
+    label: String,
+    scenario: Value,
+}
+
+/// One finished run and what the report compares.
+struct Run {
+    variant: Variant,
+    summary: RunSummary,
+}
+
+fn field<'a>(v: &'a mut Value, path: &[&str]) -> Result<&'a mut Value, String> {
+    let mut cur = v;
+    for (k, p) in path.iter().enumerate() {
+        cur = cur
+            .get_mut(*p)
+            .ok_or_else(|| format!("the scenario has no `{}`", path[..=k].join(".")))?;
+    }
+    Ok(cur)
+}
+
+fn scale_number(v: &mut Value, path: &[&str], factor: f64) -> Result<(), String> {
+    let f = field(v, path)?;
+    let x = f
+        .as_f64()
+        .ok_or_else(|| format!("`{}` is not a number", path.join(".")))?;
+    *f = Value::from(x * factor);
+    Ok(())
+}
+
+fn safety_of(s: &Value) -> f64 {
+    s.pointer("/run/time_step/safety_factor")
+        .and_then(Value::as_f64)
+        .unwrap_or(0.5)
+}
+
+fn set_safety(s: &mut Value, safety: f64) -> Result<(), String> {
+    let run = field(s, &["run"])?;
+    let obj = run
+        .as_object_mut()
+        .ok_or("`run` is not an object".to_string())?;
+    let ts = obj
+        .entry("time_step")
+        .or_insert_with(|| Value::Object(Default::default()));
+    ts.as_object_mut()
+        .ok_or("`run.time_step` is not an object".to_string())?
+        .insert("safety_factor".into(), Value::from(safety));
+    Ok(())
+}
+
+/// The variants of the families asked for.
+fn variants(base: &Value, families: &[String]) -> Result<Vec<Variant>, String> {
+    let mut out = Vec::new();
+    for fam in families {
+        match fam.as_str() {
+            "resolution" => {
+                for (k, scale) in [1.0, std::f64::consts::SQRT_2, 2.0].into_iter().enumerate() {
+                    let mut s = base.clone();
+                    scale_number(&mut s, &["scene", "rock", "radius_min_m"], scale)?;
+                    scale_number(&mut s, &["scene", "rock", "radius_max_m"], scale)?;
+                    out.push(Variant {
+                        family: "resolution",
+                        name: format!("resolution-{k}"),
+                        level: scale,
+                        label: format!("radii × {scale:.3}"),
+                        scenario: s,
+                    });
+                }
+            }
+            "dt" => {
+                let s0 = safety_of(base);
+                for (k, f) in [0.5, 1.0, 2.0].into_iter().enumerate() {
+                    let safety = (s0 * f).min(0.9);
+                    let mut s = base.clone();
+                    set_safety(&mut s, safety)?;
+                    out.push(Variant {
+                        family: "dt",
+                        name: format!("dt-{k}"),
+                        level: safety,
+                        label: format!("safety {safety:.3} of critical"),
+                        scenario: s,
+                    });
+                }
+            }
+            "model" => {
+                for (k, model) in ["dem", "hybrid"].into_iter().enumerate() {
+                    let mut s = base.clone();
+                    let scene = field(&mut s, &["scene"])?
+                        .as_object_mut()
+                        .ok_or("`scene` is not an object".to_string())?;
+                    scene.insert("model".into(), Value::from(model));
+                    out.push(Variant {
+                        family: "model",
+                        name: format!("model-{model}"),
+                        level: k as f64,
+                        label: model.to_string(),
+                        scenario: s,
+                    });
+                }
+            }
+            other => {
+                return Err(format!(
+                    "--vary: unknown family `{other}` (resolution, dt, model)"
+                ))
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The quantities compared: mean and peak of each natural force component of the
+/// first tool, and the damaged volume.
+fn metrics(s: &RunSummary) -> Vec<(String, f64)> {
+    let mut m = Vec::new();
+    if let Some(t) = s.tools.first() {
+        let (axes, mean, peak) = match &t.natural {
+            Some(n) => (n.axes.clone(), n.mean_force_n, n.peak_force_n),
+            None => (
+                ["x".into(), "y".into(), "z".into()],
+                t.mean_force_n,
+                t.peak_force_n,
+            ),
+        };
+        for k in 0..3 {
+            m.push((format!("mean {} force (N)", axes[k]), mean[k]));
+        }
+        for k in 0..3 {
+            m.push((format!("peak {} force (N)", axes[k]), peak[k]));
+        }
+    }
+    m.push(("damaged volume (m³)".into(), s.damaged_volume_m3));
+    m
+}
+
+fn rel_error(x: f64, reference: f64) -> f64 {
+    if reference == 0.0 {
+        if x == 0.0 {
+            0.0
+        } else {
+            f64::INFINITY
+        }
+    } else {
+        ((x - reference) / reference).abs()
+    }
+}
+
+/// Observed order of convergence from three levels h, r h, r² h:
+/// p = ln(|f₃ − f₂| / |f₂ − f₁|) / ln r, where f₁ is the finest.
+fn observed_order(f: [f64; 3], ratio: f64) -> Option<f64> {
+    let (d21, d32) = ((f[1] - f[0]).abs(), (f[2] - f[1]).abs());
+    if d21 > 0.0 && d32 > 0.0 && ratio > 1.0 {
+        Some((d32 / d21).ln() / ratio.ln())
+    } else {
+        None
+    }
+}
+
+pub fn run(
+    scenario_path: &Path,
+    families: &[String],
+    out: &Path,
+    threads: usize,
+) -> Result<(), String> {
+    let bytes =
+        std::fs::read(scenario_path).map_err(|e| format!("{}: {e}", scenario_path.display()))?;
+    parse_scenario(&bytes)
+        .map_err(|e| format!("{}: invalid scenario at {e}", scenario_path.display()))?;
+    let base: Value = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
+    let list = variants(&base, families)?;
+    std::fs::create_dir_all(out.join("runs")).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut runs = Vec::new();
+    for v in list {
+        let text = serde_json::to_vec(&v.scenario).map_err(|e| e.to_string())?;
+        let scenario = parse_scenario(&text)
+            .map_err(|e| format!("variant {}: invalid scenario at {e}", v.name))?;
+        let dir = out.join("runs").join(&v.name);
+        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::write(dir.join("scenario.json"), &text).map_err(|e| e.to_string())?;
+        let cfg = ExecConfig {
+            threads,
+            checkpoint_every_s: None,
+            checkpoint_every_intervals: None,
+        };
+        eprintln!("study: running {} ({})", v.name, v.label);
+        match execute(&scenario, &RunFiles::new(&dir), &cfg, false, &mut Quiet) {
+            Outcome::Succeeded(summary) => {
+                eprintln!(
+                    "study: {} done in {:.1} s wall ({} particles, {} steps)",
+                    v.name, summary.wall_time_s, summary.particles, summary.steps
+                );
+                runs.push(Run {
+                    variant: v,
+                    summary,
+                });
+            }
+            Outcome::Failed(e) => return Err(format!("variant {}: {e}", v.name)),
+            Outcome::Cancelled(_) | Outcome::Interrupted => {
+                return Err(format!("variant {} was stopped", v.name))
+            }
+        }
+    }
+    let report = report(scenario_path, &runs, out)?;
+    std::fs::write(out.join("report.md"), report).map_err(|e| e.to_string())?;
+    eprintln!("study: wrote {}", out.join("report.md").display());
+    Ok(())
+}
+
+/// The reference of a family: its finest member (smallest radii, smallest step, DEM).
+fn reference<'a>(runs: &'a [Run], family: &str) -> Option<&'a Run> {
+    runs.iter()
+        .filter(|r| r.variant.family == family)
+        .min_by(|a, b| a.variant.level.total_cmp(&b.variant.level))
+}
+
+fn report(scenario_path: &Path, runs: &[Run], out: &Path) -> Result<String, String> {
+    let mut md = String::new();
+    let _ = writeln!(md, "# Study of `{}`\n", scenario_path.display());
+    let _ = writeln!(
+        md,
+        "Generated by `rockcut-server study {} --vary {} --out {}` (rockcut {}). \
+         Each family is compared with its finest member (marked *ref*); errors are \
+         relative, |x − x_ref| / |x_ref|. Wall times are from one machine in one \
+         invocation.\n",
+        scenario_path.display(),
+        {
+            let mut f: Vec<&str> = runs.iter().map(|r| r.variant.family).collect();
+            f.dedup();
+            f.join(",")
+        },
+        out.display(),
+        env!("CARGO_PKG_VERSION")
+    );
+    let mut front: Vec<(&'static str, f64, f64)> = Vec::new();
+    let mut families: Vec<&str> = runs.iter().map(|r| r.variant.family).collect();
+    families.dedup();
+    for fam in &families {
+        let Some(reference) = reference(runs, fam) else {
+            continue;
+        };
+        let ref_metrics = metrics(&reference.summary);
+        let _ = writeln!(md, "## Family `{fam}`\n");
+        let mut head = "| variant | particles | steps | dt (s) | wall (s) |".to_string();
+        let mut rule = "|---|---|---|---|---|".to_string();
+        for (name, _) in &ref_metrics {
+            let _ = write!(head, " {name} | err |");
+            rule.push_str("---|---|");
+        }
+        let _ = writeln!(md, "{head}\n{rule}");
+        for r in runs.iter().filter(|r| r.variant.family == *fam) {
+            let s = &r.summary;
+            let is_ref = std::ptr::eq(r, reference);
+            let _ = write!(
+                md,
+                "| {}{} | {} | {} | {:.3e} | {:.1} |",
+                r.variant.label,
+                if is_ref { " *ref*" } else { "" },
+                s.particles,
+                s.steps,
+                s.time_step_s,
+                s.wall_time_s
+            );
+            for ((_, x), (_, x_ref)) in metrics(s).iter().zip(&ref_metrics) {
+                let _ = write!(md, " {x:.4e} | {:.1} % |", 100.0 * rel_error(*x, *x_ref));
+            }
+            let _ = writeln!(md);
+            if !is_ref {
+                // The front: error of the mean of the largest reference component.
+                let k = (0..3)
+                    .max_by(|&a, &b| ref_metrics[a].1.abs().total_cmp(&ref_metrics[b].1.abs()))
+                    .unwrap_or(0);
+                front.push((
+                    fam,
+                    s.wall_time_s,
+                    rel_error(metrics(s)[k].1, ref_metrics[k].1),
+                ));
+            }
+        }
+        let _ = writeln!(md);
+        if *fam == "resolution" || *fam == "dt" {
+            let fam_runs: Vec<&Run> = {
+                let mut v: Vec<&Run> = runs.iter().filter(|r| r.variant.family == *fam).collect();
+                v.sort_by(|a, b| a.variant.level.total_cmp(&b.variant.level));
+                v
+            };
+            if fam_runs.len() == 3 {
+                let h: Vec<f64> = fam_runs
+                    .iter()
+                    .map(|r| {
+                        if *fam == "dt" {
+                            r.summary.time_step_s
+                        } else {
+                            r.variant.level
+                        }
+                    })
+                    .collect();
+                let ratio = (h[1] / h[0] + h[2] / h[1]) / 2.0;
+                let _ = writeln!(
+                    md,
+                    "Observed order of convergence (levels in ratio {ratio:.3}; p = ln(|f₃ − f₂| / |f₂ − f₁|) / ln r, \
+                     meaningful only when the differences shrink monotonically):\n"
+                );
+                for (k, (name, _)) in ref_metrics.iter().enumerate().take(3) {
+                    let f = [0, 1, 2].map(|j| metrics(&fam_runs[j].summary)[k].1);
+                    let p = observed_order(f, ratio);
+                    let _ = writeln!(
+                        md,
+                        "- {name}: {:.4e}, {:.4e}, {:.4e} → {}",
+                        f[0],
+                        f[1],
+                        f[2],
+                        match p {
+                            Some(p) if (f[2] - f[1]).abs() > (f[1] - f[0]).abs() =>
+                                format!("p = {p:.2}"),
+                            Some(p) => format!(
+                                "p = {p:.2} (differences do not shrink: no asymptotic order)"
+                            ),
+                            None => "no order (equal values)".into(),
+                        }
+                    );
+                }
+                let _ = writeln!(md);
+            }
+        }
+    }
+    plot_front(&front, &out.join("front.png"))?;
+    let _ = writeln!(
+        md,
+        "## Speed against error\n\n![front](front.png)\n\n`front.png`: x = wall time (log₁₀ s), \
+         y = relative error of the mean of the largest force component (log₁₀); red = resolution, \
+         blue = time step, green = model. No text is drawn (no font is bundled); the points are:\n"
+    );
+    for (fam, wall, err) in &front {
+        let _ = writeln!(md, "- {fam}: {wall:.1} s, {:.2} %", 100.0 * err);
+    }
+    let _ = writeln!(md);
+    Ok(md)
+}
+
+fn plot_front(points: &[(&str, f64, f64)], path: &Path) -> Result<(), String> {
+    let err = |e: &dyn std::fmt::Display| format!("plot {}: {e}", path.display());
+    let lg = |x: f64| x.max(1e-6).log10();
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for &(_, w, e) in points {
+        x0 = x0.min(lg(w));
+        x1 = x1.max(lg(w));
+        y0 = y0.min(lg(e));
+        y1 = y1.max(lg(e));
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, -3.0, 0.0);
+    }
+    let root = BitMapBackend::new(path, (640, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .margin(30)
+        .build_cartesian_2d((x0 - 0.2)..(x1 + 0.2), (y0 - 0.3)..(y1 + 0.3))
+        .map_err(|e| err(&e))?;
+    chart
+        .draw_series(std::iter::once(Rectangle::new(
+            [(x0 - 0.2, y0 - 0.3), (x1 + 0.2, y1 + 0.3)],
+            BLACK.stroke_width(1),
+        )))
+        .map_err(|e| err(&e))?;
+    for &(fam, w, e) in points {
+        let colour = match fam {
+            "resolution" => RED,
+            "dt" => BLUE,
+            _ => GREEN,
+        };
+        chart
+            .draw_series(std::iter::once(Circle::new(
+                (lg(w), lg(e)),
+                6,
+                colour.filled(),
+            )))
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn observed_order_of_a_second_order_sequence_is_two() {
+        // f(h) = 1 + h²: levels h = 1, 2, 4.
+        let f = [1.0 + 1.0, 1.0 + 4.0, 1.0 + 16.0];
+        assert!((observed_order(f, 2.0).unwrap() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn variants_edit_the_radii_and_the_step_and_name_a_missing_field() {
+        let base: Value = serde_json::json!({
+            "scene": { "rock": { "radius_min_m": 0.001, "radius_max_m": 0.0015 } },
+            "run": { "time_step": { "safety_factor": 0.5 } }
+        });
+        let v = variants(&base, &["resolution".into(), "dt".into()]).unwrap();
+        assert_eq!(v.len(), 6);
+        let r = v[2]
+            .scenario
+            .pointer("/scene/rock/radius_min_m")
+            .unwrap()
+            .as_f64()
+            .unwrap();
+        assert!((r - 0.002).abs() < 1e-15);
+        let s: Vec<f64> = v[3..].iter().map(|v| safety_of(&v.scenario)).collect();
+        assert_eq!(s, vec![0.25, 0.5, 0.9]);
+        let e = variants(&serde_json::json!({"scene": {}}), &["resolution".into()])
+            .err()
+            .unwrap();
+        assert!(e.contains("scene.rock"), "{e}");
+        assert!(variants(&base, &["colour".into()]).is_err());
+    }
+}

@@ -73,6 +73,12 @@ pub struct Bonds {
 }
 
 impl Bonds {
+    /// Particles were appended after the bonds were made (tool spheres): they
+    /// have no bonds, but every per-particle lookup must cover them.
+    pub fn resize_particles(&mut self, n_particles: usize) {
+        self.adjacency = Adjacency::build(n_particles, self.params.iter().map(|b| (b.i, b.j)));
+    }
+
     pub fn new(n_particles: usize, params: Vec<BondParams>) -> Bonds {
         let m = params.len();
         let adjacency = Adjacency::build(n_particles, params.iter().map(|b| (b.i, b.j)));

@@ -18,6 +18,7 @@ pub struct ToolState {
     pub ft: Vec<Vec3>,
     pub mesh: crate::mesh::TriMesh,
     pub wear: Option<crate::wear::Wear>,
+    pub ring: Option<crate::ring::ParticleRing>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -74,6 +75,7 @@ impl Simulation {
                     ft: t.ft.clone(),
                     mesh: t.mesh.clone(),
                     wear: t.wear.clone(),
+                    ring: t.ring.clone(),
                 })
                 .collect(),
             energy: self.energy.clone(),
@@ -162,6 +164,7 @@ impl Simulation {
             t.ft = s.ft;
             t.mesh = s.mesh;
             t.wear = s.wear;
+            t.ring = s.ring;
             t.mesh_changed();
         }
         self.step = c.step;

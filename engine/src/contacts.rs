@@ -184,6 +184,24 @@ impl Contacts {
         held
     }
 
+    /// Call `f(other, force on i)` for every contact of particle i that touches.
+    pub fn for_each_touching(&self, i: usize, mut f: impl FnMut(usize, Vec3)) {
+        for &e in self.adjacency.row(i) {
+            let k = (e >> 1) as usize;
+            let force = self.slots[k].force;
+            if force == Vec3::zeros() {
+                continue;
+            }
+            let (a, b) = self.pairs[k];
+            // Slots hold the force on the pair's first particle.
+            if a as usize == i {
+                f(b as usize, force);
+            } else {
+                f(a as usize, -force);
+            }
+        }
+    }
+
     /// Number of pairs currently touching.
     pub fn touching(&self) -> usize {
         self.slots

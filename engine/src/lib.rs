@@ -6,7 +6,7 @@
 //! Map: `particles` (SoA store) · `bonds` (cohesive law, static array) ·
 //! `contact_law` + `contacts` (frictional contacts) · `neighbors` (cell grid,
 //! Verlet lists) · `adjacency` (race-free gathering) · `tools` + `mesh` +
-//! `geometry` (rigid triangle tools) · `integrate` (central differences) ·
+//! `geometry` (rigid triangle tools) · `ring` (a tool surface of wearing spheres) · `integrate` (central differences) ·
 //! `timestep` · `energy` · `recorder` · `simulation` (the step pipeline) ·
 //! `run` (run loop, summary) · `checkpoint` · `packing` · `scene` (Scenario → Simulation).
 pub mod adjacency;
@@ -25,6 +25,7 @@ pub mod observer;
 pub mod packing;
 pub mod particles;
 pub mod recorder;
+pub mod ring;
 pub mod run;
 pub mod scene;
 pub mod scenes;

@@ -136,7 +136,11 @@ impl Simulation {
                         mean_force_n: arr(f),
                         peak_force_n: arr(p),
                         mean_torque_nm: arr(m),
-                        wear_volume_m3: t.wear.as_ref().map_or(0.0, |w| w.total_volume_m3()),
+                        wear_volume_m3: match (&t.wear, &t.ring) {
+                            (Some(w), _) => w.total_volume_m3(),
+                            (None, Some(r)) => r.worn_volume_m3(),
+                            (None, None) => 0.0,
+                        },
                         natural: t.frame.as_ref().map(|fr| NaturalLoads {
                             axes: fr.axes.clone(),
                             basis: fr.basis.map(arr),
@@ -153,6 +157,11 @@ impl Simulation {
                 let mut o = self.scene_outputs.clone();
                 if self.removed_volume_m3 > 0.0 {
                     o.insert("removed_volume_m3".into(), self.removed_volume_m3);
+                }
+                for t in &self.tools {
+                    if let Some(r) = &t.ring {
+                        o.insert("ring_spheres_worn_out".into(), r.removed as f64);
+                    }
                 }
                 o
             },

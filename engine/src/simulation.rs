@@ -161,6 +161,17 @@ impl Simulation {
         let dt = self.settings.dt;
         let check = self.step % self.settings.energy_interval == 0;
         let flows_before = self.energy.flows();
+        for t in &self.tools {
+            if let Some(ring) = &t.ring {
+                ring.place(
+                    &mut self.particles,
+                    &t.position,
+                    &t.rotation,
+                    &t.velocity,
+                    &t.angular_velocity,
+                );
+            }
+        }
 
         if self.needs_neighbours() {
             let t = Instant::now();
@@ -232,12 +243,25 @@ impl Simulation {
         }
         if !self.tools.is_empty() {
             let t = Instant::now();
+            let mut worn_out = Vec::new();
             for tool in &mut self.tools {
                 let s = tool.compute(&mut self.particles, dt_slip);
                 self.energy.tool_work_j += s.work_j;
                 self.energy.friction_j += s.friction_j;
                 self.energy.damping_j += s.damping_j;
                 contact_strain += s.strain_j;
+                if let (Some(ring), Some(c)) = (&mut tool.ring, &self.contacts) {
+                    // The spheres' work on the rock is booked as boundary work by
+                    // the integrator (they are prescribed particles).
+                    let loads = ring.loads_and_wear(&self.particles, c, &tool.position, dt_slip);
+                    tool.force = loads.force;
+                    tool.torque = loads.torque;
+                    ring.removed += loads.worn_out.len();
+                    worn_out.extend(loads.worn_out);
+                }
+            }
+            for i in worn_out {
+                contact_strain -= self.remove_particle(i as usize).held_j;
             }
             // The strain a removed particle held is booked as removed; take it out
             // of this step's measurement so that it is not counted twice.
@@ -408,8 +432,13 @@ impl Simulation {
     /// it already can leave it out.
     pub fn remove_particle(&mut self, i: usize) -> Removal {
         let p = &mut self.particles;
-        let kinetic_j = 0.5 * p.mass[i] * p.vel[i].norm_squared()
-            + 0.5 * p.moment_of_inertia(i) * p.omega[i].norm_squared();
+        // Prescribed particles (boundaries, tool spheres) carry no kinetic energy in the books.
+        let kinetic_j = if p.motion[i] == Motion::Free {
+            0.5 * p.mass[i] * p.vel[i].norm_squared()
+                + 0.5 * p.moment_of_inertia(i) * p.omega[i].norm_squared()
+        } else {
+            0.0
+        };
         self.energy.removed_j += kinetic_j;
         let mut held = 0.0;
         if let Some(c) = &mut self.contacts {

@@ -42,6 +42,9 @@ pub struct Tool {
     /// Particles in contact this step (kept only when `absorbs`).
     pub touching: Vec<u32>,
     pub wear: Option<crate::wear::Wear>,
+    /// The tool's surface is a ring of wearing spheres instead of its mesh (the
+    /// mesh then only shows the shape and reports the pose).
+    pub ring: Option<crate::ring::ParticleRing>,
     /// Strain energy of each touching particle's contacts this step (particle, J), by particle.
     held: Vec<(u32, f64)>,
     /// This step's dashpot forces, to book their dissipation at mid-step velocity.
@@ -136,6 +139,7 @@ impl Tool {
             absorbs: false,
             touching: Vec::new(),
             wear: None,
+            ring: None,
             held: Vec::new(),
             dashpots: Vec::new(),
             scratch: Scratch::default(),
@@ -182,6 +186,12 @@ impl Tool {
     /// Rebuild the candidate list: every (particle, triangle) whose distance is
     /// below r + skin. History of persisting candidates is kept.
     pub fn rebuild(&mut self, p: &Particles, grid: &CellGrid, skin: f64) {
+        if self.ring.is_some() {
+            // Its spheres touch the rock through the particle contacts.
+            self.candidates.clear();
+            self.ft.clear();
+            return;
+        }
         let r_max = p.max_radius();
         let mut found = Vec::new();
         for t in 0..self.mesh.triangles.len() {

@@ -80,6 +80,7 @@ fn linear_cutting(wear_constant: f64) -> Scenario {
                 hardness_pa: 1.4e10,
                 acceleration: 1.0,
             }),
+            particle_ring: None,
             damping: DampingSpec { local: 0.05 },
         }),
         run: run_spec(),
@@ -336,4 +337,76 @@ fn tbm_damage_concentrates_at_the_face_and_the_tunnel_wall() {
         mean(&near),
         mean(&far)
     );
+}
+
+/// The tiny linear cut with a cutter rim of 1 mm spheres, wear accelerated.
+fn ring_cut(wear_constant: f64, limit_fraction: f64) -> Scenario {
+    let mut s = linear_cutting(wear_constant);
+    if let Scene::LinearCutting(l) = &mut s.scene {
+        l.wear.as_mut().unwrap().acceleration = 1e6;
+        l.particle_ring = Some(ParticleRingSpec {
+            particle_radius_m: 0.001,
+            wear_limit_fraction: limit_fraction,
+        });
+    }
+    s
+}
+
+#[test]
+fn a_particle_ring_cuts_and_loses_exactly_its_worn_out_spheres() {
+    use rockcut_engine::particles::Motion;
+    let (sim, r) = run(&ring_cut(1e-6, 0.05));
+    let [rolling, _, normal] = r.tools[0].natural.as_ref().unwrap().mean_force_n;
+    assert!(
+        normal > 100.0 && rolling > 0.0,
+        "normal {normal} N, rolling {rolling} N"
+    );
+    let ring = sim.tools[0].ring.as_ref().unwrap();
+    let mut gone = 0;
+    for (k, &i) in ring.members.iter().enumerate() {
+        let i = i as usize;
+        let limit = 0.05 * 4.0 / 3.0 * std::f64::consts::PI * sim.particles.radius[i].powi(3);
+        let removed = sim.particles.motion[i] == Motion::Removed;
+        // Worn out ⇔ removed (a removed sphere stops wearing, so its wear is its last).
+        assert_eq!(
+            removed,
+            ring.worn_m3[k] >= limit,
+            "sphere {k}: worn {:e} of limit {limit:e}",
+            ring.worn_m3[k]
+        );
+        gone += removed as usize;
+    }
+    assert!(
+        gone > 0 && gone == ring.removed,
+        "{gone} spheres worn out, ring counts {}",
+        ring.removed
+    );
+    assert!(
+        gone < ring.members.len() / 2,
+        "most of the ring survives: {gone}"
+    );
+    assert_energy_closes(&sim);
+}
+
+#[test]
+fn ring_wear_is_linear_in_the_wear_constant() {
+    // Without removals (limit 1) the dynamics do not depend on K: the worn volume
+    // of every sphere scales with K to round-off.
+    let worn = |k: f64| {
+        let built = rockcut_engine::build(&ring_cut(k, 1.0)).unwrap();
+        let mut sim = built.sim;
+        let mut plan = built.plan.clone();
+        plan.total_steps /= 2;
+        sim.run(&plan, &mut NullObserver).unwrap();
+        sim.tools[0].ring.as_ref().unwrap().worn_m3.clone()
+    };
+    let (a, b) = (worn(1e-7), worn(3e-7));
+    let total: f64 = a.iter().sum();
+    assert!(total > 0.0, "the ring must wear");
+    for (x, y) in a.iter().zip(&b) {
+        assert!(
+            (y - 3.0 * x).abs() <= 1e-12 * y.abs().max(1e-30),
+            "{y:e} vs 3 × {x:e}"
+        );
+    }
 }

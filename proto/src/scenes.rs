@@ -130,8 +130,24 @@ pub struct LinearCuttingScene {
     pub absorbing_sides: bool,
     #[serde(default)]
     pub wear: Option<WearSpec>,
+    /// The seed's variant: the cutter's rim is a ring of spheres that wear by
+    /// Archard's law (constants from `wear`) and are removed when worn out.
+    #[serde(default)]
+    pub particle_ring: Option<ParticleRingSpec>,
     #[serde(default)]
     pub damping: DampingSpec,
+}
+
+/// A disc cutter's rim and flanks (down to the penetration plus one rock particle
+/// diameter) made of spheres, which meet the rock through the rock's contact law.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct ParticleRingSpec {
+    /// Radius of the ring's spheres, m (at most half the tip width).
+    pub particle_radius_m: f64,
+    /// A sphere is removed when its worn volume reaches this fraction of its volume (0, 1].
+    pub wear_limit_fraction: f64,
 }
 
 /// Roadheader pick: a cone of tip angle θ, tilted by the attack angle, cutting

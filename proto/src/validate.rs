@@ -413,6 +413,38 @@ impl LinearCuttingScene {
             positive(&format!("{p}.wear.hardness_pa"), w.hardness_pa)?;
             in_range(&format!("{p}.wear.acceleration"), w.acceleration, 1.0, 1e12)?;
         }
+        if let Some(ring) = &self.particle_ring {
+            let q = format!("{p}.particle_ring");
+            if self.wear.is_none() {
+                return Err(FieldError::new(
+                    q.clone(),
+                    "needs `wear` (its Archard constants wear the ring's spheres)",
+                ));
+            }
+            positive(&format!("{q}.particle_radius_m"), ring.particle_radius_m)?;
+            if ring.particle_radius_m > 0.5 * self.cutter.tip_width_m {
+                return Err(FieldError::new(
+                    format!("{q}.particle_radius_m"),
+                    "must be at most half the cutter's tip width",
+                ));
+            }
+            if ring.particle_radius_m < 0.1 * self.rock.radius_min_m {
+                return Err(FieldError::new(
+                    format!("{q}.particle_radius_m"),
+                    "must be at least a tenth of the rock's smallest radius (neighbour search ratio)",
+                ));
+            }
+            positive(
+                &format!("{q}.wear_limit_fraction"),
+                ring.wear_limit_fraction,
+            )?;
+            in_range(
+                &format!("{q}.wear_limit_fraction"),
+                ring.wear_limit_fraction,
+                0.0,
+                1.0,
+            )?;
+        }
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
     }
 }

@@ -64,7 +64,7 @@ pub struct CheckpointFile {
     pub mcap_sequence: u32,
 }
 
-pub const CHECKPOINT_FORMAT: u32 = 1;
+pub const CHECKPOINT_FORMAT: u32 = 2;
 
 pub fn encode_checkpoint(c: &CheckpointFile) -> Result<Vec<u8>, Error> {
     Ok(postcard::to_allocvec(c)?)

@@ -7,6 +7,7 @@
 use super::rock_spec;
 use crate::error::EngineError;
 use crate::particles::{Motion, Vec3};
+use crate::ring::ParticleRing;
 use crate::scene::{build_generic, BuiltScene};
 use crate::simulation::{Damper, Simulation};
 use crate::tools::NaturalFrame;
@@ -114,6 +115,44 @@ pub fn evans_cutting_force(tip_angle: f64, depth: f64, ucs: f64, tensile: f64) -
         / (ucs * (0.5 * tip_angle).cos().powi(2))
 }
 
+/// Centres (cutter frame: axle along y, centre at the origin) of a ring of
+/// spheres of radius a covering the rim and the flanks down to `depth` below the
+/// edge: rows across the tip at the edge, then one row on each flank per 2a of
+/// depth; each row spaced 2.02 a around the circumference, so no two touch.
+fn ring_centres(s: &LinearCuttingScene, a: f64, depth: f64) -> Vec<Vec3> {
+    let (r, half_tip, tan) = (
+        s.cutter.radius_m,
+        0.5 * s.cutter.tip_width_m,
+        s.cutter.flank_half_angle_rad.tan(),
+    );
+    let mut rows: Vec<(f64, f64)> = Vec::new(); // (radius of the centre, y)
+    let across = ((2.0 * (half_tip - a)) / (2.02 * a)).floor().max(0.0) as usize;
+    for k in 0..=across {
+        let y = if across == 0 {
+            0.0
+        } else {
+            -(half_tip - a) + 2.0 * (half_tip - a) * k as f64 / across as f64
+        };
+        rows.push((r - a, y));
+    }
+    let mut d = 2.0 * a;
+    while d <= depth {
+        let y = half_tip + d * tan - a / s.cutter.flank_half_angle_rad.cos();
+        rows.push((r - d - a, y));
+        rows.push((r - d - a, -y));
+        d += 2.0 * a;
+    }
+    let mut out = Vec::new();
+    for (rho, y) in rows {
+        let n = (2.0 * std::f64::consts::PI * rho / (2.02 * a)).floor() as usize;
+        for k in 0..n {
+            let phi = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
+            out.push(Vec3::new(rho * phi.cos(), y, rho * phi.sin()));
+        }
+    }
+    out
+}
+
 pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
     let b = s.block_m;
     let rock = rock_spec(&s.rock, block(&b))?;
@@ -179,16 +218,44 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
             bonds.exclude_broken();
         }
     }
-    let tool = &mut sim.tools[0];
-    tool.frame = Some(cutting_frame("rolling"));
-    if let Some(w) = &s.wear {
-        tool.wear = Some(Wear::new(
-            &tool.mesh,
-            w.wear_constant,
-            w.hardness_pa,
-            w.acceleration,
-        ));
+    match (&s.particle_ring, &s.wear) {
+        (Some(ring), Some(w)) => {
+            let local = ring_centres(s, ring.particle_radius_m, p + 2.0 * rock.radius_max_m);
+            let first = sim.particles.len();
+            for c in &local {
+                // Prescribed: their mass never enters the dynamics.
+                sim.particles.push(*c, ring.particle_radius_m, 1, 7850.0);
+                let i = sim.particles.len() - 1;
+                sim.particles.prescribe(i, Vec3::zeros(), Vec3::zeros());
+            }
+            if let Some(b) = &mut sim.bonds {
+                b.resize_particles(sim.particles.len());
+            }
+            let tool = &mut sim.tools[0];
+            tool.ring = Some(ParticleRing {
+                members: (first as u32..sim.particles.len() as u32).collect(),
+                worn_m3: vec![0.0; local.len()],
+                local,
+                wear_constant: w.wear_constant,
+                hardness_pa: w.hardness_pa,
+                acceleration: w.acceleration,
+                limit_fraction: ring.wear_limit_fraction,
+                removed: 0,
+            });
+            sim.needs_rebuild = true;
+        }
+        (None, Some(w)) => {
+            let tool = &mut sim.tools[0];
+            tool.wear = Some(Wear::new(
+                &tool.mesh,
+                w.wear_constant,
+                w.hardness_pa,
+                w.acceleration,
+            ));
+        }
+        _ => {}
     }
+    sim.tools[0].frame = Some(cutting_frame("rolling"));
     sim.scene_outputs.insert("penetration_m".into(), p);
     sim.scene_outputs.insert("cutter_radius_m".into(), r);
     sim.scene_outputs
@@ -199,6 +266,12 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
     if let (Some((ucs, tensile)), true) = (strengths(&s.rock), spacing > 0.0) {
         let csm = csm_normal_force(r, s.cutter.tip_width_m, spacing, p, ucs, tensile);
         sim.scene_outputs.insert("csm_normal_force_n".into(), csm);
+    }
+    if let Some(ring) = &built.sim.tools[0].ring {
+        built
+            .sim
+            .scene_outputs
+            .insert("ring_spheres".into(), ring.members.len() as f64);
     }
     built.info.kind = "linear_cutting".into();
     Ok(built)

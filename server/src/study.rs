@@ -199,11 +199,20 @@ pub fn run(
     let base: Value = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
     let list = variants(&base, families)?;
     std::fs::create_dir_all(out.join("runs")).map_err(|e| format!("{}: {e}", out.display()))?;
-    let mut runs = Vec::new();
-    for v in list {
+    let mut runs: Vec<Run> = Vec::new();
+    for mut v in list {
         let text = serde_json::to_vec(&v.scenario).map_err(|e| e.to_string())?;
         let scenario = parse_scenario(&text)
             .map_err(|e| format!("variant {}: invalid scenario at {e}", v.name))?;
+        // Defaults written out, so that equal scenarios compare equal.
+        v.scenario = serde_json::to_value(&scenario).map_err(|e| e.to_string())?;
+        // The scenario itself is a member of several families: run it once.
+        if let Some(same) = runs.iter().find(|r| r.variant.scenario == v.scenario) {
+            eprintln!("study: {} is the same scenario as {}", v.name, same.variant.name);
+            let summary = same.summary.clone();
+            runs.push(Run { variant: v, summary });
+            continue;
+        }
         let dir = out.join("runs").join(&v.name);
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         std::fs::write(dir.join("scenario.json"), &text).map_err(|e| e.to_string())?;

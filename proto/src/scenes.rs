@@ -134,8 +134,24 @@ pub struct LinearCuttingScene {
     /// Archard's law (constants from `wear`) and are removed when worn out.
     #[serde(default)]
     pub particle_ring: Option<ParticleRingSpec>,
+    /// Fine particles only near the tool path: see [`GradedSpec`].
+    #[serde(default)]
+    pub graded: Option<GradedSpec>,
     #[serde(default)]
     pub damping: DampingSpec,
+}
+
+/// Graded resolution: the rock's own radii in a layer under the top face (where
+/// the tool works), radii × `coarse_factor` below it. The two layers are packed
+/// separately and bonded where their spheres meet within the gap tolerance.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct GradedSpec {
+    /// Thickness of the fine layer, m (more than the tool's depth).
+    pub fine_depth_m: f64,
+    /// Radius factor of the coarse part (> 1; coarse max over fine min at most 8).
+    pub coarse_factor: f64,
 }
 
 /// A disc cutter's rim and flanks (down to the penetration plus one rock particle
@@ -168,6 +184,9 @@ pub struct PickCuttingScene {
     pub speed_m_s: f64,
     pub cutting_length_m: f64,
     pub contact: ToolContactSpec,
+    /// Fine particles only near the tool path: see [`GradedSpec`].
+    #[serde(default)]
+    pub graded: Option<GradedSpec>,
     #[serde(default)]
     pub damping: DampingSpec,
 }

@@ -385,6 +385,33 @@ fn cutter_ok(p: &str, c: &DiscCutterSpec) -> Check {
     segments_ok(&format!("{p}.segments"), c.segments)
 }
 
+/// A graded layer must hold the tool's depth and keep the radius ratio the
+/// neighbour search supports.
+fn graded_ok(
+    p: &str,
+    g: &GradedSpec,
+    rock: &RockMaterial,
+    tool_depth: f64,
+    block_depth: f64,
+) -> Check {
+    positive(&format!("{p}.fine_depth_m"), g.fine_depth_m)?;
+    if g.fine_depth_m <= tool_depth || g.fine_depth_m >= block_depth {
+        return Err(FieldError::new(
+            format!("{p}.fine_depth_m"),
+            "must exceed the tool's depth and stay below the block depth",
+        ));
+    }
+    finite(&format!("{p}.coarse_factor"), g.coarse_factor)?;
+    let ratio = g.coarse_factor * rock.radius_max_m / rock.radius_min_m;
+    if g.coarse_factor <= 1.0 || ratio > 8.0 {
+        return Err(FieldError::new(
+            format!("{p}.coarse_factor"),
+            format!("must be above 1 with coarse radius_max / fine radius_min at most 8 (here {ratio:.2})"),
+        ));
+    }
+    Ok(())
+}
+
 impl LinearCuttingScene {
     fn validate(&self, p: &str) -> Check {
         self.rock.validate(&format!("{p}.rock"))?;
@@ -412,6 +439,15 @@ impl LinearCuttingScene {
             )?;
             positive(&format!("{p}.wear.hardness_pa"), w.hardness_pa)?;
             in_range(&format!("{p}.wear.acceleration"), w.acceleration, 1.0, 1e12)?;
+        }
+        if let Some(g) = &self.graded {
+            graded_ok(
+                &format!("{p}.graded"),
+                g,
+                &self.rock,
+                self.penetration_m,
+                self.block_m[2],
+            )?;
         }
         if let Some(ring) = &self.particle_ring {
             let q = format!("{p}.particle_ring");
@@ -471,6 +507,15 @@ impl PickCuttingScene {
         positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
         positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        if let Some(g) = &self.graded {
+            graded_ok(
+                &format!("{p}.graded"),
+                g,
+                &self.rock,
+                self.depth_of_cut_m,
+                self.block_m[2],
+            )?;
+        }
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
     }
 }

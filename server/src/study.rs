@@ -208,9 +208,15 @@ pub fn run(
         v.scenario = serde_json::to_value(&scenario).map_err(|e| e.to_string())?;
         // The scenario itself is a member of several families: run it once.
         if let Some(same) = runs.iter().find(|r| r.variant.scenario == v.scenario) {
-            eprintln!("study: {} is the same scenario as {}", v.name, same.variant.name);
+            eprintln!(
+                "study: {} is the same scenario as {}",
+                v.name, same.variant.name
+            );
             let summary = same.summary.clone();
-            runs.push(Run { variant: v, summary });
+            runs.push(Run {
+                variant: v,
+                summary,
+            });
             continue;
         }
         let dir = out.join("runs").join(&v.name);

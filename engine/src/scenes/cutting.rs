@@ -6,6 +6,7 @@
 //! until the tool has travelled `cutting_length_m` (`run.duration_s` is replaced).
 use super::rock_spec;
 use crate::error::EngineError;
+use crate::packing::{pack, Packing, PackingSpec, Region};
 use crate::particles::{Motion, Vec3};
 use crate::ring::ParticleRing;
 use crate::scene::{build_generic, BuiltScene};
@@ -20,6 +21,59 @@ fn cutting_frame(first: &str) -> NaturalFrame {
         axes: [first.into(), "side".into(), "normal".into()],
         basis: [-Vec3::x(), Vec3::y(), Vec3::z()],
     }
+}
+
+/// The block packed in two layers: the rock's radii down to `fine_depth_m`
+/// under the top face, radii × `coarse_factor` below (seeds s and s + 1).
+fn graded_packing(
+    b: &[f64; 3],
+    rock: &RockSpec,
+    g: &GradedSpec,
+    seed: u64,
+) -> Result<Packing, EngineError> {
+    let split = b[2] - g.fine_depth_m;
+    let layer = |z0: f64, z1: f64, f: f64, seed: u64| {
+        pack(&PackingSpec {
+            region: Region::Box {
+                min: Vec3::new(0.0, 0.0, z0),
+                max: Vec3::new(b[0], b[1], z1),
+            },
+            r_min: rock.radius_min_m * f,
+            r_max: rock.radius_max_m * f,
+            seed,
+        })
+        .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
+            EngineError::invalid(format!("scene.graded ({field})"), reason)
+        })
+    };
+    let fine = layer(split, b[2], 1.0, seed)?;
+    let coarse = layer(0.0, split, g.coarse_factor, seed + 1)?;
+    let volume = |p: &Packing| {
+        p.radii
+            .iter()
+            .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
+            .sum::<f64>()
+    };
+    let solid = (volume(&fine) + volume(&coarse)) / (b[0] * b[1] * b[2]);
+    Ok(Packing {
+        centers: fine.centers.into_iter().chain(coarse.centers).collect(),
+        radii: fine.radii.into_iter().chain(coarse.radii).collect(),
+        solid_fraction: solid,
+    })
+}
+
+/// The packing of a cutting scene's block (graded or the generic uniform one), and
+/// the rock with its radius range widened to cover the coarse layer.
+fn block_packing(
+    b: &[f64; 3],
+    rock: &mut RockSpec,
+    graded: &Option<GradedSpec>,
+    seed: u64,
+) -> Result<Option<Packing>, EngineError> {
+    let Some(g) = graded else { return Ok(None) };
+    let packing = graded_packing(b, rock, g, seed)?;
+    rock.radius_max_m *= g.coarse_factor;
+    Ok(Some(packing))
 }
 
 fn block(b: &[f64; 3]) -> RegionSpec {
@@ -185,6 +239,8 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
         contact: s.contact.clone(),
     };
     let travel = (s.cutting_length_m + (x0.abs())) / s.speed_m_s;
+    let mut rock = rock;
+    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed)?;
     let (g, sc) = scene_with_tool(
         rock.clone(),
         tool,
@@ -193,7 +249,7 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
         scenario,
         travel,
     );
-    let mut built = build_generic(&g, &sc, None)?;
+    let mut built = build_generic(&g, &sc, packing)?;
     let sim = &mut built.sim;
     if s.absorbing_sides {
         absorbing_sides(sim, &b, &rock);
@@ -300,8 +356,10 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
         contact: s.contact.clone(),
     };
     let travel = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
+    let mut rock = rock;
+    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed)?;
     let (g, sc) = scene_with_tool(rock, tool, false, &s.damping, scenario, travel);
-    let mut built = build_generic(&g, &sc, None)?;
+    let mut built = build_generic(&g, &sc, packing)?;
     built.sim.tools[0].frame = Some(cutting_frame("cutting"));
     built.sim.scene_outputs.insert("depth_of_cut_m".into(), d);
     built

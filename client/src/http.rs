@@ -51,8 +51,11 @@ impl std::fmt::Display for CliError {
 
 pub type Result<T> = std::result::Result<T, CliError>;
 
+#[derive(Clone)]
 pub struct Api {
     pub base: String,
+    /// Sent as `Authorization: Bearer` when set.
+    pub token: Option<String>,
     quick: reqwest::blocking::Client,
     long: reqwest::blocking::Client,
 }
@@ -66,15 +69,23 @@ fn transport(e: reqwest::Error) -> CliError {
 }
 
 impl Api {
-    pub fn new(base: &str) -> Result<Api> {
+    pub fn new(base: &str, token: Option<&str>) -> Result<Api> {
         let base = base.trim_end_matches('/').to_string();
         if !(base.starts_with("http://") || base.starts_with("https://")) {
             return Err(CliError::Other(format!(
                 "--server must be an http:// or https:// URL, got {base:?}"
             )));
         }
+        let mut headers = reqwest::header::HeaderMap::new();
+        if let Some(t) = token {
+            let mut v = reqwest::header::HeaderValue::from_str(&format!("Bearer {t}"))
+                .map_err(|_| CliError::Other("the API token holds characters a header cannot carry".into()))?;
+            v.set_sensitive(true);
+            headers.insert(reqwest::header::AUTHORIZATION, v);
+        }
         let build = |t: Option<Duration>| {
             reqwest::blocking::Client::builder()
+                .default_headers(headers.clone())
                 .timeout(t)
                 .connect_timeout(Duration::from_secs(10))
                 .build()
@@ -84,6 +95,7 @@ impl Api {
             quick: build(Some(Duration::from_secs(60)))?,
             long: build(None)?,
             base,
+            token: token.map(str::to_owned),
         })
     }
 

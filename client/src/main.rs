@@ -12,7 +12,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
 
+mod config;
 mod http;
+mod load;
 mod plot;
 
 #[derive(Parser)]
@@ -22,14 +24,13 @@ mod plot;
     about = "Client of the rockcut simulation server"
 )]
 struct Cli {
-    /// Server base URL.
-    #[arg(
-        long,
-        global = true,
-        env = "ROCKCUT_SERVER",
-        default_value = "http://127.0.0.1:8080"
-    )]
-    server: String,
+    /// Server base URL (else `server` in the config file, else http://127.0.0.1:8080).
+    #[arg(long, global = true, env = "ROCKCUT_SERVER")]
+    server: Option<String>,
+    /// API token, sent as `Authorization: Bearer` (else `token` in the config
+    /// file: $ROCKCUT_CONFIG or ~/.config/rockcut/config.toml).
+    #[arg(long, global = true, env = "ROCKCUT_TOKEN", hide_env_values = true)]
+    token: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -96,6 +97,9 @@ enum Command {
     },
     /// Print the JSON Schema of a scenario.
     Schema,
+    /// Load test (loopback servers only): while jobs run, many clients poll
+    /// status and follow force streams; prints latency and error counts as JSON.
+    Load(load::LoadArgs),
 }
 
 fn main() -> ExitCode {
@@ -114,7 +118,13 @@ fn other(e: impl std::fmt::Display) -> CliError {
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let api = Api::new(&cli.server)?;
+    let file = config::load().map_err(other)?;
+    let server = cli
+        .server
+        .or(file.server)
+        .unwrap_or_else(|| config::DEFAULT_SERVER.to_string());
+    let token = cli.token.or(file.token).filter(|t| !t.is_empty());
+    let api = Api::new(&server, token.as_deref())?;
     match cli.command {
         Command::Submit {
             file,
@@ -193,6 +203,7 @@ fn run(cli: Cli) -> Result<()> {
             eprintln!("wrote {} ({} samples)", output.display(), h.samples.len());
             Ok(())
         }
+        Command::Load(args) => load::run(&api, &args),
         Command::Schema => {
             let v: serde_json::Value = api.json("/v1/schema/scenario")?;
             println!("{}", serde_json::to_string_pretty(&v).map_err(other)?);

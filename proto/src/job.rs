@@ -130,6 +130,15 @@ pub struct Job {
     /// Times the job was resumed from a checkpoint after a server restart.
     #[serde(default)]
     pub resumes: u32,
+    /// Times a worker started the job: 1 for an uninterrupted run, one more per resume.
+    #[serde(default)]
+    pub attempts: u32,
+    /// The step the latest attempt started from (a checkpoint); absent for a start from step 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_from_step: Option<u64>,
+    /// The user who submitted the job (`local` when the server runs without auth).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub owner: Option<String>,
     pub links: JobLinks,
 }
 

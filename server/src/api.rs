@@ -1,13 +1,21 @@
 //! The HTTP API: every route in [`app`], thin handlers, one [`AppError`] that
 //! answers with the proto error shape `{ "error": { "code", "message", "field" } }`.
+//!
+//! Every route but `/healthz` passes [`authenticate`], which puts the
+//! [`Caller`] in the request; handlers of one job check it may see that job
+//! (403 otherwise), and the job list holds only the caller's jobs unless they
+//! are an admin.
+use crate::auth::{Auth, AuthError, Caller};
 use crate::input::parse_scenario;
-use crate::jobs::{Jobs, JobsConfig, JobsError};
+use crate::jobs::{Jobs, JobsConfig, JobsError, LiveJob};
+use crate::limits::{Exceeded, Limits};
 use crate::store::Store;
 use crate::{dashboard, openapi, snapshots, stream, vtk, ServeArgs};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{DefaultBodyLimit, Path, Query, State};
+use axum::extract::{DefaultBodyLimit, Extension, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
@@ -19,11 +27,79 @@ use std::sync::Arc;
 #[derive(Clone)]
 pub struct AppState {
     pub jobs: Arc<Jobs>,
-    pub max_body_bytes: usize,
+    pub auth: Arc<Auth>,
+    pub limits: Arc<Limits>,
+}
+
+/// Who calls: from the bearer token, or `local` with auth off. `/healthz` is open.
+async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) -> Response {
+    if req.uri().path() == "/healthz" {
+        return next.run(req).await;
+    }
+    let header = req
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .map(str::to_owned);
+    let auth = st.auth.clone();
+    let caller = match auth.cached(header.as_deref()) {
+        Ok(Some(c)) => Ok(c),
+        Ok(None) => tokio::task::spawn_blocking(move || auth.caller(header.as_deref()))
+            .await
+            .unwrap_or_else(|e| Err(AuthError::Store(e.to_string()))),
+        Err(e) => Err(e),
+    };
+    match caller {
+        Ok(c) => {
+            req.extensions_mut().insert(c);
+            next.run(req).await
+        }
+        Err(AuthError::Missing) => AppError::Unauthorized(
+            "this server needs an API token: send `Authorization: Bearer TOKEN` (rockcut-server token create; the client reads ROCKCUT_TOKEN)".into(),
+        )
+        .into_response(),
+        Err(AuthError::Unknown) => {
+            AppError::Unauthorized("unknown or revoked API token".into()).into_response()
+        }
+        Err(AuthError::Store(e)) => AppError::Internal(format!("token lookup: {e}")).into_response(),
+    }
+}
+
+/// Errors that axum itself produces (405, an undecodable path or query) come
+/// as plain text: give them the API's error shape too.
+async fn error_shape(resp: Response) -> Response {
+    let status = resp.status();
+    let is_json = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|v| v.as_bytes().starts_with(b"application/json"));
+    if !(status.is_client_error() || status.is_server_error()) || is_json {
+        return resp;
+    }
+    let text = axum::body::to_bytes(resp.into_body(), 64 << 10)
+        .await
+        .map(|b| String::from_utf8_lossy(&b).trim().to_string())
+        .unwrap_or_default();
+    let code = match status {
+        StatusCode::METHOD_NOT_ALLOWED => "method_not_allowed",
+        StatusCode::NOT_FOUND => "not_found",
+        StatusCode::PAYLOAD_TOO_LARGE => "payload_too_large",
+        s if s.is_server_error() => "internal",
+        _ => "bad_request",
+    };
+    let message = if text.is_empty() {
+        status
+            .canonical_reason()
+            .unwrap_or("request refused")
+            .to_lowercase()
+    } else {
+        text
+    };
+    (status, Json(ApiError::new(code, message, None))).into_response()
 }
 
 pub fn app(state: AppState) -> Router {
-    let limit = state.max_body_bytes;
+    let limit = state.limits.max_body_bytes;
     Router::new()
         .route("/", get(dashboard::page))
         .route("/healthz", get(healthz))
@@ -40,6 +116,11 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/jobs/{id}/snapshots/{file}", get(vtu))
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(limit))
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            authenticate,
+        ))
+        .layer(axum::middleware::map_response(error_shape))
         .with_state(state)
 }
 
@@ -48,6 +129,14 @@ pub fn app(state: AppState) -> Router {
 pub enum AppError {
     NotFound(String),
     Invalid(FieldError),
+    /// No or an unknown token (401).
+    Unauthorized(String),
+    /// Someone else's job (403).
+    Forbidden(String),
+    /// Over a per-job limit (422, naming the limit and the field).
+    Limit(Exceeded),
+    /// Over a per-user limit (429).
+    TooMany(String),
     BadRequest(String, Option<String>),
     Conflict(&'static str, String),
     TooLarge(String),
@@ -65,6 +154,25 @@ impl IntoResponse for AppError {
                     format!("{}: {}", e.field, e.reason),
                     Some(e.field),
                 ),
+            ),
+            AppError::Unauthorized(m) => {
+                let mut r = (
+                    StatusCode::UNAUTHORIZED,
+                    Json(ApiError::new("unauthorized", m, None)),
+                )
+                    .into_response();
+                r.headers_mut()
+                    .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+                return r;
+            }
+            AppError::Forbidden(m) => (StatusCode::FORBIDDEN, ApiError::new("forbidden", m, None)),
+            AppError::Limit(e) => (
+                StatusCode::UNPROCESSABLE_ENTITY,
+                ApiError::new("limit_exceeded", e.message, Some(e.field)),
+            ),
+            AppError::TooMany(m) => (
+                StatusCode::TOO_MANY_REQUESTS,
+                ApiError::new("too_many_jobs", m, None),
             ),
             AppError::BadRequest(m, field) => (
                 StatusCode::BAD_REQUEST,
@@ -94,6 +202,7 @@ impl From<JobsError> for AppError {
             e @ JobsError::NotCancellable(..) => {
                 AppError::Conflict("not_cancellable", e.to_string())
             }
+            e @ JobsError::TooManyJobs { .. } => AppError::TooMany(e.to_string()),
             e => AppError::Internal(e.to_string()),
         }
     }
@@ -151,6 +260,7 @@ struct SubmitQuery {
 
 async fn submit(
     State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
     q: Result<Query<SubmitQuery>, axum::extract::rejection::QueryRejection>,
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult<Response> {
@@ -158,16 +268,21 @@ async fn submit(
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             AppError::TooLarge(format!(
-                "the scenario exceeds the limit of {} bytes",
-                st.max_body_bytes
+                "max_body_bytes: the request body exceeds this server's limit of {} bytes (--max-body-bytes)",
+                st.limits.max_body_bytes
             ))
         } else {
             AppError::BadRequest(e.body_text(), None)
         }
     })?;
     let scenario = parse_scenario(&body).map_err(AppError::Invalid)?;
+    st.limits
+        .check_scenario(&scenario)
+        .map_err(AppError::Limit)?;
     let jobs = st.jobs.clone();
-    let job = blocking(move || Ok(jobs.submit(&scenario, q.priority)?)).await?;
+    let max_active = st.limits.max_jobs_per_user;
+    let job =
+        blocking(move || Ok(jobs.submit(&scenario, q.priority, &caller.user, max_active)?)).await?;
     let mut resp = (StatusCode::CREATED, Json(&job)).into_response();
     if let Ok(v) = HeaderValue::from_str(&job.links.self_) {
         resp.headers_mut().insert(header::LOCATION, v);
@@ -181,7 +296,11 @@ struct ListQuery {
     limit: Option<u32>,
 }
 
-async fn list(State(st): State<AppState>, Query(q): Query<ListQuery>) -> ApiResult<Json<JobList>> {
+async fn list(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Query(q): Query<ListQuery>,
+) -> ApiResult<Json<JobList>> {
     let state = match q.state.as_deref() {
         None | Some("") => None,
         Some(s) => Some(JobState::parse(s).ok_or_else(|| {
@@ -193,31 +312,52 @@ async fn list(State(st): State<AppState>, Query(q): Query<ListQuery>) -> ApiResu
     };
     let jobs = st.jobs.clone();
     let limit = q.limit.unwrap_or(100).min(10_000);
+    let owner = (!caller.admin).then_some(caller.user);
     Ok(Json(JobList {
-        jobs: blocking(move || Ok(jobs.list(state, limit)?)).await?,
+        jobs: blocking(move || Ok(jobs.list(state, owner.as_deref(), limit)?)).await?,
     }))
 }
 
-async fn job(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
-    let id = job_id(&id)?;
-    let jobs = st.jobs.clone();
-    Ok(Json(blocking(move || Ok(jobs.get(id)?)).await?).into_response())
+async fn job(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    let job = live(&st, &id, &caller).await?;
+    Ok(Json(job.to_job()).into_response())
 }
 
-async fn cancel(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
-    let id = job_id(&id)?;
+async fn cancel(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    let job = live(&st, &id, &caller).await?;
     let jobs = st.jobs.clone();
-    Ok(Json(blocking(move || Ok(jobs.cancel(id)?)).await?).into_response())
+    Ok(Json(blocking(move || Ok(jobs.cancel(job.id)?)).await?).into_response())
 }
 
-async fn live(st: &AppState, id: &str) -> ApiResult<Arc<crate::jobs::LiveJob>> {
+/// The job, if the caller may see it: in memory when it is (no store access,
+/// so status polls stay cheap), else loaded once from the store.
+async fn live(st: &AppState, id: &str, caller: &Caller) -> ApiResult<Arc<LiveJob>> {
     let id = job_id(id)?;
-    let jobs = st.jobs.clone();
-    blocking(move || {
-        jobs.live(id)?
-            .ok_or_else(|| AppError::NotFound(format!("no job {id}")))
-    })
-    .await
+    let job = match st.jobs.cached(id) {
+        Some(j) => j,
+        None => {
+            let jobs = st.jobs.clone();
+            blocking(move || {
+                jobs.live(id)?
+                    .ok_or_else(|| AppError::NotFound(format!("no job {id}")))
+            })
+            .await?
+        }
+    };
+    if !caller.may_access(job.owner.as_deref()) {
+        return Err(AppError::Forbidden(format!(
+            "job {id} belongs to another user"
+        )));
+    }
+    Ok(job)
 }
 
 #[derive(Deserialize)]
@@ -231,10 +371,11 @@ struct ForcesQuery {
 
 async fn forces(
     State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
     Query(q): Query<ForcesQuery>,
 ) -> ApiResult<Response> {
-    let job = live(&st, &id).await?;
+    let job = live(&st, &id, &caller).await?;
     let csv = match q.format.as_deref() {
         None | Some("json") => false,
         Some("csv") => true,
@@ -274,11 +415,12 @@ struct StreamQuery {
 
 async fn forces_stream(
     State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
     Query(q): Query<StreamQuery>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
-    let job = live(&st, &id).await?;
+    let job = live(&st, &id, &caller).await?;
     let last = match headers.get("last-event-id") {
         Some(v) => Some(
             v.to_str()
@@ -296,8 +438,12 @@ async fn forces_stream(
     Ok(stream::force_stream(job, last.map_or(0, |n| n + 1)).into_response())
 }
 
-async fn result(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
-    let id = job_id(&id)?;
+async fn result(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    let id = live(&st, &id, &caller).await?.id;
     let jobs = st.jobs.clone();
     let row = blocking(move || {
         jobs.store
@@ -315,8 +461,12 @@ async fn result(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult
     }
 }
 
-async fn mcap(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
-    let job = live(&st, &id).await?;
+async fn mcap(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> ApiResult<Response> {
+    let job = live(&st, &id, &caller).await?;
     let path = st.jobs.job_dir(job.id).mcap();
     let file = match tokio::fs::File::open(&path).await {
         Ok(f) => f,
@@ -353,9 +503,10 @@ async fn mcap(State(st): State<AppState>, Path(id): Path<String>) -> ApiResult<R
 
 async fn vtu(
     State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
     Path((id, file)): Path<(String, String)>,
 ) -> ApiResult<Response> {
-    let job = live(&st, &id).await?;
+    let job = live(&st, &id, &caller).await?;
     let k: u64 = file
         .strip_suffix(".vtu")
         .and_then(|k| k.parse().ok())
@@ -413,17 +564,27 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
             threads: args.threads_per_job.unwrap_or((cores / workers).max(1)),
             checkpoint_every_s: Some(args.checkpoint_interval_s).filter(|s| *s > 0.0),
             checkpoint_every_intervals: args.checkpoint_every_samples,
+            limits: Some(args.limits.clone()),
         },
     };
+    let auth_on = crate::auth::auth_enabled(args.auth, &args.bind);
+    tracing::info!(
+        "auth {} (bind {}); limits: {:?}",
+        if auth_on { "on: every route but /healthz needs a bearer token" } else { "off: every request acts as the admin `local`" },
+        args.bind,
+        args.limits
+    );
     tracing::info!(
         "{workers} concurrent job(s), {} thread(s) each, data in {}",
         cfg.exec.threads,
         args.data.display()
     );
-    let jobs = Jobs::start(Arc::new(store), args.data.clone(), cfg).map_err(|e| e.to_string())?;
+    let store = Arc::new(store);
+    let jobs = Jobs::start(store.clone(), args.data.clone(), cfg).map_err(|e| e.to_string())?;
     let state = AppState {
         jobs: jobs.clone(),
-        max_body_bytes: args.max_body_bytes,
+        auth: Arc::new(Auth::new(auth_on, store)),
+        limits: Arc::new(args.limits.clone()),
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

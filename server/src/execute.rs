@@ -21,6 +21,8 @@ pub struct ExecConfig {
     pub checkpoint_every_s: Option<f64>,
     /// Checkpoint every this many force intervals.
     pub checkpoint_every_intervals: Option<u64>,
+    /// A shared server's limits, checked on the built scene before its first step.
+    pub limits: Option<crate::limits::Limits>,
 }
 
 /// What the driver of a run hears and says. All optional.
@@ -30,6 +32,8 @@ pub trait Hooks {
     fn progress(&mut self, _p: &JobProgress) {}
     /// The run is built; `resumed_from` is the checkpoint's sample count when resumed.
     fn started(&mut self, _total_steps: u64, _resumed_from: Option<u64>) {}
+    /// The step this attempt starts from: a checkpoint's, or `None` for step 0.
+    fn resumed_step(&mut self, _step: Option<u64>) {}
     /// A checkpoint is on disk holding this many samples.
     fn checkpointed(&mut self, _forces_count: u64, _p: &JobProgress) {}
     fn cancel_requested(&self) -> bool {
@@ -47,6 +51,11 @@ pub enum Outcome {
     /// Stopped for shutdown with a checkpoint on disk; run it again with `resume`.
     Interrupted,
     Failed(String),
+}
+
+/// An I/O failure with the file it happened to: "PATH: cause".
+fn at<T, E: std::fmt::Display>(path: &std::path::Path, r: Result<T, E>) -> Result<T, Error> {
+    r.map_err(|e| format!("{}: {e}", path.display()).into())
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -92,12 +101,14 @@ impl Recorder<'_> {
         }
         let pending = std::mem::take(&mut self.pending);
         let r = self.mcap.forces(step, &pending);
+        let r = at(&self.files.mcap_partial(), r);
         self.try_io(r);
     }
 
     fn checkpoint(&mut self, sim: &Simulation) -> Result<(), Error> {
-        self.csv.flush()?;
-        self.csv.get_ref().sync_data()?;
+        let csv = self.files.forces_csv();
+        at(&csv, self.csv.flush())?;
+        at(&csv, self.csv.get_ref().sync_data())?;
         let cf = CheckpointFile {
             format: CHECKPOINT_FORMAT,
             sim: sim.checkpoint(),
@@ -108,9 +119,13 @@ impl Recorder<'_> {
             mcap_sequence: self.mcap.sequence.wrapping_add(1),
         };
         let bytes = encode_checkpoint(&cf)?;
-        self.mcap.checkpoint(sim.time_s, sim.step, &bytes)?;
-        self.mcap.sync()?;
-        write_atomic(&self.files.checkpoint(), &bytes)?;
+        let mcap = self.files.mcap_partial();
+        at(&mcap, self.mcap.checkpoint(sim.time_s, sim.step, &bytes))?;
+        at(&mcap, self.mcap.sync())?;
+        at(
+            &self.files.checkpoint(),
+            write_atomic(&self.files.checkpoint(), &bytes),
+        )?;
         self.last_ckpt = Instant::now();
         self.intervals_since_ckpt = 0;
         self.progress.wall_time_s = cf.wall_time_s;
@@ -137,7 +152,7 @@ impl Observer for Recorder<'_> {
         for s in samples {
             text.push_str(&forces_csv_row(s));
         }
-        let r = self.csv.write_all(text.as_bytes()).map_err(Error::from);
+        let r = at(&self.files.forces_csv(), self.csv.write_all(text.as_bytes()));
         self.try_io(r);
         self.forces_bytes += text.len() as u64;
         self.forces_count += samples.len() as u64;
@@ -179,7 +194,7 @@ impl Observer for Recorder<'_> {
 
     fn snapshot(&mut self, sim: &Simulation) {
         self.flush_pending(sim.step);
-        let r = self.mcap.snapshot(sim);
+        let r = at(&self.files.mcap_partial(), self.mcap.snapshot(sim));
         self.try_io(r);
         self.snapshots += 1;
         self.progress.snapshots = self.snapshots;
@@ -225,7 +240,7 @@ pub fn execute(
     };
     pool.install(|| match run_in_pool(scenario, files, cfg, resume, hooks) {
         Ok(o) => o,
-        Err(e) => Outcome::Failed(e.to_string()),
+        Err(e) => Outcome::Failed(format!("cannot write the run's output: {e}")),
     })
 }
 
@@ -243,7 +258,7 @@ fn run_in_pool(
     resume: bool,
     hooks: &mut (dyn Hooks + Send),
 ) -> Result<Outcome, Error> {
-    std::fs::create_dir_all(&files.dir)?;
+    at(&files.dir, std::fs::create_dir_all(&files.dir))?;
     if resume {
         if let Some(s) = finished_on_disk(files) {
             return Ok(Outcome::Succeeded(s));
@@ -254,6 +269,11 @@ fn run_in_pool(
         Ok(b) => b,
         Err(e) => return Ok(Outcome::Failed(format!("cannot build the scene: {e}"))),
     };
+    if let Some(limits) = &cfg.limits {
+        if let Err(e) = limits.check_built(&built) {
+            return Ok(Outcome::Failed(e.message));
+        }
+    }
     let meta = RunMeta::of(scenario, &built);
     let saved = if resume && files.checkpoint().exists() {
         match std::fs::read(files.checkpoint())
@@ -278,22 +298,31 @@ fn run_in_pool(
                 (c.forces_count, c.forces_bytes, c.snapshots, c.wall_time_s);
             let step = c.sim.step;
             built.sim.restore(c.sim)?;
-            let mut f = OpenOptions::new().write(true).open(files.forces_csv())?;
-            f.set_len(bytes)?;
-            f.seek(SeekFrom::End(0))?;
-            let mcap = McapSink::recover(&files.mcap_partial(), &meta, step, c.mcap_sequence)?;
+            let csv = files.forces_csv();
+            let mut f = at(&csv, OpenOptions::new().write(true).open(&csv))?;
+            at(&csv, f.set_len(bytes))?;
+            at(&csv, f.seek(SeekFrom::End(0)))?;
+            let mcap = at(
+                &files.mcap_partial(),
+                McapSink::recover(&files.mcap_partial(), &meta, step, c.mcap_sequence),
+            )?;
             (f, mcap, count, bytes, snaps, wall, Some(count))
         }
         None => {
             for p in [files.checkpoint(), files.result(), files.mcap()] {
                 let _ = std::fs::remove_file(p);
             }
-            let mut f = File::create(files.forces_csv())?;
-            f.write_all(FORCES_CSV_HEADER.as_bytes())?;
-            let mcap = McapSink::create(&files.mcap_partial(), &meta)?;
+            let csv = files.forces_csv();
+            let mut f = at(&csv, File::create(&csv))?;
+            at(&csv, f.write_all(FORCES_CSV_HEADER.as_bytes()))?;
+            let mcap = at(
+                &files.mcap_partial(),
+                McapSink::create(&files.mcap_partial(), &meta),
+            )?;
             (f, mcap, 0, FORCES_CSV_HEADER.len() as u64, 0, 0.0, None)
         }
     };
+    hooks.resumed_step(resumed.map(|_| built.sim.step));
     hooks.started(built.plan.total_steps, resumed);
     let kind = scenario.scene.kind();
     let mut sim = built.sim;
@@ -333,18 +362,22 @@ fn run_in_pool(
     if end.is_ok() && rec.stop == Some(Stop::Shutdown) {
         return Ok(Outcome::Interrupted);
     }
-    rec.csv.flush()?;
-    rec.csv.get_ref().sync_data()?;
+    let csv = files.forces_csv();
+    at(&csv, rec.csv.flush())?;
+    at(&csv, rec.csv.get_ref().sync_data())?;
     let wall = rec.wall();
     let Recorder { mcap, .. } = rec;
     let stop = rec.stop;
-    mcap.finish(&files.mcap_partial(), &files.mcap())?;
+    at(&files.mcap(), mcap.finish(&files.mcap_partial(), &files.mcap()))?;
     let outcome = match end {
         Err(e) => Outcome::Failed(e.to_string()),
         Ok(end) => {
             let summary = sim.summary(kind, wall);
-            crate::maps::write(&sim, scenario, &files.dir).map_err(std::io::Error::other)?;
-            write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?)?;
+            at(&files.dir, crate::maps::write(&sim, scenario, &files.dir))?;
+            at(
+                &files.result(),
+                write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?),
+            )?;
             if end == RunEnd::Stopped && stop == Some(Stop::Cancel) {
                 Outcome::Cancelled(summary)
             } else {
@@ -394,6 +427,7 @@ mod tests {
             threads: 2,
             checkpoint_every_s: None,
             checkpoint_every_intervals: Some(7),
+            limits: None,
         };
         let sc = scenario();
         let mut hooks = Counted(0);
@@ -450,6 +484,7 @@ mod tests {
             threads: 1,
             checkpoint_every_s: None,
             checkpoint_every_intervals: Some(5),
+            limits: None,
         };
         let sc = scenario();
         assert!(matches!(

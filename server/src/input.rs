@@ -1,7 +1,10 @@
 //! Reading a submitted scenario: JSON syntax and shape (with the JSON path of the
-//! offending value), then [`Scenario::validate`]. Building the scene (which can
-//! take a while) happens later, on the worker.
-use rockcut_proto::{FieldError, Scenario};
+//! offending value), then [`Scenario::validate`], then the cheap parts of the
+//! build that can still refuse an input (the tool meshes of a generic scene:
+//! an STL that decodes to no triangle is refused here, not on the worker).
+//! Building the rest of the scene (which can take a while) happens later, on
+//! the worker.
+use rockcut_proto::{FieldError, Scenario, Scene};
 
 /// Parse and validate. The error names the JSON path (`.` for the whole document).
 pub fn parse_scenario(bytes: &[u8]) -> Result<Scenario, FieldError> {
@@ -13,7 +16,26 @@ pub fn parse_scenario(bytes: &[u8]) -> Result<Scenario, FieldError> {
         FieldError::new(field_of(&path, &msg), msg)
     })?;
     scenario.validate()?;
+    check_tools(&scenario)?;
     Ok(scenario)
+}
+
+/// Build each tool of a generic scene (meshes are small); named scenes make
+/// their tools from already validated numbers.
+fn check_tools(s: &Scenario) -> Result<(), FieldError> {
+    let Scene::Generic(g) = &s.scene else {
+        return Ok(());
+    };
+    for (k, t) in g.tools.iter().enumerate() {
+        rockcut_engine::scene::tool_of(t, &format!("scene.tools[{k}]"), g.rock.contact.as_ref())
+            .map_err(|e| match e {
+                rockcut_engine::EngineError::Invalid { field, reason } => {
+                    FieldError::new(field, reason)
+                }
+                e => FieldError::new(format!("scene.tools[{k}]"), e.to_string()),
+            })?;
+    }
+    Ok(())
 }
 
 /// The path of the value to blame: for a missing field, the field itself.

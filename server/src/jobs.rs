@@ -33,6 +33,12 @@ pub enum JobsError {
     NotFound(u64),
     #[error("job {0} is {1} and can no longer be cancelled")]
     NotCancellable(u64, JobState),
+    #[error("max_jobs_per_user: {user} already has {active} queued or running job(s), this server's limit is {limit} (--max-jobs-per-user); wait for one to end or cancel one")]
+    TooManyJobs {
+        user: String,
+        active: u64,
+        limit: u64,
+    },
     #[error("store: {0}")]
     Store(#[from] rusqlite::Error),
 }
@@ -46,6 +52,8 @@ pub struct Status {
     pub started_s: Option<f64>,
     pub finished_s: Option<f64>,
     pub resumes: u32,
+    pub attempts: u32,
+    pub resumed_from_step: Option<u64>,
     /// Steps per second over the last progress interval (0 when not running).
     pub steps_per_s: f64,
     last_rate_point: Option<(u64, Instant)>,
@@ -58,6 +66,8 @@ pub struct LiveJob {
     pub kind: String,
     pub priority: i32,
     pub created_s: f64,
+    /// The submitting user (`None`: a job from before accounts, treated as `local`'s).
+    pub owner: Option<String>,
     pub status: Mutex<Status>,
     pub cancel: AtomicBool,
     pub forces: RwLock<Vec<ForceSample>>,
@@ -103,6 +113,9 @@ impl LiveJob {
             progress: s.progress,
             error: s.error,
             resumes: s.resumes,
+            attempts: s.attempts,
+            resumed_from_step: s.resumed_from_step,
+            owner: self.owner.clone(),
             links: JobLinks::for_id(self.id),
         }
     }
@@ -123,6 +136,8 @@ pub struct Jobs {
     live: Mutex<HashMap<u64, Arc<LiveJob>>>,
     shutdown: AtomicBool,
     workers: Mutex<Vec<std::thread::JoinHandle<()>>>,
+    /// Held from counting a user's active jobs to inserting the new one.
+    admission: Mutex<()>,
     pub steps_total: AtomicU64,
 }
 
@@ -146,6 +161,7 @@ impl Jobs {
             live: Mutex::new(HashMap::new()),
             shutdown: AtomicBool::new(false),
             workers: Mutex::new(Vec::new()),
+            admission: Mutex::new(()),
             steps_total: AtomicU64::new(0),
             cfg,
         });
@@ -170,18 +186,42 @@ impl Jobs {
         RunFiles::new(self.root.join("jobs").join(id.to_string()))
     }
 
-    pub fn submit(&self, scenario: &Scenario, priority: i32) -> Result<Job, JobsError> {
+    /// Queue a job of `owner`, unless they already have `max_active` queued or running.
+    pub fn submit(
+        &self,
+        scenario: &Scenario,
+        priority: i32,
+        owner: &str,
+        max_active: u64,
+    ) -> Result<Job, JobsError> {
         let json = serde_json::to_string(scenario).expect("a scenario serialises");
-        let id = self.store.insert(
-            &scenario.name,
-            scenario.scene.kind(),
-            priority,
-            &json,
-            now_s(),
-        )?;
+        let id = {
+            let _admit = self.admission.lock().unwrap_or_else(|p| p.into_inner());
+            let active = self.store.active_jobs_of(owner)?;
+            if active >= max_active {
+                return Err(JobsError::TooManyJobs {
+                    user: owner.to_string(),
+                    active,
+                    limit: max_active,
+                });
+            }
+            self.store.insert(
+                &scenario.name,
+                scenario.scene.kind(),
+                priority,
+                &json,
+                now_s(),
+                owner,
+            )?
+        };
         self.queue.lock().unwrap().push((priority, Reverse(id)));
         self.wake.notify_one();
         Ok(self.live(id)?.ok_or(JobsError::NotFound(id))?.to_job())
+    }
+
+    /// The job if it is in memory already (no store access).
+    pub fn cached(&self, id: u64) -> Option<Arc<LiveJob>> {
+        self.live.lock().unwrap().get(&id).cloned()
     }
 
     /// The job in memory, loaded from the store on first use.
@@ -232,8 +272,14 @@ impl Jobs {
         Ok(self.live(id)?.ok_or(JobsError::NotFound(id))?.to_job())
     }
 
-    pub fn list(&self, state: Option<JobState>, limit: u32) -> Result<Vec<Job>, JobsError> {
-        let rows = self.store.list(state, limit)?;
+    /// Jobs newest first; only `owner`'s when given.
+    pub fn list(
+        &self,
+        state: Option<JobState>,
+        owner: Option<&str>,
+        limit: u32,
+    ) -> Result<Vec<Job>, JobsError> {
+        let rows = self.store.list(state, owner, limit)?;
         let map = self.live.lock().unwrap();
         Ok(rows
             .into_iter()
@@ -345,6 +391,7 @@ impl Jobs {
             st.state = JobState::Running;
             st.started_s.get_or_insert(now_s());
             st.error = None;
+            st.attempts += 1;
             self.store
                 .set_running(id, st.started_s.unwrap_or_default())?;
         }
@@ -438,6 +485,13 @@ struct JobHooks<'a> {
 }
 
 impl Hooks for JobHooks<'_> {
+    fn resumed_step(&mut self, step: Option<u64>) {
+        self.job.lock().resumed_from_step = step;
+        if let Err(e) = self.jobs.store.set_resumed_from(self.job.id, step) {
+            tracing::error!("job {}: {e}", self.job.id);
+        }
+    }
+
     fn started(&mut self, total_steps: u64, resumed_from: Option<u64>) {
         let keep = resumed_from.unwrap_or(0);
         if (self.job.forces().len() as u64) < keep {
@@ -518,6 +572,7 @@ fn live_of(row: JobRow, forces: Vec<ForceSample>) -> LiveJob {
         kind: row.kind,
         priority: row.priority,
         created_s: row.created_s,
+        owner: row.owner,
         status: Mutex::new(Status {
             state: row.state,
             progress: row.progress,
@@ -525,6 +580,8 @@ fn live_of(row: JobRow, forces: Vec<ForceSample>) -> LiveJob {
             started_s: row.started_s,
             finished_s: row.finished_s,
             resumes: row.resumes,
+            attempts: row.attempts,
+            resumed_from_step: row.resumed_from_step,
             steps_per_s: 0.0,
             last_rate_point: None,
         }),
@@ -547,6 +604,9 @@ fn job_of_row(r: &JobRow) -> Job {
         progress: r.progress.clone(),
         error: r.error.clone(),
         resumes: r.resumes,
+        attempts: r.attempts,
+        resumed_from_step: r.resumed_from_step,
+        owner: r.owner.clone(),
         links: JobLinks::for_id(r.id),
     }
 }

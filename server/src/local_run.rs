@@ -58,6 +58,7 @@ pub fn run(scenario_path: &Path, out: &Path, threads: usize, quiet: bool) -> Res
         threads,
         checkpoint_every_s: None,
         checkpoint_every_intervals: None,
+        limits: None,
     };
     let files = RunFiles::new(out);
     let outcome = execute(&scenario, &files, &cfg, false, &mut hooks);

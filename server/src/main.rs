@@ -3,18 +3,23 @@
 //! Map: `api` (routes, handlers, errors) · `stream` (SSE) · `jobs` (queue,
 //! workers, cancel) · `store` (SQLite) · `execute` (one run into a directory) ·
 //! `snapshots` (MCAP, checkpoint encoding) · `vtk` · `input` (scenario parsing) ·
-//! `local_run` · `dashboard` · `openapi` · `bench`.
+//! `local_run` · `dashboard` · `openapi` · `bench` · `auth` (tokens, callers) ·
+//! `limits` (what one job may ask).
 use clap::{Parser, Subcommand};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod api;
+mod auth;
 mod bench;
 mod dashboard;
 mod execute;
+#[cfg(test)]
+mod fuzz_tests;
 mod input;
 mod jobs;
+mod limits;
 mod local_run;
 mod maps;
 mod openapi;
@@ -56,15 +61,22 @@ pub struct ServeArgs {
     /// Also checkpoint every this many force intervals.
     #[arg(long, env = "ROCKCUT_CHECKPOINT_EVERY_SAMPLES")]
     pub checkpoint_every_samples: Option<u64>,
-    /// Largest accepted request body, bytes.
-    #[arg(long, env = "ROCKCUT_MAX_BODY_BYTES", default_value_t = 8 << 20)]
-    pub max_body_bytes: usize,
+    /// Require bearer tokens (default: on when binding beyond loopback).
+    #[arg(long, env = "ROCKCUT_AUTH", value_enum)]
+    pub auth: Option<auth::AuthMode>,
+    #[command(flatten)]
+    pub limits: limits::Limits,
 }
 
 #[derive(Subcommand)]
 enum Command {
     /// Serve the HTTP API, the dashboard and the job queue.
     Serve(ServeArgs),
+    /// API tokens of a server's data directory.
+    Token {
+        #[command(subcommand)]
+        command: auth::TokenCommand,
+    },
     /// Run one scenario without HTTP; writes result.json, forces.csv, snapshots.mcap.
     Run {
         scenario: PathBuf,
@@ -118,6 +130,7 @@ fn try_main(cli: Cli) -> Result<(), String> {
                 .init();
             api::serve(args)
         }
+        Command::Token { command } => auth::token_command(command),
         Command::Run {
             scenario,
             out,

@@ -121,7 +121,42 @@ fn components() -> Map<String, Value> {
     out
 }
 
+/// 401 and 403 on every route that takes a token (403 only on one job's routes),
+/// and the bearer scheme, which `/healthz` alone does without.
+fn secure(doc: &mut Value) {
+    let Some(paths) = doc.get_mut("paths").and_then(Value::as_object_mut) else {
+        return;
+    };
+    for (path, item) in paths.iter_mut() {
+        let Some(ops) = item.as_object_mut() else {
+            continue;
+        };
+        for op in ops.values_mut() {
+            if path == "/healthz" {
+                op["security"] = json!([]);
+                continue;
+            }
+            let r = &mut op["responses"];
+            r["401"] = error_response("No or an unknown API token (servers with auth on)");
+            if path.starts_with("/v1/jobs/{id}") {
+                r["403"] = error_response("The job belongs to another user");
+            }
+        }
+    }
+    doc["security"] = json!([{ "bearer": [] }]);
+    doc["components"]["securitySchemes"] = json!({
+        "bearer": { "type": "http", "scheme": "bearer",
+            "description": "An API token from `rockcut-server token create`. Needed when the server runs with auth on (the default off loopback)." }
+    });
+}
+
 pub fn document() -> Value {
+    let mut doc = paths_document();
+    secure(&mut doc);
+    doc
+}
+
+fn paths_document() -> Value {
     let id = id_param();
     json!({
         "openapi": "3.1.0",
@@ -133,7 +168,9 @@ pub fn document() -> Value {
                     "parameters": [{ "name": "priority", "in": "query", "schema": { "type": "integer", "default": 0 } }],
                     "requestBody": { "required": true, "content": { "application/json": { "schema": reference("Scenario") } } },
                     "responses": { "201": json_response("The queued job", "Job"),
-                        "413": error_response("Body too large"), "422": error_response("Invalid scenario; `field` names the JSON path") } },
+                        "413": error_response("Body above --max-body-bytes"),
+                        "422": error_response("Invalid scenario (code invalid_scenario) or over a per-job limit (code limit_exceeded, the message names it); `field` names the JSON path"),
+                        "429": error_response("The user has --max-jobs-per-user queued or running jobs") } },
                 "get": { "summary": "List jobs, newest first", "operationId": "listJobs",
                     "parameters": [{ "name": "state", "in": "query", "schema": reference("JobState") },
                                    { "name": "limit", "in": "query", "schema": { "type": "integer", "default": 100 } }],
@@ -453,6 +490,9 @@ mod tests {
             },
             error: None,
             resumes: 0,
+            attempts: 1,
+            resumed_from_step: Some(10),
+            owner: Some("ada".into()),
             links: JobLinks::for_id(7),
         };
         fits("Job", serde_json::to_value(&job).unwrap());

@@ -1,7 +1,11 @@
 //! The embedded SQLite store `DIR/rockcut.sqlite`: jobs (scenario, state,
-//! progress, result) and the force index (sample count and byte offset of
-//! `forces.csv` at every checkpoint). WAL journal: a committed change survives a
-//! crash of the process.
+//! progress, result, owner), the force index (sample count and byte offset of
+//! `forces.csv` at every checkpoint), users and the hashes of their API tokens.
+//! WAL journal: a committed change survives a crash of the process.
+//!
+//! Migrations are additive and run at every open: a database written by an
+//! older build gains the new columns and tables (its jobs have no owner, which
+//! reads as `local`) and keeps working.
 use rockcut_proto::{JobProgress, JobState};
 use rusqlite::{params, Connection, OptionalExtension};
 use std::path::Path;
@@ -27,6 +31,19 @@ pub struct JobRow {
     /// Samples of the force history known safe on disk (at the last checkpoint, or all when final).
     pub forces_count: u64,
     pub resumes: u32,
+    /// Times a worker started the job.
+    pub attempts: u32,
+    /// Step the latest attempt resumed from (none: it started at step 0).
+    pub resumed_from_step: Option<u64>,
+    /// Submitting user; `None` for jobs of a database from before accounts.
+    pub owner: Option<String>,
+}
+
+/// A token's holder, as the auth layer sees it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct TokenOwner {
+    pub user: String,
+    pub admin: bool,
 }
 
 pub struct Store {
@@ -60,9 +77,42 @@ CREATE TABLE IF NOT EXISTS force_index (
     csv_bytes INTEGER NOT NULL,
     PRIMARY KEY (job_id, samples)
 );
+CREATE TABLE IF NOT EXISTS users (
+    name TEXT PRIMARY KEY,
+    created_s REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS tokens (
+    hash TEXT PRIMARY KEY,
+    user TEXT NOT NULL REFERENCES users(name),
+    admin INTEGER NOT NULL,
+    created_s REAL NOT NULL
+);
 ";
 
-const COLUMNS: &str = "id, name, kind, state, priority, scenario, created_s, started_s, finished_s, error, progress, result, forces_count, resumes";
+/// Columns added after the first release: (name, declaration).
+const ADDED_COLUMNS: [(&str, &str); 3] = [
+    ("owner", "TEXT"),
+    ("attempts", "INTEGER NOT NULL DEFAULT 0"),
+    ("resumed_from_step", "INTEGER"),
+];
+
+/// Bring an existing database up to date (idempotent).
+fn migrate(c: &Connection) -> Result<()> {
+    c.execute_batch(SCHEMA)?;
+    let have: Vec<String> = {
+        let mut stmt = c.prepare("SELECT name FROM pragma_table_info('jobs')")?;
+        let rows = stmt.query_map([], |r| r.get(0))?;
+        rows.collect::<Result<_>>()?
+    };
+    for (name, decl) in ADDED_COLUMNS {
+        if !have.iter().any(|h| h == name) {
+            c.execute_batch(&format!("ALTER TABLE jobs ADD COLUMN {name} {decl}"))?;
+        }
+    }
+    c.execute_batch("CREATE INDEX IF NOT EXISTS jobs_owner_state ON jobs(owner, state);")
+}
+
+const COLUMNS: &str = "id, name, kind, state, priority, scenario, created_s, started_s, finished_s, error, progress, result, forces_count, resumes, attempts, resumed_from_step, owner";
 
 fn row_of(r: &rusqlite::Row) -> Result<JobRow> {
     let state: String = r.get(3)?;
@@ -84,6 +134,9 @@ fn row_of(r: &rusqlite::Row) -> Result<JobRow> {
         result_json: r.get(11)?,
         forces_count: r.get::<_, i64>(12)? as u64,
         resumes: r.get::<_, i64>(13)? as u32,
+        attempts: r.get::<_, i64>(14)? as u32,
+        resumed_from_step: r.get::<_, Option<i64>>(15)?.map(|s| s as u64),
+        owner: r.get(16)?,
     })
 }
 
@@ -91,7 +144,7 @@ impl Store {
     pub fn open(path: &Path) -> Result<Store> {
         let conn = Connection::open(path)?;
         conn.busy_timeout(std::time::Duration::from_secs(10))?;
-        conn.execute_batch(SCHEMA)?;
+        migrate(&conn)?;
         Ok(Store {
             conn: Mutex::new(conn),
         })
@@ -100,7 +153,7 @@ impl Store {
     #[cfg(test)]
     pub fn in_memory() -> Result<Store> {
         let conn = Connection::open_in_memory()?;
-        conn.execute_batch(SCHEMA)?;
+        migrate(&conn)?;
         Ok(Store {
             conn: Mutex::new(conn),
         })
@@ -118,13 +171,60 @@ impl Store {
         priority: i32,
         scenario_json: &str,
         created_s: f64,
+        owner: &str,
     ) -> Result<u64> {
         self.with(|c| {
             c.execute(
-                "INSERT INTO jobs (name, kind, state, priority, scenario, created_s) VALUES (?1, ?2, 'queued', ?3, ?4, ?5)",
-                params![name, kind, priority, scenario_json, created_s],
+                "INSERT INTO jobs (name, kind, state, priority, scenario, created_s, owner) VALUES (?1, ?2, 'queued', ?3, ?4, ?5, ?6)",
+                params![name, kind, priority, scenario_json, created_s, owner],
             )?;
             Ok(c.last_insert_rowid() as u64)
+        })
+    }
+
+    /// Jobs of `owner` that are queued or running (a job of a pre-accounts
+    /// database counts as `local`'s).
+    pub fn active_jobs_of(&self, owner: &str) -> Result<u64> {
+        self.with(|c| {
+            c.query_row(
+                "SELECT COUNT(*) FROM jobs WHERE COALESCE(owner, 'local') = ?1 AND state IN ('queued', 'running')",
+                [owner],
+                |r| r.get::<_, i64>(0),
+            )
+            .map(|n| n as u64)
+        })
+    }
+
+    /// Record a new token of `user` by its hash (the token itself is never stored).
+    pub fn add_token(&self, user: &str, admin: bool, hash: &str, created_s: f64) -> Result<()> {
+        self.with(|c| {
+            let tx = c.unchecked_transaction()?;
+            tx.execute(
+                "INSERT OR IGNORE INTO users (name, created_s) VALUES (?1, ?2)",
+                params![user, created_s],
+            )?;
+            tx.execute(
+                "INSERT INTO tokens (hash, user, admin, created_s) VALUES (?1, ?2, ?3, ?4)",
+                params![hash, user, admin as i64, created_s],
+            )?;
+            tx.commit()
+        })
+    }
+
+    /// The holder of the token with this hash.
+    pub fn token_owner(&self, hash: &str) -> Result<Option<TokenOwner>> {
+        self.with(|c| {
+            c.query_row(
+                "SELECT user, admin FROM tokens WHERE hash = ?1",
+                [hash],
+                |r| {
+                    Ok(TokenOwner {
+                        user: r.get(0)?,
+                        admin: r.get::<_, i64>(1)? != 0,
+                    })
+                },
+            )
+            .optional()
         })
     }
 
@@ -139,13 +239,18 @@ impl Store {
         })
     }
 
-    /// Jobs newest first, optionally of one state.
-    pub fn list(&self, state: Option<JobState>, limit: u32) -> Result<Vec<JobRow>> {
+    /// Jobs newest first, optionally of one state and of one owner.
+    pub fn list(
+        &self,
+        state: Option<JobState>,
+        owner: Option<&str>,
+        limit: u32,
+    ) -> Result<Vec<JobRow>> {
         self.with(|c| {
             let mut stmt = c.prepare(&format!(
-                "SELECT {COLUMNS} FROM jobs WHERE (?1 IS NULL OR state = ?1) ORDER BY id DESC LIMIT ?2"
+                "SELECT {COLUMNS} FROM jobs WHERE (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR COALESCE(owner, 'local') = ?2) ORDER BY id DESC LIMIT ?3"
             ))?;
-            let rows = stmt.query_map(params![state.map(|s| s.as_str()), limit], row_of)?;
+            let rows = stmt.query_map(params![state.map(|s| s.as_str()), owner, limit], row_of)?;
             rows.collect()
         })
     }
@@ -172,9 +277,21 @@ impl Store {
         })
     }
 
+    /// A worker takes the job: one more attempt.
     pub fn set_running(&self, id: u64, started_s: f64) -> Result<()> {
         self.with(|c| {
-            c.execute("UPDATE jobs SET state = 'running', started_s = COALESCE(started_s, ?2) WHERE id = ?1", params![id as i64, started_s])?;
+            c.execute("UPDATE jobs SET state = 'running', attempts = attempts + 1, started_s = COALESCE(started_s, ?2) WHERE id = ?1", params![id as i64, started_s])?;
+            Ok(())
+        })
+    }
+
+    /// The current attempt starts from this step (`None`: from the beginning).
+    pub fn set_resumed_from(&self, id: u64, step: Option<u64>) -> Result<()> {
+        self.with(|c| {
+            c.execute(
+                "UPDATE jobs SET resumed_from_step = ?2 WHERE id = ?1",
+                params![id as i64, step.map(|s| s as i64)],
+            )?;
             Ok(())
         })
     }
@@ -274,9 +391,9 @@ mod tests {
     #[test]
     fn lifecycle() {
         let s = Store::in_memory().unwrap();
-        let a = s.insert("a", "generic", 0, "{}", 1.0).unwrap();
-        let b = s.insert("b", "generic", 5, "{}", 2.0).unwrap();
-        let c = s.insert("c", "generic", 0, "{}", 3.0).unwrap();
+        let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        let b = s.insert("b", "generic", 5, "{}", 2.0, "bob").unwrap();
+        let c = s.insert("c", "generic", 0, "{}", 3.0, "ada").unwrap();
         assert_eq!(s.queued().unwrap(), vec![(b, 5), (a, 0), (c, 0)]);
         s.set_running(a, 10.0).unwrap();
         s.checkpointed(
@@ -310,8 +427,53 @@ mod tests {
         assert!(
             counts.contains(&(JobState::Succeeded, 1)) && counts.contains(&(JobState::Queued, 2))
         );
-        assert_eq!(s.list(Some(JobState::Succeeded), 10).unwrap()[0].id, b);
-        assert_eq!(s.list(None, 10).unwrap().len(), 3);
+        assert_eq!(s.list(Some(JobState::Succeeded), None, 10).unwrap()[0].id, b);
+        assert_eq!(s.list(None, None, 10).unwrap().len(), 3);
+        let ada: Vec<u64> = s.list(None, Some("ada"), 10).unwrap().iter().map(|r| r.id).collect();
+        assert_eq!(ada, vec![c, a]);
+        assert_eq!(s.active_jobs_of("ada").unwrap(), 2);
+        assert_eq!(s.active_jobs_of("bob").unwrap(), 0, "b has finished");
+        assert_eq!(s.get(a).unwrap().unwrap().attempts, 1);
         assert!(s.get(999).unwrap().is_none());
+    }
+
+    #[test]
+    fn tokens_by_hash() {
+        let s = Store::in_memory().unwrap();
+        s.add_token("ada", true, "h1", 1.0).unwrap();
+        s.add_token("ada", false, "h2", 2.0).unwrap();
+        assert_eq!(
+            s.token_owner("h1").unwrap(),
+            Some(TokenOwner { user: "ada".into(), admin: true })
+        );
+        assert!(!s.token_owner("h2").unwrap().unwrap().admin);
+        assert!(s.token_owner("nope").unwrap().is_none());
+        assert!(s.add_token("bob", false, "h1", 3.0).is_err(), "hashes are unique");
+    }
+
+    /// A database written before accounts existed opens, gains the new columns,
+    /// and its jobs read as `local`'s.
+    #[test]
+    fn old_database_is_migrated() {
+        let dir = std::env::temp_dir().join(format!("rockcut-migrate-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("old.sqlite");
+        {
+            let c = Connection::open(&path).unwrap();
+            c.execute_batch(
+                "CREATE TABLE jobs (id INTEGER PRIMARY KEY AUTOINCREMENT, name TEXT NOT NULL, kind TEXT NOT NULL, state TEXT NOT NULL, priority INTEGER NOT NULL, scenario TEXT NOT NULL, created_s REAL NOT NULL, started_s REAL, finished_s REAL, error TEXT, progress TEXT, result TEXT, forces_count INTEGER NOT NULL DEFAULT 0, resumes INTEGER NOT NULL DEFAULT 0);
+                 INSERT INTO jobs (name, kind, state, priority, scenario, created_s) VALUES ('old', 'generic', 'queued', 0, '{}', 1.0);",
+            )
+            .unwrap();
+        }
+        for _ in 0..2 {
+            let s = Store::open(&path).unwrap();
+            let row = s.get(1).unwrap().unwrap();
+            assert_eq!((row.name.as_str(), row.owner, row.attempts), ("old", None, 0));
+            assert_eq!(s.active_jobs_of("local").unwrap(), 1);
+            assert_eq!(s.list(None, Some("local"), 10).unwrap().len(), 1);
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -65,15 +65,24 @@ pub fn write_json(dir: &Path, name: &str, v: &serde_json::Value) -> PathBuf {
 pub struct Server {
     child: Child,
     pub url: String,
+    /// Sent as `Authorization: Bearer` by `get`, `post` and the client.
+    pub token: Option<String>,
 }
 
 impl Server {
     pub fn start(data: &Path, extra: &[&str]) -> Server {
+        let mut args = vec!["--bind", "127.0.0.1:0"];
+        args.extend_from_slice(extra);
+        Server::start_args(data, &args)
+    }
+
+    /// `serve --data DATA --threads-per-job 1 ARGS...` (ARGS must give --bind).
+    pub fn start_args(data: &Path, args: &[&str]) -> Server {
         let mut child = Command::new(server_bin())
-            .args(["serve", "--bind", "127.0.0.1:0", "--data"])
+            .args(["serve", "--data"])
             .arg(data)
             .args(["--threads-per-job", "1"])
-            .args(extra)
+            .args(args)
             .env("RUST_LOG", "info")
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -84,7 +93,8 @@ impl Server {
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines().map_while(Result::ok) {
                 if let Some(u) = line.split_whitespace().find(|w| w.starts_with("http://")) {
-                    let _ = tx.send(u.to_string());
+                    // A server on every interface is reached over loopback.
+                    let _ = tx.send(u.replace("http://0.0.0.0:", "http://127.0.0.1:"));
                 }
             }
         });
@@ -95,7 +105,42 @@ impl Server {
                 panic!("the server did not print its address");
             }
         };
-        Server { child, url }
+        Server {
+            child,
+            url,
+            token: None,
+        }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// SIGTERM, then wait (at most `secs`) for the process to exit; its exit code.
+    pub fn terminate(&mut self, secs: u64) -> Option<i32> {
+        let st = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(st.success(), "kill -TERM failed");
+        let t = Instant::now();
+        loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return s.code();
+            }
+            assert!(
+                t.elapsed() < Duration::from_secs(secs),
+                "the server did not stop within {secs} s of SIGTERM"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+
+    fn authed(&self, rb: reqwest::blocking::RequestBuilder) -> reqwest::blocking::RequestBuilder {
+        match &self.token {
+            Some(t) => rb.bearer_auth(t),
+            None => rb,
+        }
     }
 
     /// SIGKILL: a crash, no checkpoint, no cleanup.
@@ -105,7 +150,9 @@ impl Server {
     }
 
     pub fn get(&self, path: &str) -> reqwest::blocking::Response {
-        http().get(format!("{}{path}", self.url)).send().unwrap()
+        self.authed(http().get(format!("{}{path}", self.url)))
+            .send()
+            .unwrap()
     }
 
     pub fn json(&self, path: &str) -> serde_json::Value {
@@ -119,8 +166,7 @@ impl Server {
         path: &str,
         body: impl Into<reqwest::blocking::Body>,
     ) -> reqwest::blocking::Response {
-        http()
-            .post(format!("{}{path}", self.url))
+        self.authed(http().post(format!("{}{path}", self.url)))
             .body(body)
             .send()
             .unwrap()
@@ -173,7 +219,15 @@ impl Server {
 
     /// Run the client against this server.
     pub fn client(&self, args: &[&str]) -> Output {
-        client_with(&self.url, args)
+        let mut cmd = Command::new(client_bin());
+        cmd.arg("--server").arg(&self.url).args(args);
+        cmd.env_remove("ROCKCUT_TOKEN")
+            .env_remove("ROCKCUT_CONFIG")
+            .env("XDG_CONFIG_HOME", "/nonexistent");
+        if let Some(t) = &self.token {
+            cmd.env("ROCKCUT_TOKEN", t);
+        }
+        run_client(cmd, args)
     }
 }
 
@@ -191,12 +245,13 @@ pub fn http() -> reqwest::blocking::Client {
 }
 
 pub fn client_with(url: &str, args: &[&str]) -> Output {
-    let out = Command::new(client_bin())
-        .arg("--server")
-        .arg(url)
-        .args(args)
-        .output()
-        .expect("run rockcut");
+    let mut cmd = Command::new(client_bin());
+    cmd.arg("--server").arg(url).args(args);
+    run_client(cmd, args)
+}
+
+pub fn run_client(mut cmd: Command, args: &[&str]) -> Output {
+    let out = cmd.output().expect("run rockcut");
     eprintln!(
         "$ rockcut {} -> {:?}\n{}",
         args.join(" "),

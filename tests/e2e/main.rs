@@ -4,6 +4,7 @@
 //! (tests/setup.sh); without them those checks are skipped, unless
 //! `ROCKCUT_E2E_STRICT=1`, which makes them fail.
 mod harness;
+mod safety;
 
 use harness::*;
 use serde_json::{json, Value};
@@ -251,6 +252,15 @@ fn restart_mid_job_resumes_identically() {
     let job = s.wait_final(id, 180);
     assert_eq!(job["state"], "succeeded", "{job}");
     assert_eq!(job["resumes"], 1, "resumed once");
+    assert_eq!(
+        job["attempts"], 2,
+        "started once before the crash and once after: never twice at the same time"
+    );
+    let from = job["resumed_from_step"]
+        .as_u64()
+        .expect("the second attempt started from a checkpoint, not from step 0");
+    assert!(from > 0 && from < job["progress"]["total_steps"].as_u64().unwrap());
+    assert_eq!(s.json("/v1/jobs")["jobs"].as_array().unwrap().len(), 1);
     assert!(
         !ckpt.exists(),
         "the checkpoint is removed when the job ends"

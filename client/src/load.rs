@@ -1,0 +1,424 @@
+//! `rockcut load`: many watchers on one server while jobs run.
+//!
+//! Two phases over the same scenario, each: submit `--jobs` copies, wait until
+//! all run, measure for `--duration-s`, cancel them. The first phase has no
+//! other traffic (the baseline); in the second, `--pollers` clients each GET a
+//! job's status every `--poll-interval-ms` and `--streamers` clients follow
+//! force streams (from sample 0, reconnecting with `Last-Event-ID`). Throughput
+//! is Σ particles × steps advanced / wall time over each window. Loopback
+//! servers only; every loop ends at the deadline or after
+//! `--max-requests-per-client`.
+use crate::http::{Api, CliError, Result};
+use rockcut_proto::{Job, RunSummary};
+use serde_json::json;
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct LoadArgs {
+    /// Scenario of the jobs (long enough to outlast both windows).
+    pub scenario: PathBuf,
+    /// Jobs running at once in each phase.
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// Clients polling job status.
+    #[arg(long, default_value_t = 50)]
+    pub pollers: usize,
+    /// Clients following force streams.
+    #[arg(long, default_value_t = 20)]
+    pub streamers: usize,
+    /// Length of each measured window, s.
+    #[arg(long, default_value_t = 60.0)]
+    pub duration_s: f64,
+    /// Pause between one poller's requests, ms.
+    #[arg(long, default_value_t = 100)]
+    pub poll_interval_ms: u64,
+    /// Upper bound on requests (or stream connections) per client.
+    #[arg(long, default_value_t = 100_000)]
+    pub max_requests_per_client: u64,
+    /// Skip the unloaded baseline phase.
+    #[arg(long)]
+    pub no_baseline: bool,
+}
+
+fn other(e: impl std::fmt::Display) -> CliError {
+    CliError::Other(e.to_string())
+}
+
+/// Only addresses on this machine are load-tested.
+fn is_loopback(base: &str) -> bool {
+    let rest = base
+        .strip_prefix("http://")
+        .or_else(|| base.strip_prefix("https://"))
+        .unwrap_or(base);
+    let host = rest.split('/').next().unwrap_or("");
+    let host = if let Some(h) = host.strip_prefix('[') {
+        h.split(']').next().unwrap_or("")
+    } else {
+        host.rsplit_once(':').map_or(host, |(h, _)| h)
+    };
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let k = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[k.clamp(1, sorted.len()) - 1]
+}
+
+struct Phase {
+    particle_steps_per_s: f64,
+    steps: Vec<u64>,
+    window_s: f64,
+}
+
+fn submit_all(api: &Api, body: &[u8], n: usize) -> Result<Vec<u64>> {
+    (0..n)
+        .map(|_| {
+            let j: Job = api.post_json("/v1/jobs", body.to_vec())?;
+            Ok(j.id)
+        })
+        .collect()
+}
+
+fn wait_running(api: &Api, ids: &[u64]) -> Result<()> {
+    let t = Instant::now();
+    loop {
+        let mut all = true;
+        for id in ids {
+            let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
+            if j.state.is_terminal() {
+                return Err(other(format!(
+                    "job {id} ended ({}) before the window: use a longer scenario",
+                    j.state
+                )));
+            }
+            all &= j.state == rockcut_proto::JobState::Running && j.progress.step > 0;
+        }
+        if all {
+            return Ok(());
+        }
+        if t.elapsed() > Duration::from_secs(600) {
+            return Err(other("jobs did not start within 600 s"));
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+fn steps_of(api: &Api, ids: &[u64]) -> Result<Vec<u64>> {
+    ids.iter()
+        .map(|id| Ok(api.json::<Job>(&format!("/v1/jobs/{id}"))?.progress.step))
+        .collect()
+}
+
+/// Cancel, wait for the end, and read the particle counts from the results.
+fn finish(api: &Api, ids: &[u64]) -> Result<Vec<u64>> {
+    for id in ids {
+        let _: Job = api.post_json(&format!("/v1/jobs/{id}/cancel"), Vec::new())?;
+    }
+    let mut particles = Vec::new();
+    for id in ids {
+        let t = Instant::now();
+        loop {
+            let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
+            if j.state.is_terminal() {
+                break;
+            }
+            if t.elapsed() > Duration::from_secs(120) {
+                return Err(other(format!("job {id} did not stop")));
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let r: RunSummary = api.json(&format!("/v1/jobs/{id}/result"))?;
+        particles.push(r.particles as u64);
+    }
+    Ok(particles)
+}
+
+#[derive(Default)]
+struct Tally {
+    latencies_ms: Mutex<Vec<f64>>,
+    errors: AtomicU64,
+    error_samples: Mutex<Vec<String>>,
+    stream_events: AtomicU64,
+    stream_samples: AtomicU64,
+    stream_connections: AtomicU64,
+}
+
+impl Tally {
+    fn error(&self, what: String) {
+        self.errors.fetch_add(1, Ordering::Relaxed);
+        let mut s = self.error_samples.lock().unwrap_or_else(|p| p.into_inner());
+        if s.len() < 10 {
+            s.push(what);
+        }
+    }
+}
+
+fn poller(
+    api: &Api,
+    ids: &[u64],
+    k: usize,
+    args: &LoadArgs,
+    until: Instant,
+    tally: &Tally,
+) {
+    let client = reqwest::blocking::Client::builder()
+        .timeout(Duration::from_secs(10))
+        .default_headers(auth_headers(api))
+        .build()
+        .expect("http client");
+    let mut lat = Vec::new();
+    let mut n = 0;
+    while Instant::now() < until && n < args.max_requests_per_client {
+        let id = ids[(k + n as usize) % ids.len()];
+        let t = Instant::now();
+        match client.get(format!("{}/v1/jobs/{id}", api.base)).send() {
+            Ok(r) if r.status().is_success() => match r.bytes() {
+                Ok(_) => lat.push(t.elapsed().as_secs_f64() * 1e3),
+                Err(e) => tally.error(format!("status body: {e}")),
+            },
+            Ok(r) => tally.error(format!("status: HTTP {}", r.status())),
+            Err(e) => tally.error(format!("status: {e}")),
+        }
+        n += 1;
+        std::thread::sleep(Duration::from_millis(args.poll_interval_ms));
+    }
+    tally
+        .latencies_ms
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .extend(lat);
+}
+
+fn auth_headers(api: &Api) -> reqwest::header::HeaderMap {
+    let mut h = reqwest::header::HeaderMap::new();
+    if let Some(t) = &api.token {
+        if let Ok(v) = reqwest::header::HeaderValue::from_str(&format!("Bearer {t}")) {
+            h.insert(reqwest::header::AUTHORIZATION, v);
+        }
+    }
+    h
+}
+
+/// Follow one job's stream until `stop`, checking that batches are contiguous.
+fn streamer(api: &Api, id: u64, args: &LoadArgs, stop: &AtomicBool, tally: &Tally) {
+    let client = reqwest::blocking::Client::builder()
+        .connect_timeout(Duration::from_secs(10))
+        .default_headers(auth_headers(api))
+        .build()
+        .expect("http client");
+    let mut next = 0u64;
+    let mut connections = 0;
+    while !stop.load(Ordering::Relaxed) && connections < args.max_requests_per_client {
+        connections += 1;
+        tally.stream_connections.fetch_add(1, Ordering::Relaxed);
+        let mut req = client.get(format!("{}/v1/jobs/{id}/forces/stream", api.base));
+        if next > 0 {
+            req = req.header("Last-Event-ID", (next - 1).to_string());
+        }
+        let resp = match req.send() {
+            Ok(r) if r.status().is_success() => r,
+            Ok(r) => {
+                tally.error(format!("stream: HTTP {}", r.status()));
+                std::thread::sleep(Duration::from_millis(500));
+                continue;
+            }
+            Err(e) => {
+                tally.error(format!("stream: {e}"));
+                std::thread::sleep(Duration::from_millis(500));
+                continue;
+            }
+        };
+        let (mut event, mut data) = (String::new(), String::new());
+        for line in BufReader::new(resp).lines() {
+            let Ok(line) = line else { break };
+            if line.is_empty() {
+                if event == "forces" {
+                    match serde_json::from_str::<rockcut_proto::ForceBatch>(&data) {
+                        Ok(b) if b.first == next => {
+                            next += b.samples.len() as u64;
+                            tally.stream_events.fetch_add(1, Ordering::Relaxed);
+                            tally
+                                .stream_samples
+                                .fetch_add(b.samples.len() as u64, Ordering::Relaxed);
+                        }
+                        Ok(b) => {
+                            tally.error(format!("stream: batch at {} after {next}", b.first));
+                            next = b.first + b.samples.len() as u64;
+                        }
+                        Err(e) => tally.error(format!("stream event: {e}")),
+                    }
+                } else if event == "end" {
+                    return;
+                }
+                event.clear();
+                data.clear();
+                if stop.load(Ordering::Relaxed) {
+                    return;
+                }
+            } else if let Some(v) = line.strip_prefix("event:") {
+                event = v.trim().to_string();
+            } else if let Some(v) = line.strip_prefix("data:") {
+                data.push_str(v.trim_start());
+            }
+        }
+        if !stop.load(Ordering::Relaxed) {
+            tally.error("stream: connection closed before the job ended".into());
+        }
+    }
+}
+
+fn phase(api: &Api, body: &[u8], args: &LoadArgs, loaded: bool) -> Result<(Phase, Arc<Tally>)> {
+    let ids = submit_all(api, body, args.jobs)?;
+    wait_running(api, &ids)?;
+    let tally = Arc::new(Tally::default());
+    let stop = Arc::new(AtomicBool::new(false));
+    let window = Duration::from_secs_f64(args.duration_s);
+    let mut handles = Vec::new();
+    if loaded {
+        let until = Instant::now() + window;
+        for k in 0..args.pollers {
+            let (api, ids, tally) = (api.clone(), ids.clone(), tally.clone());
+            let a = args.clone();
+            handles.push(std::thread::spawn(move || {
+                poller(&api, &ids, k, &a, until, &tally)
+            }));
+        }
+        for k in 0..args.streamers {
+            let (api, id, tally, stop) = (
+                api.clone(),
+                ids[k % ids.len()],
+                tally.clone(),
+                stop.clone(),
+            );
+            let a = args.clone();
+            handles.push(std::thread::spawn(move || {
+                streamer(&api, id, &a, &stop, &tally)
+            }));
+        }
+        // Let the streamers catch up with the history before measuring.
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let s0 = steps_of(api, &ids)?;
+    let t0 = Instant::now();
+    std::thread::sleep(window);
+    let s1 = steps_of(api, &ids)?;
+    let window_s = t0.elapsed().as_secs_f64();
+    stop.store(true, Ordering::Relaxed);
+    let particles = finish(api, &ids)?;
+    for h in handles {
+        let _ = h.join();
+    }
+    let steps: Vec<u64> = s1.iter().zip(&s0).map(|(a, b)| a - b).collect();
+    let ps: f64 = steps
+        .iter()
+        .zip(&particles)
+        .map(|(s, p)| (*s as f64) * (*p as f64))
+        .sum();
+    Ok((
+        Phase {
+            particle_steps_per_s: ps / window_s,
+            steps,
+            window_s,
+        },
+        tally,
+    ))
+}
+
+pub fn run(api: &Api, args: &LoadArgs) -> Result<()> {
+    if !is_loopback(&api.base) {
+        return Err(other(format!(
+            "load tests run against this machine only (127.0.0.0/8, ::1, localhost), not {}",
+            api.base
+        )));
+    }
+    let body = std::fs::read(&args.scenario)
+        .map_err(|e| other(format!("{}: {e}", args.scenario.display())))?;
+    let baseline = if args.no_baseline {
+        None
+    } else {
+        eprintln!("unloaded window: {} job(s), {} s", args.jobs, args.duration_s);
+        Some(phase(api, &body, args, false)?.0)
+    };
+    eprintln!(
+        "loaded window: {} job(s), {} pollers every {} ms, {} streamers, {} s",
+        args.jobs, args.pollers, args.poll_interval_ms, args.streamers, args.duration_s
+    );
+    let (loaded, tally) = phase(api, &body, args, true)?;
+    let mut lat = tally
+        .latencies_ms
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone();
+    lat.sort_by(f64::total_cmp);
+    let report = json!({
+        "status": {
+            "requests": lat.len(),
+            "p50_ms": percentile(&lat, 50.0),
+            "p99_ms": percentile(&lat, 99.0),
+            "max_ms": lat.last().copied().unwrap_or(f64::NAN),
+            "requests_per_s": lat.len() as f64 / loaded.window_s,
+        },
+        "streams": {
+            "clients": args.streamers,
+            "connections": tally.stream_connections.load(Ordering::Relaxed),
+            "events": tally.stream_events.load(Ordering::Relaxed),
+            "samples": tally.stream_samples.load(Ordering::Relaxed),
+        },
+        "errors": tally.errors.load(Ordering::Relaxed),
+        "error_samples": *tally.error_samples.lock().unwrap_or_else(|p| p.into_inner()),
+        "throughput": {
+            "unloaded_particle_steps_per_s": baseline.as_ref().map(|b| b.particle_steps_per_s),
+            "loaded_particle_steps_per_s": loaded.particle_steps_per_s,
+            "loaded_over_unloaded": baseline.as_ref().map(|b| loaded.particle_steps_per_s / b.particle_steps_per_s),
+            "unloaded_steps": baseline.as_ref().map(|b| b.steps.clone()),
+            "loaded_steps": loaded.steps,
+        },
+        "window_s": loaded.window_s,
+    });
+    println!("{}", serde_json::to_string_pretty(&report).map_err(other)?);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_loopback_targets() {
+        for ok in [
+            "http://127.0.0.1:8080",
+            "http://127.3.2.1",
+            "http://localhost:1/",
+            "http://[::1]:80",
+        ] {
+            assert!(is_loopback(ok), "{ok}");
+        }
+        for bad in [
+            "http://10.0.0.1:8080",
+            "http://192.168.1.1",
+            "http://example.org",
+            "http://[2001:db8::1]:80",
+        ] {
+            assert!(!is_loopback(bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn percentiles() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(percentile(&v, 50.0), 50.0);
+        assert_eq!(percentile(&v, 99.0), 99.0);
+        assert_eq!(percentile(&v, 100.0), 100.0);
+        assert!(percentile(&[], 50.0).is_nan());
+    }
+}

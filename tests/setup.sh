@@ -2,6 +2,7 @@
 # Install what the end-to-end tests need, idempotently (Debian/Ubuntu, as root or with sudo):
 #   - python3 with the official MCAP reader (`pip install mcap`)
 #   - Debian's `chromium` for the dashboard test (headless)
+#   - schemathesis (`pip install schemathesis`) for the time-bounded API fuzz test
 # Then run the tests with ROCKCUT_E2E_STRICT=1 so that a missing tool fails them
 # instead of skipping:
 #   ROCKCUT_E2E_STRICT=1 cargo test --workspace
@@ -14,10 +15,17 @@ if ! python3 -c 'import mcap.reader' >/dev/null 2>&1; then
     python3 -m pip install --quiet mcap || python3 -m pip install --quiet --break-system-packages mcap
 fi
 
+if ! command -v schemathesis >/dev/null 2>&1; then
+    python3 -m pip install --quiet schemathesis || python3 -m pip install --quiet --break-system-packages schemathesis
+    # pyenv installs console scripts behind shims that need a rehash.
+    if command -v pyenv >/dev/null 2>&1; then pyenv rehash || true; fi
+fi
+
 if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/null 2>&1; then
     $SUDO apt-get update -q
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -q --no-install-recommends chromium
 fi
 
 python3 -c 'import mcap.reader; print("python mcap ok")'
+schemathesis --version
 (chromium --version || chromium-browser --version)

@@ -45,7 +45,12 @@ pub fn parse(text: &str) -> Result<FileConfig, String> {
         match key.trim() {
             "server" => c.server = Some(value.to_string()),
             "token" => c.token = Some(value.to_string()),
-            k => return Err(format!("line {}: unknown key {k:?} (use server, token)", n + 1)),
+            k => {
+                return Err(format!(
+                    "line {}: unknown key {k:?} (use server, token)",
+                    n + 1
+                ))
+            }
         }
     }
     Ok(c)

@@ -78,8 +78,10 @@ impl Api {
         }
         let mut headers = reqwest::header::HeaderMap::new();
         if let Some(t) = token {
-            let mut v = reqwest::header::HeaderValue::from_str(&format!("Bearer {t}"))
-                .map_err(|_| CliError::Other("the API token holds characters a header cannot carry".into()))?;
+            let mut v =
+                reqwest::header::HeaderValue::from_str(&format!("Bearer {t}")).map_err(|_| {
+                    CliError::Other("the API token holds characters a header cannot carry".into())
+                })?;
             v.set_sensitive(true);
             headers.insert(reqwest::header::AUTHORIZATION, v);
         }

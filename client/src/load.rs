@@ -163,14 +163,7 @@ impl Tally {
     }
 }
 
-fn poller(
-    api: &Api,
-    ids: &[u64],
-    k: usize,
-    args: &LoadArgs,
-    until: Instant,
-    tally: &Tally,
-) {
+fn poller(api: &Api, ids: &[u64], k: usize, args: &LoadArgs, until: Instant, tally: &Tally) {
     let client = reqwest::blocking::Client::builder()
         .timeout(Duration::from_secs(10))
         .default_headers(auth_headers(api))
@@ -294,12 +287,8 @@ fn phase(api: &Api, body: &[u8], args: &LoadArgs, loaded: bool) -> Result<(Phase
             }));
         }
         for k in 0..args.streamers {
-            let (api, id, tally, stop) = (
-                api.clone(),
-                ids[k % ids.len()],
-                tally.clone(),
-                stop.clone(),
-            );
+            let (api, id, tally, stop) =
+                (api.clone(), ids[k % ids.len()], tally.clone(), stop.clone());
             let a = args.clone();
             handles.push(std::thread::spawn(move || {
                 streamer(&api, id, &a, &stop, &tally)
@@ -346,7 +335,10 @@ pub fn run(api: &Api, args: &LoadArgs) -> Result<()> {
     let baseline = if args.no_baseline {
         None
     } else {
-        eprintln!("unloaded window: {} job(s), {} s", args.jobs, args.duration_s);
+        eprintln!(
+            "unloaded window: {} job(s), {} s",
+            args.jobs, args.duration_s
+        );
         Some(phase(api, &body, args, false)?.0)
     };
     eprintln!(

@@ -570,7 +570,11 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
     let auth_on = crate::auth::auth_enabled(args.auth, &args.bind);
     tracing::info!(
         "auth {} (bind {}); limits: {:?}",
-        if auth_on { "on: every route but /healthz needs a bearer token" } else { "off: every request acts as the admin `local`" },
+        if auth_on {
+            "on: every route but /healthz needs a bearer token"
+        } else {
+            "off: every request acts as the admin `local`"
+        },
         args.bind,
         args.limits
     );

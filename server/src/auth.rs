@@ -226,7 +226,10 @@ mod tests {
         let t2 = create_token(&store, "ada", true).unwrap();
         assert_ne!(t1, t2);
         assert!(t1.starts_with("rct_") && t1.len() == 4 + 43, "{t1}");
-        assert!(store.token_owner(&t1).unwrap().is_none(), "the token itself is not a key");
+        assert!(
+            store.token_owner(&t1).unwrap().is_none(),
+            "the token itself is not a key"
+        );
         let auth = Auth::new(true, store.clone());
         let c = auth.caller(Some(&format!("Bearer {t1}"))).unwrap();
         assert_eq!((c.user.as_str(), c.admin), ("ada", false));

@@ -152,7 +152,10 @@ impl Observer for Recorder<'_> {
         for s in samples {
             text.push_str(&forces_csv_row(s));
         }
-        let r = at(&self.files.forces_csv(), self.csv.write_all(text.as_bytes()));
+        let r = at(
+            &self.files.forces_csv(),
+            self.csv.write_all(text.as_bytes()),
+        );
         self.try_io(r);
         self.forces_bytes += text.len() as u64;
         self.forces_count += samples.len() as u64;
@@ -368,7 +371,10 @@ fn run_in_pool(
     let wall = rec.wall();
     let Recorder { mcap, .. } = rec;
     let stop = rec.stop;
-    at(&files.mcap(), mcap.finish(&files.mcap_partial(), &files.mcap()))?;
+    at(
+        &files.mcap(),
+        mcap.finish(&files.mcap_partial(), &files.mcap()),
+    )?;
     let outcome = match end {
         Err(e) => Outcome::Failed(e.to_string()),
         Ok(end) => {

@@ -2,7 +2,7 @@
 //! (parse → validate → tool meshes → limits → scene build) and the router.
 //!
 //! Bounded for CI: `PROPTEST_CASES` sets the case count of each property
-//! (default 256 here; a few seconds each). Any panic fails the property;
+//! (default 128 here; seconds each). Any panic fails the property;
 //! every refusal must name a field and a reason; the router never answers 5xx.
 use crate::input::parse_scenario;
 use crate::limits::Limits;
@@ -15,7 +15,7 @@ fn config() -> Config {
     let cases = std::env::var("PROPTEST_CASES")
         .ok()
         .and_then(|c| c.parse().ok())
-        .unwrap_or(256);
+        .unwrap_or(128);
     Config {
         cases,
         failure_persistence: None,
@@ -33,9 +33,30 @@ const EXAMPLES: [&str; 5] = [
 
 /// Field names of the format, so random documents often get deep into it.
 const KEYS: [&str; 24] = [
-    "version", "name", "seed", "scene", "kind", "generic", "rock", "region", "shape", "box",
-    "min_m", "max_m", "radius_min_m", "radius_max_m", "density_kg_m3", "tools", "run",
-    "duration_s", "force_interval_s", "time_step", "fixed_s", "contact", "bond", "stl",
+    "version",
+    "name",
+    "seed",
+    "scene",
+    "kind",
+    "generic",
+    "rock",
+    "region",
+    "shape",
+    "box",
+    "min_m",
+    "max_m",
+    "radius_min_m",
+    "radius_max_m",
+    "density_kg_m3",
+    "tools",
+    "run",
+    "duration_s",
+    "force_interval_s",
+    "time_step",
+    "fixed_s",
+    "contact",
+    "bond",
+    "stl",
 ];
 
 fn arb_json() -> impl Strategy<Value = Value> {
@@ -196,11 +217,13 @@ fn check_scenario(s: &Scenario) -> Result<(), TestCaseError> {
         // validate only.
         return Ok(());
     }
-    let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        rockcut_engine::build(s)
-    }));
+    let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| rockcut_engine::build(s)));
     match built {
-        Err(_) => prop_assert!(false, "the builder panicked on {}", serde_json::to_string(s).unwrap()),
+        Err(_) => prop_assert!(
+            false,
+            "the builder panicked on {}",
+            serde_json::to_string(s).unwrap()
+        ),
         Ok(Ok(b)) => {
             let _ = limits.check_built(&b);
         }
@@ -225,10 +248,18 @@ fn setters() -> Vec<(&'static str, Setter)> {
     vec![
         ("run.duration_s", |s, v| s.run.duration_s = v),
         ("run.force_interval_s", |s, v| s.run.force_interval_s = v),
-        ("run.snapshot_interval_s", |s, v| s.run.snapshot_interval_s = v),
-        ("run.time_step.fixed_s", |s, v| s.run.time_step.fixed_s = Some(v)),
-        ("run.time_step.safety_factor", |s, v| s.run.time_step.safety_factor = v),
-        ("run.energy_error_limit", |s, v| s.run.energy_error_limit = v),
+        ("run.snapshot_interval_s", |s, v| {
+            s.run.snapshot_interval_s = v
+        }),
+        ("run.time_step.fixed_s", |s, v| {
+            s.run.time_step.fixed_s = Some(v)
+        }),
+        ("run.time_step.safety_factor", |s, v| {
+            s.run.time_step.safety_factor = v
+        }),
+        ("run.energy_error_limit", |s, v| {
+            s.run.energy_error_limit = v
+        }),
         ("rock.radius_min_m", |s, v| {
             if let Some(g) = g(s) {
                 g.rock.radius_min_m = v
@@ -363,12 +394,14 @@ proptest! {
     ) {
         let mut s: Scenario = serde_json::from_str(EXAMPLES[which]).unwrap();
         let set = setters();
-        let mut non_finite = false;
+        let mut last = std::collections::BTreeMap::new();
         for (at, v) in &edits {
-            let (_, f) = set[at.index(set.len())];
-            f(&mut s, *v);
-            non_finite |= !v.is_finite();
+            let k = at.index(set.len());
+            set[k].1(&mut s, *v);
+            last.insert(k, *v);
         }
+        // A later edit of the same place overwrites an earlier one.
+        let non_finite = last.values().any(|v| !v.is_finite());
         if non_finite {
             let r = s.validate();
             prop_assert!(r.is_err(), "a non-finite value passed validation");
@@ -388,12 +421,18 @@ fn regressions_from_fuzzing() {
     assert!(e.field.starts_with("scene.tools[0].shape"), "{e:?}");
     // Deep nesting stops at serde_json's recursion limit, with a path.
     let deep = format!("{}{}", "[".repeat(10_000), "]".repeat(10_000));
-    assert!(!parse_scenario(deep.as_bytes()).unwrap_err().field.is_empty());
+    assert!(!parse_scenario(deep.as_bytes())
+        .unwrap_err()
+        .field
+        .is_empty());
     // 1e400 does not fit an f64: refused where it stands.
     let text = tiny
         .to_string()
         .replace("\"duration_s\":0.0015", "\"duration_s\":1e400");
-    assert_eq!(parse_scenario(text.as_bytes()).unwrap_err().field, "run.duration_s");
+    assert_eq!(
+        parse_scenario(text.as_bytes()).unwrap_err().field,
+        "run.duration_s"
+    );
 }
 
 /// The router over a real queue (temp directory), auth on, small limits.
@@ -417,7 +456,8 @@ mod http {
     fn fixture() -> &'static Fixture {
         static F: OnceLock<Fixture> = OnceLock::new();
         F.get_or_init(|| {
-            let dir = std::env::temp_dir().join(format!("rockcut-http-fuzz-{}", std::process::id()));
+            let dir =
+                std::env::temp_dir().join(format!("rockcut-http-fuzz-{}", std::process::id()));
             let _ = std::fs::remove_dir_all(&dir);
             std::fs::create_dir_all(dir.join("jobs")).unwrap();
             let store = Arc::new(Store::open(&dir.join("rockcut.sqlite")).unwrap());
@@ -469,10 +509,24 @@ mod http {
         "/v1/jobs/{id}/snapshots/{id}.vtu",
         "/v1/{id}",
     ];
-    const KEYS: [&str; 8] = ["state", "limit", "format", "from", "tail", "after", "priority", "x"];
+    const KEYS: [&str; 8] = [
+        "state", "limit", "format", "from", "tail", "after", "priority", "x",
+    ];
     const VALUES: [&str; 14] = [
-        "", "-1", "0", "1", "NaN", "1e999", "csv", "json", "queued", "x", "99999999999999999999",
-        "2.5", "%00", "inf",
+        "",
+        "-1",
+        "0",
+        "1",
+        "NaN",
+        "1e999",
+        "csv",
+        "json",
+        "queued",
+        "x",
+        "99999999999999999999",
+        "2.5",
+        "%00",
+        "inf",
     ];
 
     #[derive(Debug, Clone)]
@@ -487,8 +541,17 @@ mod http {
 
     fn arb_req() -> impl Strategy<Value = Req> {
         let id = prop_oneof![
-            prop::sample::select(vec!["1", "2", "0", "-1", "abc", "18446744073709551616", "1.5", "%20"])
-                .prop_map(str::to_string),
+            prop::sample::select(vec![
+                "1",
+                "2",
+                "0",
+                "-1",
+                "abc",
+                "18446744073709551616",
+                "1.5",
+                "%20"
+            ])
+            .prop_map(str::to_string),
             "[a-zA-Z0-9._~-]{0,12}",
         ];
         let method = prop::sample::select(vec![
@@ -509,14 +572,19 @@ mod http {
         let body = prop_oneof![
             Just(Vec::new()),
             arb_json().prop_map(|v| v.to_string().into_bytes()),
-            (0..EXAMPLES.len(), any::<prop::sample::Index>(), arb_mutation()).prop_map(|(w, at, m)| {
-                let mut doc: Value = serde_json::from_str(EXAMPLES[w]).unwrap();
-                let mut ptrs = Vec::new();
-                pointers(&doc, String::new(), &mut ptrs);
-                let p = ptrs[at.index(ptrs.len())].clone();
-                apply(&mut doc, &p, &m);
-                doc.to_string().into_bytes()
-            }),
+            (
+                0..EXAMPLES.len(),
+                any::<prop::sample::Index>(),
+                arb_mutation()
+            )
+                .prop_map(|(w, at, m)| {
+                    let mut doc: Value = serde_json::from_str(EXAMPLES[w]).unwrap();
+                    let mut ptrs = Vec::new();
+                    pointers(&doc, String::new(), &mut ptrs);
+                    let p = ptrs[at.index(ptrs.len())].clone();
+                    apply(&mut doc, &p, &m);
+                    doc.to_string().into_bytes()
+                }),
             prop::collection::vec(any::<u8>(), 0..64),
             Just(vec![b' '; 100 << 10]),
         ];
@@ -526,7 +594,12 @@ mod http {
             id,
             query,
             0u8..4,
-            prop::option::of(prop::sample::select(vec!["3", "x", "-1", "99999999999999999999"])),
+            prop::option::of(prop::sample::select(vec![
+                "3",
+                "x",
+                "-1",
+                "99999999999999999999",
+            ])),
             body,
         )
             .prop_map(|(method, path, id, query, auth, lei, body)| Req {

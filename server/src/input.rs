@@ -38,8 +38,15 @@ fn check_tools(s: &Scenario) -> Result<(), FieldError> {
     Ok(())
 }
 
-/// The path of the value to blame: for a missing field, the field itself.
+/// The path of the value to blame: for a missing field, the field itself. A key
+/// that is the empty string (found by fuzzing: it gave an empty path) shows as `""`.
 fn field_of(path: &str, msg: &str) -> String {
+    let path = match path {
+        "" => ".".to_string(),
+        p if p.ends_with('.') => format!("{p}\"\""),
+        p => p.to_string(),
+    };
+    let path = path.as_str();
     let missing = msg
         .strip_prefix("missing field `")
         .and_then(|r| r.split('`').next());
@@ -100,5 +107,11 @@ mod tests {
 
         let e = parse_scenario(b"{ not json").unwrap_err();
         assert_eq!(e.field, ".");
+
+        // Found by fuzzing: an unknown key "" gave an empty field.
+        assert_eq!(parse_scenario(br#"{"": null}"#).unwrap_err().field, ".");
+        let mut v = example();
+        v["run"][""] = serde_json::json!(1);
+        assert_eq!(field(&v), "run.\"\"");
     }
 }

@@ -268,10 +268,6 @@ impl Jobs {
         out
     }
 
-    pub fn get(&self, id: u64) -> Result<Job, JobsError> {
-        Ok(self.live(id)?.ok_or(JobsError::NotFound(id))?.to_job())
-    }
-
     /// Jobs newest first; only `owner`'s when given.
     pub fn list(
         &self,

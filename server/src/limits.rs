@@ -288,8 +288,7 @@ mod tests {
 
     #[test]
     fn named_scenes_are_estimated_before_building() {
-        let s: Scenario =
-            serde_json::from_str(include_str!("../../scenarios/tbm.json")).unwrap();
+        let s: Scenario = serde_json::from_str(include_str!("../../scenarios/tbm.json")).unwrap();
         let (n, _) = estimated_particles(&s);
         assert!(n > 1000.0, "{n}");
         let l = Limits {

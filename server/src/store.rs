@@ -427,9 +427,17 @@ mod tests {
         assert!(
             counts.contains(&(JobState::Succeeded, 1)) && counts.contains(&(JobState::Queued, 2))
         );
-        assert_eq!(s.list(Some(JobState::Succeeded), None, 10).unwrap()[0].id, b);
+        assert_eq!(
+            s.list(Some(JobState::Succeeded), None, 10).unwrap()[0].id,
+            b
+        );
         assert_eq!(s.list(None, None, 10).unwrap().len(), 3);
-        let ada: Vec<u64> = s.list(None, Some("ada"), 10).unwrap().iter().map(|r| r.id).collect();
+        let ada: Vec<u64> = s
+            .list(None, Some("ada"), 10)
+            .unwrap()
+            .iter()
+            .map(|r| r.id)
+            .collect();
         assert_eq!(ada, vec![c, a]);
         assert_eq!(s.active_jobs_of("ada").unwrap(), 2);
         assert_eq!(s.active_jobs_of("bob").unwrap(), 0, "b has finished");
@@ -444,11 +452,17 @@ mod tests {
         s.add_token("ada", false, "h2", 2.0).unwrap();
         assert_eq!(
             s.token_owner("h1").unwrap(),
-            Some(TokenOwner { user: "ada".into(), admin: true })
+            Some(TokenOwner {
+                user: "ada".into(),
+                admin: true
+            })
         );
         assert!(!s.token_owner("h2").unwrap().unwrap().admin);
         assert!(s.token_owner("nope").unwrap().is_none());
-        assert!(s.add_token("bob", false, "h1", 3.0).is_err(), "hashes are unique");
+        assert!(
+            s.add_token("bob", false, "h1", 3.0).is_err(),
+            "hashes are unique"
+        );
     }
 
     /// A database written before accounts existed opens, gains the new columns,
@@ -470,7 +484,10 @@ mod tests {
         for _ in 0..2 {
             let s = Store::open(&path).unwrap();
             let row = s.get(1).unwrap().unwrap();
-            assert_eq!((row.name.as_str(), row.owner, row.attempts), ("old", None, 0));
+            assert_eq!(
+                (row.name.as_str(), row.owner, row.attempts),
+                ("old", None, 0)
+            );
             assert_eq!(s.active_jobs_of("local").unwrap(), 1);
             assert_eq!(s.list(None, Some("local"), 10).unwrap().len(), 1);
         }

@@ -112,10 +112,6 @@ impl Server {
         }
     }
 
-    pub fn pid(&self) -> u32 {
-        self.child.id()
-    }
-
     /// SIGTERM, then wait (at most `secs`) for the process to exit; its exit code.
     pub fn terminate(&mut self, secs: u64) -> Option<i32> {
         let st = Command::new("kill")

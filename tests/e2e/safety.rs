@@ -7,7 +7,8 @@ use std::process::Command;
 /// `rockcut-server token create`: its last stdout line.
 fn create_token(data: &std::path::Path, user: &str, admin: bool) -> String {
     let mut cmd = Command::new(server_bin());
-    cmd.args(["token", "create", "--user", user, "--data"]).arg(data);
+    cmd.args(["token", "create", "--user", user, "--data"])
+        .arg(data);
     if admin {
         cmd.arg("--admin");
     }
@@ -66,7 +67,14 @@ fn auth_tokens_owners_and_admins() {
 
     let mut s = Server::start(&data, &["--auth", "on", "--jobs", "1"]);
     assert_eq!(status_as(&s, "GET", "/healthz", None), 200);
-    for p in ["/v1/jobs", "/openapi.json", "/metrics", "/", "/v1/jobs/1", "/nowhere"] {
+    for p in [
+        "/v1/jobs",
+        "/openapi.json",
+        "/metrics",
+        "/",
+        "/v1/jobs/1",
+        "/nowhere",
+    ] {
         assert_eq!(status_as(&s, "GET", p, None), 401, "{p} without a token");
     }
     let r = http()
@@ -141,7 +149,10 @@ fn auth_tokens_owners_and_admins() {
         .env_remove("ROCKCUT_SERVER")
         .env("ROCKCUT_CONFIG", &cfg);
     let out = run_client(cmd, &["cancel"]);
-    assert!(out.status.success(), "ada cancels her job with the config file's token");
+    assert!(
+        out.status.success(),
+        "ada cancels her job with the config file's token"
+    );
     s.token = Some(ada.clone());
     assert_eq!(s.wait_final(a1, 60)["state"], "cancelled");
     s.token = Some(root.clone());
@@ -206,7 +217,10 @@ fn limits_refuse_before_any_work() {
     let big = json!({ "version": 1, "name": "x".repeat(40_000) });
     let (st, e) = error_of(s.post("/v1/jobs", big.to_string()));
     assert_eq!(st, 413);
-    assert!(e["message"].as_str().unwrap().contains("max_body_bytes"), "{e}");
+    assert!(
+        e["message"].as_str().unwrap().contains("max_body_bytes"),
+        "{e}"
+    );
     assert_eq!(s.json("/v1/jobs")["jobs"], json!([]), "nothing was queued");
 
     // Steps known only after the build (the time step is computed): the job
@@ -217,16 +231,28 @@ fn limits_refuse_before_any_work() {
     let j = s.wait_final(id, 60);
     assert_eq!(j["state"], "failed");
     let err = j["error"].as_str().unwrap();
-    assert!(err.starts_with("max_steps:") && err.contains("--max-steps"), "{err}");
+    assert!(
+        err.starts_with("max_steps:") && err.contains("--max-steps"),
+        "{err}"
+    );
     assert_eq!(j["progress"]["step"], 0, "no step was run");
 
     // One queued or running job per user.
     let long = s.submit(&scenario(0.05));
     let (st, e) = error_of(s.post("/v1/jobs", scenario(0.0003).to_string()));
-    assert_eq!((st, e["code"].as_str()), (429, Some("too_many_jobs")), "{e}");
-    assert!(e["message"].as_str().unwrap().starts_with("max_jobs_per_user"));
     assert_eq!(
-        s.post(&format!("/v1/jobs/{long}/cancel"), "").status().as_u16(),
+        (st, e["code"].as_str()),
+        (429, Some("too_many_jobs")),
+        "{e}"
+    );
+    assert!(e["message"]
+        .as_str()
+        .unwrap()
+        .starts_with("max_jobs_per_user"));
+    assert_eq!(
+        s.post(&format!("/v1/jobs/{long}/cancel"), "")
+            .status()
+            .as_u16(),
         200
     );
     s.wait_final(long, 60);
@@ -262,40 +288,84 @@ fn hostile_input_is_refused_with_its_field() {
     let text = base.to_string();
     let mut cases: Vec<(String, &str)> = Vec::new();
     // JSON has no NaN or infinity: as bare words, as strings, as overflow.
-    cases.push((text.replace("\"duration_s\":0.001", "\"duration_s\":NaN"), "run.duration_s"));
-    cases.push((text.replace("\"duration_s\":0.001", "\"duration_s\":\"NaN\""), "run.duration_s"));
-    cases.push((text.replace("\"duration_s\":0.001", "\"duration_s\":Infinity"), "run.duration_s"));
-    cases.push((text.replace("\"duration_s\":0.001", "\"duration_s\":1e999"), "run.duration_s"));
+    cases.push((
+        text.replace("\"duration_s\":0.001", "\"duration_s\":NaN"),
+        "run.duration_s",
+    ));
+    cases.push((
+        text.replace("\"duration_s\":0.001", "\"duration_s\":\"NaN\""),
+        "run.duration_s",
+    ));
+    cases.push((
+        text.replace("\"duration_s\":0.001", "\"duration_s\":Infinity"),
+        "run.duration_s",
+    ));
+    cases.push((
+        text.replace("\"duration_s\":0.001", "\"duration_s\":1e999"),
+        "run.duration_s",
+    ));
     let mut add = |f: &dyn Fn(&mut Value), field: &'static str| {
         let mut v = base.clone();
         f(&mut v);
         cases.push((v.to_string(), field));
     };
-    add(&|v| v["scene"]["rock"]["density_kg_m3"] = json!(-2700.0), "scene.rock.density_kg_m3");
-    add(&|v| v["scene"]["rock"]["region"]["max_m"][1] = json!(-0.01), "scene.rock.region.max_m[1]");
-    add(&|v| v["scene"]["rock"]["radius_max_m"] = json!(0.0006 * 9.0), "scene.rock.radius_max_m");
-    add(&|v| v["scene"]["rock"]["radius_min_m"] = json!(0.0), "scene.rock.radius_min_m");
+    add(
+        &|v| v["scene"]["rock"]["density_kg_m3"] = json!(-2700.0),
+        "scene.rock.density_kg_m3",
+    );
+    add(
+        &|v| v["scene"]["rock"]["region"]["max_m"][1] = json!(-0.01),
+        "scene.rock.region.max_m[1]",
+    );
+    add(
+        &|v| v["scene"]["rock"]["radius_max_m"] = json!(0.0006 * 9.0),
+        "scene.rock.radius_max_m",
+    );
+    add(
+        &|v| v["scene"]["rock"]["radius_min_m"] = json!(0.0),
+        "scene.rock.radius_min_m",
+    );
     add(
         &|v| v["scene"]["tools"][0]["shape"]["half_extents_m"][2] = json!(-1e-3),
         "scene.tools[0].shape.half_extents_m[2]",
     );
-    add(&|v| v["scene"]["tools"][0]["position_m"] = json!([0.0, 1.0]), "scene.tools[0].position_m");
-    add(&|v| v["run"]["time_step"]["fixed_s"] = json!(-1e-7), "run.time_step.fixed_s");
-    add(&|v| v["run"]["force_interval_s"] = json!(0), "run.force_interval_s");
+    add(
+        &|v| v["scene"]["tools"][0]["position_m"] = json!([0.0, 1.0]),
+        "scene.tools[0].position_m",
+    );
+    add(
+        &|v| v["run"]["time_step"]["fixed_s"] = json!(-1e-7),
+        "run.time_step.fixed_s",
+    );
+    add(
+        &|v| v["run"]["force_interval_s"] = json!(0),
+        "run.force_interval_s",
+    );
     add(&|v| v["seed"] = json!(-1), "seed");
     add(&|v| v["seed"] = json!(1e30), "seed");
     add(&|v| v["scene"]["kind"] = json!("volcano"), "scene");
-    add(&|v| v["scene"]["rock"]["colour"] = json!("grey"), "scene.rock.colour");
-    add(&|v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": ""}),
-        "scene.tools[0].shape.data_base64");
-    add(&|v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": "!!!"}),
-        "scene.tools[0].shape.data_base64");
+    add(
+        &|v| v["scene"]["rock"]["colour"] = json!("grey"),
+        "scene.rock.colour",
+    );
+    add(
+        &|v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": ""}),
+        "scene.tools[0].shape.data_base64",
+    );
+    add(
+        &|v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": "!!!"}),
+        "scene.tools[0].shape.data_base64",
+    );
     let empty = stl(&[]);
-    add(&move |v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": empty}),
-        "scene.tools[0].shape");
+    add(
+        &move |v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": empty}),
+        "scene.tools[0].shape",
+    );
     let flat = stl(&[[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]]);
-    add(&move |v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": flat}),
-        "scene.tools[0].shape");
+    add(
+        &move |v| v["scene"]["tools"][0]["shape"] = json!({"shape": "stl", "data_base64": flat}),
+        "scene.tools[0].shape",
+    );
     cases.push(("[".repeat(100_000), "."));
     cases.push(("".into(), "."));
     cases.push(("null".into(), "."));
@@ -320,12 +390,7 @@ fn hostile_input_is_refused_with_its_field() {
         assert!((400..500).contains(&st), "{p}: {st}");
         assert!(e["code"].is_string(), "{p}: {e}");
     }
-    let (st, e) = error_of(
-        http()
-            .delete(format!("{}/v1/jobs", s.url))
-            .send()
-            .unwrap(),
-    );
+    let (st, e) = error_of(http().delete(format!("{}/v1/jobs", s.url)).send().unwrap());
     assert_eq!((st, e["code"].as_str()), (405, Some("method_not_allowed")));
     assert_eq!(s.json("/healthz")["status"], "ok");
     assert_eq!(s.json("/v1/jobs")["jobs"], json!([]), "nothing was queued");
@@ -383,8 +448,13 @@ fn sigterm_checkpoints_and_resumes() {
     // No periodic checkpoints: the one found after SIGTERM is the shutdown's.
     let mut s = Server::start(&data, &["--checkpoint-interval-s", "0"]);
     let id = s.submit(&sc);
-    let ckpt = data.join("jobs").join(id.to_string()).join("checkpoint.bin");
-    s.wait_for(id, 120, |j| j["progress"]["fraction"].as_f64().unwrap() > 0.2);
+    let ckpt = data
+        .join("jobs")
+        .join(id.to_string())
+        .join("checkpoint.bin");
+    s.wait_for(id, 120, |j| {
+        j["progress"]["fraction"].as_f64().unwrap() > 0.2
+    });
     assert!(!ckpt.exists(), "no checkpoint before the signal");
     assert_eq!(s.terminate(60), Some(0), "a clean exit");
     assert!(ckpt.exists(), "SIGTERM wrote a checkpoint");
@@ -393,8 +463,13 @@ fn sigterm_checkpoints_and_resumes() {
     let s = Server::start(&data, &[]);
     let j = s.wait_final(id, 180);
     assert_eq!(j["state"], "succeeded", "{j}");
-    assert_eq!((j["resumes"].as_u64(), j["attempts"].as_u64()), (Some(1), Some(2)));
-    let from = j["resumed_from_step"].as_u64().expect("resumed from a checkpoint");
+    assert_eq!(
+        (j["resumes"].as_u64(), j["attempts"].as_u64()),
+        (Some(1), Some(2))
+    );
+    let from = j["resumed_from_step"]
+        .as_u64()
+        .expect("resumed from a checkpoint");
     assert!(from > 0 && from < j["progress"]["total_steps"].as_u64().unwrap());
     let local = dir.join("local");
     let st = Command::new(server_bin())
@@ -433,12 +508,18 @@ fn unwritable_job_directory_fails_the_job_cleanly() {
     let jc = s.wait_final(c, 60);
     assert_eq!(ja["state"], "failed");
     let ea = ja["error"].as_str().unwrap();
-    assert!(ea.contains("snapshots.mcap.partial") && ea.contains("cannot write"), "{ea}");
+    assert!(
+        ea.contains("snapshots.mcap.partial") && ea.contains("cannot write"),
+        "{ea}"
+    );
     assert_eq!(jb["state"], "failed");
     assert!(jb["error"].as_str().unwrap().contains("forces.csv"), "{jb}");
     assert_eq!(jc["state"], "succeeded", "the next job runs");
     let metrics = s.get("/metrics").text().unwrap();
-    assert!(metrics.contains("rockcut_jobs{state=\"failed\"} 2"), "{metrics}");
+    assert!(
+        metrics.contains("rockcut_jobs{state=\"failed\"} 2"),
+        "{metrics}"
+    );
     drop(s);
     let s = Server::start(&data, &[]);
     let states: Vec<String> = s.json("/v1/jobs")["jobs"]
@@ -447,7 +528,11 @@ fn unwritable_job_directory_fails_the_job_cleanly() {
         .iter()
         .map(|j| j["state"].as_str().unwrap().to_string())
         .collect();
-    assert_eq!(states, ["succeeded", "failed", "failed"], "the store after a restart");
+    assert_eq!(
+        states,
+        ["succeeded", "failed", "failed"],
+        "the store after a restart"
+    );
     drop(s);
 
     let uid = Command::new("id").arg("-u").output().unwrap();
@@ -455,14 +540,21 @@ fn unwritable_job_directory_fails_the_job_cleanly() {
         // Not root: a read-only jobs directory refuses writes too.
         let ro = dir.join("ro");
         std::fs::create_dir_all(ro.join("jobs")).unwrap();
-        let st = Command::new("chmod").args(["0555"]).arg(ro.join("jobs")).status().unwrap();
+        let st = Command::new("chmod")
+            .args(["0555"])
+            .arg(ro.join("jobs"))
+            .status()
+            .unwrap();
         assert!(st.success());
         let s = Server::start(&ro, &[]);
         let id = s.submit(&scenario(0.0005));
         let j = s.wait_final(id, 60);
         assert_eq!(j["state"], "failed");
         assert!(j["error"].as_str().unwrap().contains("cannot write"), "{j}");
-        let _ = Command::new("chmod").args(["0755"]).arg(ro.join("jobs")).status();
+        let _ = Command::new("chmod")
+            .args(["0755"])
+            .arg(ro.join("jobs"))
+            .status();
     } else {
         eprintln!("SKIPPED (root ignores file modes): the read-only jobs directory case; the directory-in-the-way cases above ran");
     }
@@ -553,7 +645,12 @@ fn load_client_smoke() {
     assert!(r["status"]["requests"].as_u64().unwrap() > 20, "{r}");
     assert!(r["status"]["p99_ms"].as_f64().unwrap() > 0.0);
     assert!(r["streams"]["samples"].as_u64().unwrap() > 0, "{r}");
-    assert!(r["throughput"]["loaded_particle_steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(
+        r["throughput"]["loaded_particle_steps_per_s"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
     let out = client_with("http://10.1.2.3:9", &["load", file.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1), "only loopback targets");
     assert!(String::from_utf8_lossy(&out.stderr).contains("loopback"));

@@ -1,0 +1,68 @@
+#!/usr/bin/env bash
+# Load test of one server on loopback, bounded in count and time:
+#   while 2 jobs run, 50 clients poll job status (every 100 ms each) and 20
+#   follow force streams for DURATION seconds (default 60), after an unloaded
+#   window of the same length with the same 2 jobs (the throughput baseline).
+# Prints the client's JSON report (status p50/p99, errors, particle-steps/s
+# loaded vs unloaded) and the server's CPU time by thread kind.
+#   DURATION=60 POLLERS=50 STREAMERS=20 ./scripts/load.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+DURATION=${DURATION:-60}
+POLLERS=${POLLERS:-50}
+STREAMERS=${STREAMERS:-20}
+OUT=${OUT:-target/load}
+cargo build --release -q -p rockcut-server -p rockcut
+rm -rf "$OUT"
+mkdir -p "$OUT"
+# The tiny scenario, long enough to outlast a window (each phase cancels its jobs).
+python3 - "$OUT/scenario.json" <<'PY'
+import json, sys
+s = json.load(open("scenarios/tiny-cut.json"))
+s["name"] = "load test"
+s["run"]["duration_s"] = 5.0
+s["run"]["snapshot_interval_s"] = 0.0
+json.dump(s, open(sys.argv[1], "w"))
+PY
+target/release/rockcut-server serve --bind 127.0.0.1:0 --data "$OUT/data" \
+    --jobs 2 --threads-per-job 1 --max-jobs-per-user 4 >"$OUT/server.out" 2>"$OUT/server.log" &
+PID=$!
+trap 'kill $PID 2>/dev/null || true' EXIT
+URL=""
+for _ in $(seq 1 100); do
+    URL=$(grep -o 'http://[0-9.:]*' "$OUT/server.out" | head -n1 || true)
+    [ -n "$URL" ] && break
+    sleep 0.1
+done
+[ -n "$URL" ] || { echo "the server did not start" >&2; cat "$OUT/server.log" >&2; exit 1; }
+
+# CPU seconds of the server's threads, by kind: HTTP (tokio) and simulation (the rest).
+cpu() {
+    local tck http=0 sim=0
+    tck=$(getconf CLK_TCK)
+    for t in /proc/"$PID"/task/*; do
+        local comm stat
+        comm=$(cat "$t/comm" 2>/dev/null) || continue
+        stat=$(cut -d' ' -f14,15 "$t/stat" 2>/dev/null) || continue
+        local ticks=$(( ${stat% *} + ${stat#* } ))
+        case "$comm" in
+            tokio-runtime-w*) http=$((http + ticks)) ;;
+            *) sim=$((sim + ticks)) ;;
+        esac
+    done
+    echo "$http $sim $tck"
+}
+read -r H0 S0 TCK <<<"$(cpu)"
+TIMEFORMAT='{"load_client_wall_s": %R, "load_client_user_s": %U, "load_client_sys_s": %S}'
+{ time target/release/rockcut --server "$URL" load "$OUT/scenario.json" \
+    --pollers "$POLLERS" --streamers "$STREAMERS" --duration-s "$DURATION" \
+    >"$OUT/report.json"; } 2>"$OUT/client-time.json"
+read -r H1 S1 _ <<<"$(cpu)"
+cat "$OUT/report.json"
+tail -n1 "$OUT/client-time.json"
+python3 - "$H0" "$H1" "$S0" "$S1" "$TCK" "$DURATION" <<'PY'
+import sys
+h0, h1, s0, s1, tck, d = map(float, sys.argv[1:])
+print('{"server_http_cpu_s": %.2f, "server_http_cores_in_loaded_window": %.3f, "server_sim_cpu_s": %.2f}'
+      % ((h1 - h0) / tck, (h1 - h0) / tck / d, (s1 - s0) / tck))
+PY

@@ -8,11 +8,26 @@ use rockcut_proto::{FieldError, Scenario, Scene};
 
 /// Parse and validate. The error names the JSON path (`.` for the whole document).
 pub fn parse_scenario(bytes: &[u8]) -> Result<Scenario, FieldError> {
+    // serde would also read a struct from a positional array: a scenario is an object.
+    match bytes.trim_ascii_start().first() {
+        Some(b'{') => {}
+        _ => {
+            return Err(FieldError::new(
+                ".",
+                "a scenario must be a JSON object ({\"version\": 1, ...})",
+            ))
+        }
+    }
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     let scenario: Scenario = serde_path_to_error::deserialize(de).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         let msg = inner.to_string();
+        if path == "scene" {
+            if let Some(e) = refine_scene(bytes) {
+                return e;
+            }
+        }
         FieldError::new(field_of(&path, &msg), msg)
     })?;
     scenario.validate()?;
@@ -36,6 +51,40 @@ fn check_tools(s: &Scenario) -> Result<(), FieldError> {
             })?;
     }
     Ok(())
+}
+
+/// serde reads an internally tagged enum (`scene` with its `kind`) through a
+/// buffer, so an error inside it only says `scene`. Read the scene again as its
+/// kind's own type to find the path inside it.
+fn refine_scene(bytes: &[u8]) -> Option<FieldError> {
+    use rockcut_proto::{
+        BrazilianScene, GenericScene, LinearCuttingScene, PickCuttingScene, TbmScene, UcsScene,
+    };
+    fn inner<T: serde::de::DeserializeOwned>(v: &serde_json::Value) -> Option<FieldError> {
+        let e = serde_path_to_error::deserialize::<_, T>(v).err()?;
+        let path = e.path().to_string();
+        let msg = e.into_inner().to_string();
+        let field = field_of(&path, &msg);
+        let field = if field == "." {
+            "scene".to_string()
+        } else {
+            format!("scene.{field}")
+        };
+        Some(FieldError::new(field, msg))
+    }
+    let doc: serde_json::Value = serde_json::from_slice(bytes).ok()?;
+    let mut scene = doc.get("scene")?.as_object()?.clone();
+    let kind = scene.remove("kind")?;
+    let scene = serde_json::Value::Object(scene);
+    match kind.as_str()? {
+        "generic" => inner::<GenericScene>(&scene),
+        "linear_cutting" => inner::<LinearCuttingScene>(&scene),
+        "tbm" => inner::<TbmScene>(&scene),
+        "pick_cutting" => inner::<PickCuttingScene>(&scene),
+        "ucs" => inner::<UcsScene>(&scene),
+        "brazilian" => inner::<BrazilianScene>(&scene),
+        _ => None,
+    }
 }
 
 /// The path of the value to blame: for a missing field, the field itself. A key
@@ -103,11 +152,20 @@ mod tests {
 
         let mut v = example();
         v["scene"]["rock"]["density_kg_m3"] = serde_json::json!("heavy");
-        assert!(field(&v).starts_with("scene"), "{}", field(&v));
+        assert_eq!(field(&v), "scene.rock.density_kg_m3");
+
+        let mut v = example();
+        v["scene"]["tools"][0]["position_m"] = serde_json::json!([0.0, 1.0]);
+        assert_eq!(field(&v), "scene.tools[0].position_m");
+
+        let mut v = example();
+        v["scene"]["kind"] = serde_json::json!("volcano");
+        assert_eq!(field(&v), "scene.kind");
 
         let e = parse_scenario(b"{ not json").unwrap_err();
         assert_eq!(e.field, ".");
 
+        assert_eq!(parse_scenario(b"[1, \"x\"]").unwrap_err().field, ".");
         // Found by fuzzing: an unknown key "" gave an empty field.
         assert_eq!(parse_scenario(br#"{"": null}"#).unwrap_err().field, ".");
         let mut v = example();

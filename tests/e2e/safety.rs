@@ -186,7 +186,7 @@ fn limits_refuse_before_any_work() {
             "--max-simulated-time-s",
             "0.06",
             "--max-snapshot-bytes",
-            "2000000",
+            "20000000",
             "--max-steps",
             "200000",
             "--max-jobs-per-user",
@@ -209,7 +209,7 @@ fn limits_refuse_before_any_work() {
     refuse(&v, "max_particles", "scene.rock.radius_min_m");
     refuse(&scenario(0.1), "max_simulated_time_s", "run.duration_s");
     let mut v = scenario(0.002);
-    v["run"]["snapshot_interval_s"] = json!(1e-5);
+    v["run"]["snapshot_interval_s"] = json!(1e-6);
     refuse(&v, "max_snapshot_bytes", "run.snapshot_interval_s");
     let mut v = scenario(0.002);
     v["run"]["time_step"] = json!({ "fixed_s": 1e-9, "force": true });
@@ -343,7 +343,7 @@ fn hostile_input_is_refused_with_its_field() {
     );
     add(&|v| v["seed"] = json!(-1), "seed");
     add(&|v| v["seed"] = json!(1e30), "seed");
-    add(&|v| v["scene"]["kind"] = json!("volcano"), "scene");
+    add(&|v| v["scene"]["kind"] = json!("volcano"), "scene.kind");
     add(
         &|v| v["scene"]["rock"]["colour"] = json!("grey"),
         "scene.rock.colour",

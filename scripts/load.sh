@@ -12,7 +12,9 @@ DURATION=${DURATION:-60}
 POLLERS=${POLLERS:-50}
 STREAMERS=${STREAMERS:-20}
 OUT=${OUT:-target/load}
-cargo build --release -q -p rockcut-server -p rockcut
+# BIN=target/debug uses binaries built already (e.g. by the tests) instead of a release build.
+BIN=${BIN:-target/release}
+if [ "$BIN" = target/release ]; then cargo build --release -q -p rockcut-server -p rockcut; fi
 rm -rf "$OUT"
 mkdir -p "$OUT"
 # The tiny scenario, long enough to outlast a window (each phase cancels its jobs).
@@ -24,7 +26,7 @@ s["run"]["duration_s"] = 5.0
 s["run"]["snapshot_interval_s"] = 0.0
 json.dump(s, open(sys.argv[1], "w"))
 PY
-target/release/rockcut-server serve --bind 127.0.0.1:0 --data "$OUT/data" \
+"$BIN"/rockcut-server serve --bind 127.0.0.1:0 --data "$OUT/data" \
     --jobs 2 --threads-per-job 1 --max-jobs-per-user 4 >"$OUT/server.out" 2>"$OUT/server.log" &
 PID=$!
 trap 'kill $PID 2>/dev/null || true' EXIT
@@ -54,7 +56,7 @@ cpu() {
 }
 read -r H0 S0 TCK <<<"$(cpu)"
 TIMEFORMAT='{"load_client_wall_s": %R, "load_client_user_s": %U, "load_client_sys_s": %S}'
-{ time target/release/rockcut --server "$URL" load "$OUT/scenario.json" \
+{ time "$BIN"/rockcut --server "$URL" load "$OUT/scenario.json" \
     --pollers "$POLLERS" --streamers "$STREAMERS" --duration-s "$DURATION" \
     >"$OUT/report.json"; } 2>"$OUT/client-time.json"
 read -r H1 S1 _ <<<"$(cpu)"

@@ -326,7 +326,7 @@ fn phase(api: &Api, body: &[u8], args: &LoadArgs, loaded: bool) -> Result<(Phase
 pub fn run(api: &Api, args: &LoadArgs) -> Result<()> {
     if !is_loopback(&api.base) {
         return Err(other(format!(
-            "load tests run against this machine only (127.0.0.0/8, ::1, localhost), not {}",
+            "load tests run against loopback addresses of this machine only (127.0.0.0/8, ::1, localhost), not {}",
             api.base
         )));
     }

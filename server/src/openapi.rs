@@ -64,6 +64,26 @@ fn json_response(desc: &str, schema: &str) -> Value {
     json!({ "description": desc, "content": { "application/json": { "schema": reference(schema) } } })
 }
 
+/// From a new job to the operations on it (lets API clients and fuzzers follow).
+fn job_links() -> Value {
+    let mut links = Map::new();
+    for op in [
+        "getJob",
+        "cancelJob",
+        "getForces",
+        "getResult",
+        "getMcap",
+        "getVtu",
+    ] {
+        let mut l = json!({ "operationId": op, "parameters": { "id": "$response.body#/id" } });
+        if op == "getVtu" {
+            l["parameters"]["k"] = json!(0);
+        }
+        links.insert(op.to_string(), l);
+    }
+    Value::Object(links)
+}
+
 fn id_param() -> Value {
     json!({ "name": "id", "in": "path", "required": true, "schema": { "type": "integer", "minimum": 1 } })
 }
@@ -136,7 +156,15 @@ fn secure(doc: &mut Value) {
                 op["security"] = json!([]);
                 continue;
             }
+            let takes_input = op["parameters"]
+                .as_array()
+                .is_some_and(|ps| ps.iter().any(|p| p["in"] == "query" || p["in"] == "header"));
             let r = &mut op["responses"];
+            if takes_input && r.get("400").is_none() {
+                r["400"] = error_response(
+                    "A query parameter or header that cannot be read (wrong type or out of range)",
+                );
+            }
             r["401"] = error_response("No or an unknown API token (servers with auth on)");
             if path.starts_with("/v1/jobs/{id}") {
                 r["403"] = error_response("The job belongs to another user");
@@ -167,7 +195,9 @@ fn paths_document() -> Value {
                 "post": { "summary": "Submit a scenario", "operationId": "submitJob",
                     "parameters": [{ "name": "priority", "in": "query", "schema": { "type": "integer", "default": 0 } }],
                     "requestBody": { "required": true, "content": { "application/json": { "schema": reference("Scenario") } } },
-                    "responses": { "201": json_response("The queued job", "Job"),
+                    "responses": { "201": { "description": "The queued job",
+                            "content": { "application/json": { "schema": reference("Job") } },
+                            "links": job_links() },
                         "413": error_response("Body above --max-body-bytes"),
                         "422": error_response("Invalid scenario (code invalid_scenario) or over a per-job limit (code limit_exceeded, the message names it); `field` names the JSON path"),
                         "429": error_response("The user has --max-jobs-per-user queued or running jobs") } },

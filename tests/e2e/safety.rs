@@ -113,7 +113,9 @@ fn auth_tokens_owners_and_admins() {
     }
     let (st, _) = error_of(s.post(&format!("/v1/jobs/{a1}/cancel"), ""));
     assert_eq!(st, 403, "bob cannot cancel ada's job");
+    s.token = Some(ada.clone());
     assert_eq!(s.state(a1), "running", "the refused cancel changed nothing");
+    s.token = Some(bob.clone());
     let ids = |v: &Value| -> Vec<u64> {
         v["jobs"]
             .as_array()

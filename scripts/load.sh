@@ -4,7 +4,8 @@
 #   follow force streams for DURATION seconds (default 60), after an unloaded
 #   window of the same length with the same 2 jobs (the throughput baseline).
 # Prints the client's JSON report (status p50/p99, errors, particle-steps/s
-# loaded vs unloaded) and the server's CPU time by thread kind.
+# loaded vs unloaded, the server's CPU cores in use per window, in all and in
+# its HTTP threads) and the load client's own CPU time.
 #   DURATION=60 POLLERS=50 STREAMERS=20 ./scripts/load.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -23,6 +24,8 @@ import json, sys
 s = json.load(open("scenarios/tiny-cut.json"))
 s["name"] = "load test"
 s["run"]["duration_s"] = 5.0
+# Slower than the example (2 m/s) so that the tool is still in the block when a window ends.
+s["scene"]["tools"][0]["velocity_m_s"] = [0.5, 0.0, 0.0]
 s["run"]["snapshot_interval_s"] = 0.0
 json.dump(s, open(sys.argv[1], "w"))
 PY
@@ -38,33 +41,9 @@ for _ in $(seq 1 100); do
 done
 [ -n "$URL" ] || { echo "the server did not start" >&2; cat "$OUT/server.log" >&2; exit 1; }
 
-# CPU seconds of the server's threads, by kind: HTTP (tokio) and simulation (the rest).
-cpu() {
-    local tck http=0 sim=0
-    tck=$(getconf CLK_TCK)
-    for t in /proc/"$PID"/task/*; do
-        local comm stat
-        comm=$(cat "$t/comm" 2>/dev/null) || continue
-        stat=$(cut -d' ' -f14,15 "$t/stat" 2>/dev/null) || continue
-        local ticks=$(( ${stat% *} + ${stat#* } ))
-        case "$comm" in
-            tokio-runtime-w*) http=$((http + ticks)) ;;
-            *) sim=$((sim + ticks)) ;;
-        esac
-    done
-    echo "$http $sim $tck"
-}
-read -r H0 S0 TCK <<<"$(cpu)"
 TIMEFORMAT='{"load_client_wall_s": %R, "load_client_user_s": %U, "load_client_sys_s": %S}'
 { time "$BIN"/rockcut --server "$URL" load "$OUT/scenario.json" \
     --pollers "$POLLERS" --streamers "$STREAMERS" --duration-s "$DURATION" \
-    >"$OUT/report.json"; } 2>"$OUT/client-time.json"
-read -r H1 S1 _ <<<"$(cpu)"
+    --server-pid "$PID" >"$OUT/report.json"; } 2>"$OUT/client-time.json"
 cat "$OUT/report.json"
 tail -n1 "$OUT/client-time.json"
-python3 - "$H0" "$H1" "$S0" "$S1" "$TCK" "$DURATION" <<'PY'
-import sys
-h0, h1, s0, s1, tck, d = map(float, sys.argv[1:])
-print('{"server_http_cpu_s": %.2f, "server_http_cores_in_loaded_window": %.3f, "server_sim_cpu_s": %.2f}'
-      % ((h1 - h0) / tck, (h1 - h0) / tck / d, (s1 - s0) / tck))
-PY

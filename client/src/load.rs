@@ -42,6 +42,39 @@ pub struct LoadArgs {
     /// Skip the unloaded baseline phase.
     #[arg(long)]
     pub no_baseline: bool,
+    /// Process id of the server (same machine): report its CPU use per window,
+    /// in all and in its HTTP threads (tokio-*).
+    #[arg(long)]
+    pub server_pid: Option<u32>,
+}
+
+/// CPU seconds of a process so far: (all threads, tokio threads), from /proc.
+fn cpu_s(pid: u32) -> Option<(f64, f64)> {
+    // utime and stime are fields 14 and 15; the name in parentheses may hold spaces.
+    fn ticks(stat: &str) -> Option<(String, f64)> {
+        let (head, rest) = stat.rsplit_once(')')?;
+        let name = head.split_once('(')?.1.to_string();
+        let f: Vec<&str> = rest.split_whitespace().collect();
+        let t = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+        Some((name, t))
+    }
+    const CLK_TCK: f64 = 100.0;
+    let all = ticks(&std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?)?.1;
+    let mut http = 0.0;
+    for t in std::fs::read_dir(format!("/proc/{pid}/task"))
+        .ok()?
+        .flatten()
+    {
+        if let Some((name, n)) = std::fs::read_to_string(t.path().join("stat"))
+            .ok()
+            .and_then(|s| ticks(&s))
+        {
+            if name.starts_with("tokio-") {
+                http += n;
+            }
+        }
+    }
+    Some((all / CLK_TCK, http / CLK_TCK))
 }
 
 fn other(e: impl std::fmt::Display) -> CliError {
@@ -78,6 +111,8 @@ struct Phase {
     particle_steps_per_s: f64,
     steps: Vec<u64>,
     window_s: f64,
+    /// Server CPU cores in use over the window: (all, HTTP threads).
+    server_cores: Option<(f64, f64)>,
 }
 
 fn submit_all(api: &Api, body: &[u8], n: usize) -> Result<Vec<u64>> {
@@ -122,6 +157,14 @@ fn steps_of(api: &Api, ids: &[u64]) -> Result<Vec<u64>> {
 /// Cancel, wait for the end, and read the particle counts from the results.
 fn finish(api: &Api, ids: &[u64]) -> Result<Vec<u64>> {
     for id in ids {
+        let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
+        if j.state.is_terminal() {
+            return Err(other(format!(
+                "job {id} ended during the window ({}{}): use a scenario that runs longer",
+                j.state,
+                j.error.map(|e| format!(": {e}")).unwrap_or_default()
+            )));
+        }
         let _: Job = api.post_json(&format!("/v1/jobs/{id}/cancel"), Vec::new())?;
     }
     let mut particles = Vec::new();
@@ -297,11 +340,16 @@ fn phase(api: &Api, body: &[u8], args: &LoadArgs, loaded: bool) -> Result<(Phase
         // Let the streamers catch up with the history before measuring.
         std::thread::sleep(Duration::from_millis(500));
     }
+    let c0 = args.server_pid.and_then(cpu_s);
     let s0 = steps_of(api, &ids)?;
     let t0 = Instant::now();
     std::thread::sleep(window);
     let s1 = steps_of(api, &ids)?;
     let window_s = t0.elapsed().as_secs_f64();
+    let c1 = args.server_pid.and_then(cpu_s);
+    let server_cores = c0
+        .zip(c1)
+        .map(|(a, b)| ((b.0 - a.0) / window_s, (b.1 - a.1) / window_s));
     stop.store(true, Ordering::Relaxed);
     let particles = finish(api, &ids)?;
     for h in handles {
@@ -318,6 +366,7 @@ fn phase(api: &Api, body: &[u8], args: &LoadArgs, loaded: bool) -> Result<(Phase
             particle_steps_per_s: ps / window_s,
             steps,
             window_s,
+            server_cores,
         },
         tally,
     ))
@@ -376,6 +425,12 @@ pub fn run(api: &Api, args: &LoadArgs) -> Result<()> {
             "loaded_steps": loaded.steps,
         },
         "window_s": loaded.window_s,
+        "server_cores": {
+            "unloaded_all": baseline.as_ref().and_then(|b| b.server_cores.map(|c| c.0)),
+            "unloaded_http": baseline.as_ref().and_then(|b| b.server_cores.map(|c| c.1)),
+            "loaded_all": loaded.server_cores.map(|c| c.0),
+            "loaded_http": loaded.server_cores.map(|c| c.1),
+        },
     });
     println!("{}", serde_json::to_string_pretty(&report).map_err(other)?);
     Ok(())

@@ -288,24 +288,15 @@ fn hostile_input_is_refused_with_its_field() {
     let s = Server::start(&dir.join("data"), &[]);
     let base = scenario(0.001);
     let text = base.to_string();
-    let mut cases: Vec<(String, &str)> = Vec::new();
     // JSON has no NaN or infinity: as bare words, as strings, as overflow.
-    cases.push((
-        text.replace("\"duration_s\":0.001", "\"duration_s\":NaN"),
-        "run.duration_s",
-    ));
-    cases.push((
-        text.replace("\"duration_s\":0.001", "\"duration_s\":\"NaN\""),
-        "run.duration_s",
-    ));
-    cases.push((
-        text.replace("\"duration_s\":0.001", "\"duration_s\":Infinity"),
-        "run.duration_s",
-    ));
-    cases.push((
-        text.replace("\"duration_s\":0.001", "\"duration_s\":1e999"),
-        "run.duration_s",
-    ));
+    let mut cases: Vec<(String, &str)> = ["NaN", "\"NaN\"", "Infinity", "1e999"]
+        .iter()
+        .map(|bad| {
+            let body = text.replace("\"duration_s\":0.001", &format!("\"duration_s\":{bad}"));
+            assert_ne!(body, text);
+            (body, "run.duration_s")
+        })
+        .collect();
     let mut add = |f: &dyn Fn(&mut Value), field: &'static str| {
         let mut v = base.clone();
         f(&mut v);

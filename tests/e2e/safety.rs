@@ -602,6 +602,8 @@ fn schemathesis_finds_no_server_error() {
         .args(["--max-failures", "20"])
         .args(["--exclude-path", "/v1/jobs/{id}/forces/stream"])
         .env("NO_COLOR", "1")
+        // Its cache (.schemathesis/) goes to the scratch directory, not the source tree.
+        .current_dir(&dir)
         .output()
         .unwrap();
     let text = format!(

@@ -226,6 +226,7 @@ pub fn run(
             threads,
             checkpoint_every_s: None,
             checkpoint_every_intervals: None,
+            limits: None,
         };
         eprintln!("study: running {} ({})", v.name, v.label);
         match execute(&scenario, &RunFiles::new(&dir), &cfg, false, &mut Quiet) {

@@ -94,7 +94,7 @@ enum Command {
     /// DIR/report.md with the speed/error front and convergence orders.
     Study {
         scenario: PathBuf,
-        /// Families to vary, comma-separated: resolution, dt, model.
+        /// Families to vary, comma-separated: resolution, dt, model, graded.
         #[arg(long, value_delimiter = ',', default_value = "resolution,dt")]
         vary: Vec<String>,
         #[arg(long, short)]

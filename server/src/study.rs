@@ -7,7 +7,9 @@
 //!   finest); observed order of convergence of the mean forces in particle size;
 //! - `dt`: time-step safety factor × ½, × 1, × 2 (capped at 0.9 of critical); the
 //!   finest is half the scenario's step;
-//! - `model`: `dem` against `hybrid` (for scenes with a `model` field).
+//! - `model`: `dem` against `hybrid` (for scenes with a `model` field);
+//! - `graded`: uniform radii against fine radii near the tool path and coarse
+//!   ones below (linear and pick cutting).
 //!
 //! Variants are edits of the scenario's JSON, so any scene kind whose rock has
 //! `radius_min_m`/`radius_max_m` can be studied. Runs go to `DIR/runs/NAME/`
@@ -129,9 +131,47 @@ fn variants(base: &Value, families: &[String]) -> Result<Vec<Variant>, String> {
                     });
                 }
             }
+            "graded" => {
+                // Fine radii down to twice the tool's depth plus one particle
+                // diameter, radii × 2 below (less where the ratio would pass 8).
+                let num = |p: &str| base.pointer(p).and_then(Value::as_f64);
+                let depth = num("/scene/depth_of_cut_m")
+                    .or_else(|| num("/scene/penetration_m"))
+                    .ok_or("--vary graded: the scene has no depth_of_cut_m or penetration_m")?;
+                let (rmin, rmax) = (
+                    num("/scene/rock/radius_min_m").ok_or("--vary graded: no scene.rock.radius_min_m")?,
+                    num("/scene/rock/radius_max_m").ok_or("--vary graded: no scene.rock.radius_max_m")?,
+                );
+                let block_depth = num("/scene/block_m/2").ok_or("--vary graded: no scene.block_m")?;
+                let fine = (2.0 * depth + 4.0 * rmax).min(0.5 * block_depth);
+                let factor = (8.0 * rmin / rmax).min(2.0);
+                for (k, graded) in [false, true].into_iter().enumerate() {
+                    let mut s = base.clone();
+                    if graded {
+                        field(&mut s, &["scene"])?
+                            .as_object_mut()
+                            .ok_or("`scene` is not an object".to_string())?
+                            .insert(
+                                "graded".into(),
+                                serde_json::json!({ "fine_depth_m": fine, "coarse_factor": factor }),
+                            );
+                    }
+                    out.push(Variant {
+                        family: "graded",
+                        name: format!("graded-{k}"),
+                        level: k as f64,
+                        label: if graded {
+                            format!("fine {:.1} mm, coarse × {factor:.2}", fine * 1e3)
+                        } else {
+                            "uniform".into()
+                        },
+                        scenario: s,
+                    });
+                }
+            }
             other => {
                 return Err(format!(
-                    "--vary: unknown family `{other}` (resolution, dt, model)"
+                    "--vary: unknown family `{other}` (resolution, dt, model, graded)"
                 ))
             }
         }
@@ -374,7 +414,7 @@ fn report(scenario_path: &Path, runs: &[Run], out: &Path) -> Result<String, Stri
         md,
         "## Speed against error\n\n![front](front.png)\n\n`front.png`: x = wall time (log₁₀ s), \
          y = relative error of the mean of the largest force component (log₁₀); red = resolution, \
-         blue = time step, green = model. No text is drawn (no font is bundled); the points are:\n"
+         blue = time step, green = model, magenta = graded. No text is drawn (no font is bundled); the points are:\n"
     );
     for (fam, wall, err) in &front {
         let _ = writeln!(md, "- {fam}: {wall:.1} s, {:.2} %", 100.0 * err);
@@ -417,6 +457,7 @@ fn plot_front(points: &[(&str, f64, f64)], path: &Path) -> Result<(), String> {
         let colour = match fam {
             "resolution" => RED,
             "dt" => BLUE,
+            "graded" => MAGENTA,
             _ => GREEN,
         };
         chart

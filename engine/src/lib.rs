@@ -17,6 +17,7 @@ pub mod contact_law;
 pub mod contacts;
 pub mod energy;
 pub mod error;
+pub mod fem;
 pub mod geometry;
 pub mod integrate;
 pub mod mesh;

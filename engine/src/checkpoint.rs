@@ -43,6 +43,9 @@ pub struct Checkpoint {
     pub particle_travel: f64,
     pub tool_travel: f64,
     pub needs_rebuild: bool,
+    /// FE displacements and half-step velocities (hybrid scenes; empty otherwise).
+    pub fem_u: Vec<Vec3>,
+    pub fem_v: Vec<Vec3>,
 }
 
 impl Simulation {
@@ -84,6 +87,8 @@ impl Simulation {
             particle_travel: self.particle_travel,
             tool_travel: self.tool_travel,
             needs_rebuild: self.needs_rebuild,
+            fem_u: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.u.clone()),
+            fem_v: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.v.clone()),
         }
     }
 
@@ -121,6 +126,10 @@ impl Simulation {
             {
                 return bad("tool candidate list");
             }
+        }
+        let nf = self.hybrid.as_ref().map_or(0, |h| h.fem.nodes());
+        if c.fem_u.len() != nf || c.fem_v.len() != nf {
+            return bad("FE node count");
         }
         let p = &mut self.particles;
         for i in 0..n {
@@ -174,6 +183,10 @@ impl Simulation {
         self.particle_travel = c.particle_travel;
         self.tool_travel = c.tool_travel;
         self.needs_rebuild = c.needs_rebuild;
+        if let Some(h) = &mut self.hybrid {
+            h.fem.u = c.fem_u;
+            h.fem.v = c.fem_v;
+        }
         Ok(())
     }
 }

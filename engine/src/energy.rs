@@ -15,6 +15,14 @@ pub struct EnergyLedger {
     pub gravity_work_j: f64,
     pub removed_j: f64,
     pub break_released_j: f64,
+    /// Hybrid scenes: FE kinetic and strain energy and the coupling (penalty)
+    /// strain energy at the last check, J (also inside the stored total).
+    #[serde(default)]
+    pub fem_kinetic_j: f64,
+    #[serde(default)]
+    pub fem_strain_j: f64,
+    #[serde(default)]
+    pub coupling_strain_j: f64,
     /// Largest |error| seen at any check.
     pub worst_error: f64,
     pub last: EnergyReport,
@@ -28,7 +36,19 @@ impl EnergyLedger {
         bond_strain_j: f64,
         contact_strain_j: f64,
     ) -> &EnergyReport {
-        let stored = kinetic_j + bond_strain_j + contact_strain_j;
+        self.check_with(kinetic_j, bond_strain_j, contact_strain_j, 0.0)
+    }
+
+    /// As [`check`](Self::check) with `extra_stored_j` (FE and coupling energy of a
+    /// hybrid scene) in the stored total.
+    pub fn check_with(
+        &mut self,
+        kinetic_j: f64,
+        bond_strain_j: f64,
+        contact_strain_j: f64,
+        extra_stored_j: f64,
+    ) -> &EnergyReport {
+        let stored = kinetic_j + bond_strain_j + contact_strain_j + extra_stored_j;
         let e0 = *self.initial_j.get_or_insert(stored);
         let work = self.tool_work_j + self.boundary_work_j + self.gravity_work_j;
         let lost = self.damping_j + self.friction_j + self.removed_j + self.break_released_j;
@@ -51,6 +71,9 @@ impl EnergyLedger {
             boundary_work_j: self.boundary_work_j,
             gravity_work_j: self.gravity_work_j,
             removed_j: self.removed_j,
+            fem_kinetic_j: self.fem_kinetic_j,
+            fem_strain_j: self.fem_strain_j,
+            coupling_strain_j: self.coupling_strain_j,
             error,
         };
         &self.last

@@ -15,6 +15,7 @@ pub mod calibrate;
 pub mod checkpoint;
 pub mod contact_law;
 pub mod contacts;
+pub mod coupling;
 pub mod energy;
 pub mod error;
 pub mod fem;

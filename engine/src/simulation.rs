@@ -56,6 +56,8 @@ pub struct StageTimers {
     pub tools_s: f64,
     pub integrate_s: f64,
     pub monitors_s: f64,
+    /// Coupling forces and the FE step (hybrid scenes only).
+    pub fem_s: f64,
 }
 
 #[derive(Clone, Debug)]
@@ -80,6 +82,8 @@ pub struct Simulation {
     pub scene_outputs: std::collections::BTreeMap<String, f64>,
     /// A virtual laboratory test's measurement, sampled by the run loop.
     pub probe: Option<crate::scenes::lab::LabProbe>,
+    /// The FE subdomain and its coupling (hybrid scenes); None builds and runs none of it.
+    pub hybrid: Option<Box<crate::coupling::Hybrid>>,
     /// Bound on how far any particle (tool surface) moved since the last rebuild, m.
     pub(crate) particle_travel: f64,
     pub(crate) tool_travel: f64,
@@ -118,6 +122,7 @@ impl Simulation {
             dampers: Vec::new(),
             scene_outputs: Default::default(),
             probe: None,
+            hybrid: None,
             particle_travel: 0.0,
             tool_travel: 0.0,
             needs_rebuild: true,
@@ -208,7 +213,7 @@ impl Simulation {
             self.timers.contacts_s += secs(t);
         }
 
-        let external = !self.tools.is_empty() || !self.dampers.is_empty();
+        let external = !self.tools.is_empty() || !self.dampers.is_empty() || self.hybrid.is_some();
         if external {
             self.particles.force.fill(Vec3::zeros());
             self.particles.torque.fill(Vec3::zeros());
@@ -220,6 +225,11 @@ impl Simulation {
                 self.particles.force[i] += f;
                 self.energy.damping_j -= f.dot(&v) * dt;
             }
+        }
+        if let Some(h) = &mut self.hybrid {
+            let t = Instant::now();
+            h.apply_constraint_forces(&mut self.particles, check);
+            self.timers.fem_s += secs(t);
         }
         if !self.tools.is_empty() {
             let t = Instant::now();
@@ -251,6 +261,29 @@ impl Simulation {
         );
         self.timers.integrate_s += secs(t);
 
+        // The FE side moves from u(t) with the forces at t; a Lagrange coupling
+        // then corrects both sides' velocities at t + dt/2.
+        let mut fem_stored = 0.0;
+        let mut coupling_travel = 0.0;
+        if let Some(h) = &mut self.hybrid {
+            let t = Instant::now();
+            let s = h.step_fem(&mut self.particles, dt, check);
+            self.energy.damping_j += s.fem.damping_j;
+            self.energy.boundary_work_j += s.fem.boundary_work_j;
+            fem_stored =
+                s.fem.kinetic_j + s.fem.strain_j + s.coupling_strain_j + s.kinetic_correction_j;
+            coupling_travel = s.max_dv * dt;
+            if check {
+                self.energy.fem_kinetic_j = s.fem.kinetic_j;
+                self.energy.fem_strain_j = s.fem.strain_j;
+                self.energy.coupling_strain_j = s.coupling_strain_j;
+            }
+            self.timers.fem_s += secs(t);
+            if let Some(a) = s.fem.first_bad {
+                return Err(self.unstable(0, format!("non-finite velocity at FE node {a}")));
+            }
+        }
+
         let t = Instant::now();
         self.energy.damping_j += sums.damping_j;
         self.energy.gravity_work_j += sums.gravity_j;
@@ -269,7 +302,7 @@ impl Simulation {
                 ),
             ));
         }
-        self.particle_travel += max_speed * dt;
+        self.particle_travel += max_speed * dt + coupling_travel;
         let tool_motion = self
             .tools
             .iter()
@@ -284,9 +317,9 @@ impl Simulation {
         }
         self.recorder.accumulate(&self.tools);
         if check {
-            let report = self
-                .energy
-                .check(sums.kinetic_j, bond_strain, contact_strain);
+            let report =
+                self.energy
+                    .check_with(sums.kinetic_j, bond_strain, contact_strain, fem_stored);
             let error = report.error;
             if error > self.settings.energy_error_limit {
                 let i = self.fastest_particle();

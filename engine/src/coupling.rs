@@ -1,0 +1,420 @@
+//! DEM/FEM coupling in an overlap zone (bridging domain, Xiao & Belytschko 2004;
+//! the seed's § DEM/FEM coupling).
+//!
+//! Every particle in the overlap is tied to the FE displacement field through the
+//! shape functions N of its host tetrahedron at its reference centre:
+//! χ = x_p − Σ_a N_a (X_a + u_a) = 0. Two ways to impose it:
+//!
+//! * **penalty** — the particle gets −k χ, the nodes +N_a k χ (k = k_DF times the
+//!   particle's bridging weight); χ ≠ 0 by O(F/k); the time step accounts for k;
+//! * **Lagrange multipliers** — after both sides have taken their trial step,
+//!   multipliers λ_p make v_p = Σ N_a v_a hold exactly at t + dt/2 (so χ stays at
+//!   round-off): (1/m_p) λ_p + Σ_a N_a^p Σ_q N_a^q λ_q / m_a = −(v*_p − N v*_F)/dt,
+//!   a sparse SPD system per Cartesian component, solved by conjugate gradients
+//!   (serial, fixed order, relative residual 1e-12).
+//!
+//! Bridging weights: the FE weight α_F(x) rises linearly from 0 at the DEM side of
+//! the overlap to 1 at its FE side, α_D = 1 − α_F. They are applied once, when the
+//! scene is built: element stiffness and lumped mass by α_F at the element
+//! centre, particle mass and inertia by α_D at the centre, bond stiffness and
+//! strength by the smaller of its two particles' weights (so no particle's k/m
+//! grows and the DEM step is unchanged). Weights are clamped to [`W_MIN`].
+use crate::fem::mesh::PointLocator;
+use crate::fem::{FemModel, FemSums};
+use crate::particles::{Motion, Particles, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Smallest bridging weight given to a particle or element in the overlap.
+pub const W_MIN: f64 = 0.05;
+
+/// How the constraint is imposed.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Method {
+    /// Penalty stiffness k_DF, N/m (scaled per particle by its bridging weight).
+    Penalty {
+        stiffness_n_m: f64,
+    },
+    Lagrange,
+}
+
+/// The overlap: the DEM core is the box [core_min, core_max]; the overlap is the
+/// shell of width `width_m` around it; α_F = distance to the core / width.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Overlap {
+    pub core_min: Vec3,
+    pub core_max: Vec3,
+    pub width_m: f64,
+}
+
+impl Overlap {
+    /// Distance from the DEM core, m (0 inside).
+    pub fn distance(&self, x: &Vec3) -> f64 {
+        let d = Vec3::from_fn(|k, _| {
+            (self.core_min[k] - x[k])
+                .max(x[k] - self.core_max[k])
+                .max(0.0)
+        });
+        d.norm()
+    }
+    /// FE weight α_F ∈ [0, 1].
+    pub fn fe_weight(&self, x: &Vec3) -> f64 {
+        (self.distance(x) / self.width_m).clamp(0.0, 1.0)
+    }
+    /// In the overlap (both models present): 0 < distance < width.
+    pub fn in_overlap(&self, x: &Vec3) -> bool {
+        let d = self.distance(x);
+        d > 0.0 && d < self.width_m
+    }
+}
+
+/// One constrained particle.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Link {
+    pub particle: u32,
+    pub nodes: [u32; 4],
+    /// Shape functions at the particle's reference centre.
+    pub n: [f64; 4],
+    /// Penalty stiffness of this link, N/m (0 for Lagrange).
+    pub k: f64,
+}
+
+/// Measured at a check step / accumulated each step, J.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HybridSums {
+    pub fem: FemSums,
+    /// ½ Σ k |χ|² at x(t) (penalty).
+    pub coupling_strain_j: f64,
+    /// Largest |χ| at the last penalty evaluation, m.
+    pub max_gap_m: f64,
+    /// Change of the measured kinetic energy by the Lagrange correction.
+    pub kinetic_correction_j: f64,
+    /// Largest particle velocity change of the Lagrange correction, m/s.
+    pub max_dv: f64,
+    pub iterations: u32,
+}
+
+/// The FE side of a hybrid scene with its coupling.
+#[derive(Clone, Debug)]
+pub struct Hybrid {
+    pub fem: FemModel,
+    pub method: Method,
+    pub overlap: Overlap,
+    pub links: Vec<Link>,
+    pub last: HybridSums,
+    /// FE node velocities before the trial step (Lagrange, check steps), m/s.
+    v_before: Vec<Vec3>,
+    /// Particle velocities before the DEM step, per link (Lagrange), m/s.
+    vp_before: Vec<Vec3>,
+}
+
+impl Hybrid {
+    /// Link every free particle inside the overlap to its host tet. Particles in
+    /// the overlap that no tet holds are an error (the mesh must cover the overlap).
+    pub fn new(
+        fem: FemModel,
+        particles: &Particles,
+        overlap: Overlap,
+        method: Method,
+    ) -> Result<Hybrid, String> {
+        let loc = PointLocator::new(&fem.mesh);
+        let mut links = Vec::new();
+        for i in 0..particles.len() {
+            let x = particles.pos[i];
+            if particles.motion[i] != Motion::Free || !overlap.in_overlap(&x) {
+                continue;
+            }
+            let (t, n) = loc.locate(&x).ok_or_else(|| {
+                format!("particle {i} at {x:?} lies in the overlap but in no element")
+            })?;
+            links.push(Link {
+                particle: i as u32,
+                nodes: fem.mesh.tets[t as usize],
+                n,
+                k: 0.0,
+            });
+        }
+        let mut h = Hybrid {
+            fem,
+            method,
+            overlap,
+            links,
+            last: HybridSums::default(),
+            v_before: Vec::new(),
+            vp_before: Vec::new(),
+        };
+        h.set_method(method);
+        Ok(h)
+    }
+
+    /// Set the method (and the per-link penalty stiffness k_DF · α_D, using the
+    /// particle weights already applied: the caller passes the weight through
+    /// [`apply_weights`], which records them in `link.k` scaling).
+    pub fn set_method(&mut self, method: Method) {
+        self.method = method;
+        for l in &mut self.links {
+            l.k = 0.0;
+        }
+        if let Method::Penalty { stiffness_n_m } = method {
+            for l in &mut self.links {
+                // Reference centre of the link: Σ N_a X_a (the particle's start).
+                let x: Vec3 = (0..4)
+                    .map(|a| self.fem.mesh.nodes[l.nodes[a] as usize] * l.n[a])
+                    .sum();
+                let w = (1.0 - self.overlap.fe_weight(&x)).max(W_MIN);
+                l.k = stiffness_n_m * w;
+            }
+        }
+    }
+
+    /// χ of a link at the current state, m.
+    #[inline]
+    pub fn gap(&self, l: &Link, p: &Particles) -> Vec3 {
+        let mut xf = Vec3::zeros();
+        for a in 0..4 {
+            let i = l.nodes[a] as usize;
+            xf += (self.fem.mesh.nodes[i] + self.fem.u[i]) * l.n[a];
+        }
+        p.pos[l.particle as usize] - xf
+    }
+
+    /// Largest |χ| now, m.
+    pub fn max_gap(&self, p: &Particles) -> f64 {
+        self.links
+            .iter()
+            .map(|l| self.gap(l, p).norm())
+            .fold(0.0, f64::max)
+    }
+
+    /// Stage 1 (before the particles move): penalty forces at x(t), u(t) into the
+    /// particles' external force and the FE nodes' `ext`; for Lagrange, remember
+    /// the particle velocities v(t − dt/2).
+    pub fn apply_constraint_forces(&mut self, p: &mut Particles, measure: bool) {
+        self.last = HybridSums::default();
+        match self.method {
+            Method::Penalty { .. } => {
+                let (mut e, mut gmax) = (0.0, 0.0f64);
+                for k in 0..self.links.len() {
+                    let l = self.links[k];
+                    let chi = self.gap(&l, p);
+                    let f = chi * (-l.k);
+                    p.force[l.particle as usize] += f;
+                    for a in 0..4 {
+                        self.fem.ext[l.nodes[a] as usize] -= f * l.n[a];
+                    }
+                    if measure {
+                        e += 0.5 * l.k * chi.norm_squared();
+                        gmax = gmax.max(chi.norm());
+                    }
+                }
+                self.last.coupling_strain_j = e;
+                self.last.max_gap_m = gmax;
+            }
+            Method::Lagrange => {
+                self.vp_before.clear();
+                self.vp_before
+                    .extend(self.links.iter().map(|l| p.vel[l.particle as usize]));
+            }
+        }
+    }
+
+    /// Stage 2 (after the particles moved): step the FE model with the forces at
+    /// u(t); for Lagrange, correct both sides so the velocity constraint holds.
+    pub fn step_fem(&mut self, p: &mut Particles, dt: f64, measure: bool) -> HybridSums {
+        let strain = self.fem.compute_forces(measure);
+        let lagrange = self.method == Method::Lagrange;
+        if lagrange && measure {
+            self.v_before.clone_from(&self.fem.v);
+        }
+        let mut s = self.fem.advance(dt, measure);
+        s.strain_j = strain;
+        self.last.fem = s;
+        if lagrange {
+            self.lagrange_correct(p, dt, measure);
+        }
+        self.last
+    }
+
+    /// Solve for the multipliers and apply v += dt λ / m (particle), v −= dt Nᵀλ / m (nodes).
+    fn lagrange_correct(&mut self, p: &mut Particles, dt: f64, measure: bool) {
+        let nl = self.links.len();
+        if nl == 0 {
+            return;
+        }
+        let fem = &self.fem;
+        let inv_mf: Vec<Vec3> = (0..fem.nodes())
+            .map(|a| {
+                Vec3::from_fn(|k, _| {
+                    if fem.prescribed[a][k] || fem.mass[a] <= 0.0 {
+                        0.0
+                    } else {
+                        1.0 / fem.mass[a]
+                    }
+                })
+            })
+            .collect();
+        let inv_mp: Vec<f64> = self
+            .links
+            .iter()
+            .map(|l| p.inv_mass[l.particle as usize])
+            .collect();
+        // Right-hand side b = −(v*_p − N v*_F) / dt; unknown λ (N), per component.
+        let b: Vec<Vec3> = self
+            .links
+            .iter()
+            .map(|l| {
+                let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
+                -(p.vel[l.particle as usize] - vf) / dt
+            })
+            .collect();
+        let mut scratch = vec![Vec3::zeros(); fem.nodes()];
+        let apply = |x: &[Vec3], out: &mut [Vec3], scratch: &mut [Vec3]| {
+            scratch.fill(Vec3::zeros());
+            for (l, xl) in self.links.iter().zip(x) {
+                for a in 0..4 {
+                    scratch[l.nodes[a] as usize] += xl * l.n[a];
+                }
+            }
+            for (a, s) in scratch.iter_mut().enumerate() {
+                *s = s.component_mul(&inv_mf[a]);
+            }
+            for (k, l) in self.links.iter().enumerate() {
+                let mut y = x[k] * inv_mp[k];
+                for a in 0..4 {
+                    y += scratch[l.nodes[a] as usize] * l.n[a];
+                }
+                out[k] = y;
+            }
+        };
+        let dot = |a: &[Vec3], b: &[Vec3]| -> Vec3 {
+            a.iter().zip(b).map(|(x, y)| x.component_mul(y)).sum()
+        };
+        let mut lam = vec![Vec3::zeros(); nl];
+        let mut r = b.clone();
+        let mut d = r.clone();
+        let mut ad = vec![Vec3::zeros(); nl];
+        let mut rr = dot(&r, &r);
+        let tol = dot(&b, &b).map(|x| x * 1e-24);
+        let mut it = 0;
+        while it < 500 && (0..3).any(|k| rr[k] > tol[k] && rr[k] > 0.0) {
+            apply(&d, &mut ad, &mut scratch);
+            let dad = dot(&d, &ad);
+            let alpha = Vec3::from_fn(|k, _| if dad[k] > 0.0 { rr[k] / dad[k] } else { 0.0 });
+            for i in 0..nl {
+                lam[i] += d[i].component_mul(&alpha);
+                r[i] -= ad[i].component_mul(&alpha);
+            }
+            let rr_new = dot(&r, &r);
+            let beta = Vec3::from_fn(|k, _| if rr[k] > 0.0 { rr_new[k] / rr[k] } else { 0.0 });
+            for i in 0..nl {
+                d[i] = r[i] + d[i].component_mul(&beta);
+            }
+            rr = rr_new;
+            it += 1;
+        }
+        // Apply the corrections.
+        scratch.fill(Vec3::zeros());
+        for (l, lk) in self.links.iter().zip(&lam) {
+            for a in 0..4 {
+                scratch[l.nodes[a] as usize] += lk * l.n[a];
+            }
+        }
+        let mut ke = 0.0;
+        let mut max_dv = 0.0f64;
+        for (k, l) in self.links.iter().enumerate() {
+            let i = l.particle as usize;
+            let dv = lam[k] * (dt * inv_mp[k]);
+            if measure {
+                ke += 0.5 * p.mass[i] * self.vp_before[k].dot(&dv);
+            }
+            max_dv = max_dv.max(dv.norm());
+            p.vel[i] += dv;
+            p.pos[i] += dv * dt;
+        }
+        for a in 0..self.fem.nodes() {
+            let dv = -scratch[a].component_mul(&inv_mf[a]) * dt;
+            if dv == Vec3::zeros() {
+                continue;
+            }
+            if measure {
+                ke += 0.5 * self.fem.mass[a] * self.v_before[a].dot(&dv);
+            }
+            self.fem.v[a] += dv;
+            self.fem.u[a] += dv * dt;
+        }
+        self.last.kinetic_correction_j = ke;
+        self.last.max_dv = max_dv;
+        self.last.iterations = it;
+    }
+
+    /// Extra squared frequency the penalty adds (Gershgorin over its rows), 1/s².
+    pub fn penalty_omega2(&self, p: &Particles) -> f64 {
+        let mut w2: f64 = 0.0;
+        let mut node_k = vec![0.0; self.fem.nodes()];
+        for l in &self.links {
+            let i = l.particle as usize;
+            // Row of the particle: k (1 + Σ N) = 2k.
+            w2 = w2.max(2.0 * l.k * p.inv_mass[i]);
+            for a in 0..4 {
+                node_k[l.nodes[a] as usize] += 2.0 * l.k * l.n[a].abs();
+            }
+        }
+        for (a, k) in node_k.iter().enumerate() {
+            if *k > 0.0 && self.fem.mass[a] > 0.0 {
+                w2 = w2.max(k / self.fem.mass[a]);
+            }
+        }
+        w2
+    }
+
+    /// Critical step of the coupled system, s: with A = blockdiag(DEM, FE) and B the
+    /// penalty, λ_max(A + B) ≤ max(ω²_DEM, ω²_FE) + λ_max(B).
+    pub fn critical_step(&self, p: &Particles, dem_dt: f64) -> f64 {
+        let w_dem = if dem_dt.is_finite() {
+            2.0 / dem_dt
+        } else {
+            0.0
+        };
+        let w_fe = 2.0 / self.fem.critical_step();
+        2.0 / (w_dem.max(w_fe).powi(2) + self.penalty_omega2(p)).sqrt()
+    }
+}
+
+/// Apply the bridging weights once, at build time: particle mass and inertia by
+/// α_D, bond kn, kt, Rn, Rt by min(α_D,i, α_D,j), element weights by α_F at the
+/// centroid (and the FE lumped masses from them).
+pub fn apply_weights(
+    overlap: &Overlap,
+    p: &mut Particles,
+    bonds: Option<&mut crate::bonds::Bonds>,
+    fem: &mut FemModel,
+) {
+    let wp: Vec<f64> = p
+        .pos
+        .iter()
+        .map(|x| (1.0 - overlap.fe_weight(x)).max(W_MIN))
+        .collect();
+    for i in 0..p.len() {
+        let w = wp[i];
+        if w < 1.0 {
+            p.mass[i] *= w;
+            p.inv_mass[i] /= w;
+            p.inv_inertia[i] /= w;
+        }
+    }
+    if let Some(b) = bonds {
+        for bp in &mut b.params {
+            let w = wp[bp.i as usize].min(wp[bp.j as usize]);
+            if w < 1.0 {
+                bp.kn *= w;
+                bp.kt *= w;
+                bp.rn *= w;
+                bp.rt *= w;
+            }
+        }
+    }
+    for e in 0..fem.tets.len() {
+        let c = fem.mesh.tet_centroid(e);
+        fem.tet_weight[e] = overlap.fe_weight(&c).max(W_MIN);
+    }
+    fem.update_mass();
+}

@@ -441,3 +441,22 @@ impl Simulation {
         self.particles.is_empty()
     }
 }
+
+/// The FE side of a hybrid scene, for snapshots: reference positions, displacements
+/// (m) and connectivity.
+pub struct FemNodes<'a> {
+    pub reference_m: &'a [Vec3],
+    pub displacement_m: &'a [Vec3],
+    pub tets: &'a [[u32; 4]],
+}
+
+impl Simulation {
+    /// FE nodes and displacements of a hybrid scene; None for pure DEM.
+    pub fn fem_nodes(&self) -> Option<FemNodes<'_>> {
+        self.hybrid.as_ref().map(|h| FemNodes {
+            reference_m: &h.fem.mesh.nodes,
+            displacement_m: &h.fem.u,
+            tets: &h.fem.mesh.tets,
+        })
+    }
+}

@@ -81,6 +81,8 @@ fn linear_cutting(wear_constant: f64) -> Scenario {
                 acceleration: 1.0,
             }),
             damping: DampingSpec { local: 0.05 },
+            model: Default::default(),
+            hybrid: None,
         }),
         run: run_spec(),
     }
@@ -208,6 +210,8 @@ fn pick_forces_resist_the_cut() {
             cutting_length_m: 0.02,
             contact: tool_contact(),
             damping: DampingSpec { local: 0.05 },
+            model: Default::default(),
+            hybrid: None,
         }),
         run: run_spec(),
     };

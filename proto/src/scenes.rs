@@ -106,6 +106,69 @@ fn one() -> f64 {
     1.0
 }
 
+/// How the rock of a cutting scene is discretised.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum RockDiscretisation {
+    /// Bonded particles everywhere.
+    #[default]
+    Dem,
+    /// Particles near the tool path, finite elements elsewhere, tied in an overlap
+    /// (the seed's DEM/FEM coupling); needs `hybrid`.
+    Hybrid,
+}
+
+/// How the overlap ties particles to the FE displacement field.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum CouplingMethod {
+    /// Lagrange multipliers: the constraint holds exactly; no time-step penalty.
+    #[default]
+    Lagrange,
+    /// Penalty springs k_DF = `penalty_factor` × the mean bond normal stiffness.
+    Penalty,
+}
+
+/// An axis-aligned box, m.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct ZoneBox {
+    pub min_m: [f64; 3],
+    pub max_m: [f64; 3],
+}
+
+/// The hybrid model of a cutting scene: where the particles stay, the overlap,
+/// the elements and the coupling.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct HybridSpec {
+    /// Half-width of the DEM zone across the tool path (y), m.
+    #[serde(default)]
+    pub dem_half_width_m: f64,
+    /// Depth of the DEM zone below the top surface (z), m.
+    #[serde(default)]
+    pub dem_depth_m: f64,
+    /// A user box for the DEM zone instead of the tool-path zone.
+    #[serde(default)]
+    pub dem_box: Option<ZoneBox>,
+    /// Width of the overlap around the DEM zone, m (at least one element).
+    pub overlap_m: f64,
+    /// Edge of the structured hexahedral cells (each split into six tetrahedra), m.
+    pub element_size_m: f64,
+    #[serde(default)]
+    pub coupling: CouplingMethod,
+    /// k_DF in units of the mean bond normal stiffness (penalty only). Default 1.
+    #[serde(default = "one")]
+    pub penalty_factor: f64,
+    /// Co-rotational elements (large rotations) instead of small strain.
+    #[serde(default)]
+    pub corotational: bool,
+}
+
 /// Linear cutting test: a disc cutter rolls along x over a block, penetration p.
 /// Natural frame: rolling (x), side (y), normal (z, up).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -132,6 +195,11 @@ pub struct LinearCuttingScene {
     pub wear: Option<WearSpec>,
     #[serde(default)]
     pub damping: DampingSpec,
+    /// `dem` (default) or `hybrid` (then `hybrid` is required).
+    #[serde(default)]
+    pub model: RockDiscretisation,
+    #[serde(default)]
+    pub hybrid: Option<HybridSpec>,
 }
 
 /// Roadheader pick: a cone of tip angle θ, tilted by the attack angle, cutting
@@ -154,6 +222,11 @@ pub struct PickCuttingScene {
     pub contact: ToolContactSpec,
     #[serde(default)]
     pub damping: DampingSpec,
+    /// `dem` (default) or `hybrid` (then `hybrid` is required).
+    #[serde(default)]
+    pub model: RockDiscretisation,
+    #[serde(default)]
+    pub hybrid: Option<HybridSpec>,
 }
 
 /// TBM advance into a rock cylinder along −z, rotating about its axis.

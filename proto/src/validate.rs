@@ -413,7 +413,62 @@ impl LinearCuttingScene {
             positive(&format!("{p}.wear.hardness_pa"), w.hardness_pa)?;
             in_range(&format!("{p}.wear.acceleration"), w.acceleration, 1.0, 1e12)?;
         }
-        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)?;
+        hybrid_ok(p, self.model, self.hybrid.as_ref(), &self.block_m)
+    }
+}
+
+/// `model` and `hybrid` of a cutting scene.
+fn hybrid_ok(
+    p: &str,
+    model: RockDiscretisation,
+    h: Option<&HybridSpec>,
+    block: &[f64; 3],
+) -> Check {
+    let Some(h) = h else {
+        return match model {
+            RockDiscretisation::Dem => Ok(()),
+            RockDiscretisation::Hybrid => Err(FieldError::new(
+                format!("{p}.hybrid"),
+                "is required when model is \"hybrid\"",
+            )),
+        };
+    };
+    if model == RockDiscretisation::Dem {
+        return Err(FieldError::new(
+            format!("{p}.hybrid"),
+            "is only read when model is \"hybrid\"",
+        ));
+    }
+    let q = format!("{p}.hybrid");
+    positive(&format!("{q}.element_size_m"), h.element_size_m)?;
+    let smallest = block.iter().cloned().fold(f64::INFINITY, f64::min);
+    if h.element_size_m > 0.5 * smallest {
+        return Err(FieldError::new(
+            format!("{q}.element_size_m"),
+            format!(
+                "must be at most half the smallest block side ({smallest} m), got {}",
+                h.element_size_m
+            ),
+        ));
+    }
+    positive(&format!("{q}.overlap_m"), h.overlap_m)?;
+    if h.overlap_m < h.element_size_m {
+        return Err(FieldError::new(
+            format!("{q}.overlap_m"),
+            format!(
+                "must be at least one element ({} m), got {}",
+                h.element_size_m, h.overlap_m
+            ),
+        ));
+    }
+    in_range(&format!("{q}.penalty_factor"), h.penalty_factor, 1e-6, 1e6)?;
+    match &h.dem_box {
+        Some(b) => boxed(&format!("{q}.dem_box"), &b.min_m, &b.max_m),
+        None => {
+            positive(&format!("{q}.dem_half_width_m"), h.dem_half_width_m)?;
+            positive(&format!("{q}.dem_depth_m"), h.dem_depth_m)
+        }
     }
 }
 
@@ -439,7 +494,8 @@ impl PickCuttingScene {
         positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
         positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
-        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
+        in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)?;
+        hybrid_ok(p, self.model, self.hybrid.as_ref(), &self.block_m)
     }
 }
 

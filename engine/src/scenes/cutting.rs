@@ -6,6 +6,7 @@
 //! until the tool has travelled `cutting_length_m` (`run.duration_s` is replaced).
 use super::rock_spec;
 use crate::error::EngineError;
+use crate::packing::Packing;
 use crate::particles::{Motion, Vec3};
 use crate::scene::{build_generic, BuiltScene};
 use crate::simulation::{Damper, Simulation};
@@ -21,7 +22,7 @@ fn cutting_frame(first: &str) -> NaturalFrame {
     }
 }
 
-fn block(b: &[f64; 3]) -> RegionSpec {
+pub(crate) fn block(b: &[f64; 3]) -> RegionSpec {
     RegionSpec::Box {
         min_m: [0.0; 3],
         max_m: *b,
@@ -115,6 +116,19 @@ pub fn evans_cutting_force(tip_angle: f64, depth: f64, ucs: f64, tensile: f64) -
 }
 
 pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+    match s.model {
+        RockDiscretisation::Dem => Ok(linear_with(s, scenario, None)?.0),
+        RockDiscretisation::Hybrid => super::hybrid::linear(s, scenario),
+    }
+}
+
+/// Linear cutting on the given packing (None: packed here); also returns the
+/// run's duration, s.
+pub(crate) fn linear_with(
+    s: &LinearCuttingScene,
+    scenario: &Scenario,
+    given: Option<Packing>,
+) -> Result<(BuiltScene, f64), EngineError> {
     let b = s.block_m;
     let rock = rock_spec(&s.rock, block(&b))?;
     let (r, p) = (s.cutter.radius_m, s.penetration_m);
@@ -154,7 +168,7 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
         scenario,
         travel,
     );
-    let mut built = build_generic(&g, &sc, None)?;
+    let mut built = build_generic(&g, &sc, given)?;
     let sim = &mut built.sim;
     if s.absorbing_sides {
         absorbing_sides(sim, &b, &rock);
@@ -201,10 +215,23 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
         sim.scene_outputs.insert("csm_normal_force_n".into(), csm);
     }
     built.info.kind = "linear_cutting".into();
-    Ok(built)
+    Ok((built, travel))
 }
 
 pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+    match s.model {
+        RockDiscretisation::Dem => Ok(pick_with(s, scenario, None)?.0),
+        RockDiscretisation::Hybrid => super::hybrid::pick(s, scenario),
+    }
+}
+
+/// Pick cutting on the given packing (None: packed here); also returns the run's
+/// duration, s.
+pub(crate) fn pick_with(
+    s: &PickCuttingScene,
+    scenario: &Scenario,
+    given: Option<Packing>,
+) -> Result<(BuiltScene, f64), EngineError> {
     let b = s.block_m;
     let rock = rock_spec(&s.rock, block(&b))?;
     let (a, half) = (s.attack_angle_rad, 0.5 * s.tip_angle_rad);
@@ -228,7 +255,7 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
     };
     let travel = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
     let (g, sc) = scene_with_tool(rock, tool, false, &s.damping, scenario, travel);
-    let mut built = build_generic(&g, &sc, None)?;
+    let mut built = build_generic(&g, &sc, given)?;
     built.sim.tools[0].frame = Some(cutting_frame("cutting"));
     built.sim.scene_outputs.insert("depth_of_cut_m".into(), d);
     built
@@ -243,7 +270,7 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
             .insert("evans_cutting_force_n".into(), evans);
     }
     built.info.kind = "pick_cutting".into();
-    Ok(built)
+    Ok((built, travel))
 }
 
 #[cfg(test)]

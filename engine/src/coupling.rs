@@ -76,6 +76,9 @@ pub struct Link {
     pub n: [f64; 4],
     /// Penalty stiffness of this link, N/m (0 for Lagrange).
     pub k: f64,
+    /// χ at the reference state (round-off of N X = x_p), subtracted so that the
+    /// reference state is exactly unloaded, m.
+    pub offset: Vec3,
 }
 
 /// Measured at a check step / accumulated each step, J.
@@ -126,11 +129,16 @@ impl Hybrid {
             let (t, n) = loc.locate(&x).ok_or_else(|| {
                 format!("particle {i} at {x:?} lies in the overlap but in no element")
             })?;
+            let nodes = fem.mesh.tets[t as usize];
+            let xf: Vec3 = (0..4)
+                .map(|a| (fem.mesh.nodes[nodes[a] as usize] + fem.u[nodes[a] as usize]) * n[a])
+                .sum();
             links.push(Link {
                 particle: i as u32,
-                nodes: fem.mesh.tets[t as usize],
+                nodes,
                 n,
                 k: 0.0,
+                offset: x - xf,
             });
         }
         let mut h = Hybrid {
@@ -146,9 +154,8 @@ impl Hybrid {
         Ok(h)
     }
 
-    /// Set the method (and the per-link penalty stiffness k_DF · α_D, using the
-    /// particle weights already applied: the caller passes the weight through
-    /// [`apply_weights`], which records them in `link.k` scaling).
+    /// Set the method, and for the penalty each link's stiffness k_DF · α_D at its
+    /// reference centre.
     pub fn set_method(&mut self, method: Method) {
         self.method = method;
         for l in &mut self.links {
@@ -174,7 +181,7 @@ impl Hybrid {
             let i = l.nodes[a] as usize;
             xf += (self.fem.mesh.nodes[i] + self.fem.u[i]) * l.n[a];
         }
-        p.pos[l.particle as usize] - xf
+        p.pos[l.particle as usize] - xf - l.offset
     }
 
     /// Largest |χ| now, m.

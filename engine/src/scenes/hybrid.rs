@@ -169,6 +169,19 @@ fn attach(
     let mean_kn = sim.bonds.as_ref().map_or(0.0, |b| {
         b.params.iter().map(|q| q.kn).sum::<f64>() / b.params.len().max(1) as f64
     });
+    let tool_laws: Vec<_> = sim.tools.iter().map(|t| t.law).collect();
+    let dem_step = |sim: &crate::simulation::Simulation| {
+        critical_step(
+            &sim.particles,
+            sim.bonds.as_ref(),
+            sim.contacts.as_ref().map(|c| &c.law),
+            &tool_laws,
+        )
+    };
+    // A Lagrange-tied particle moves with its element: a contact on it acts on the
+    // particle's share plus the nodes' (≈ the unweighted mass), so its step is the
+    // unweighted one. A penalty-tied particle is on its own with its weighted mass.
+    let unweighted = dem_step(sim);
     apply_weights(&overlap, &mut sim.particles, sim.bonds.as_mut(), &mut fem);
     let method = match p.h.coupling {
         CouplingMethod::Lagrange => Method::Lagrange,
@@ -176,15 +189,12 @@ fn attach(
             stiffness_n_m: p.h.penalty_factor * mean_kn,
         },
     };
+    let dem = match method {
+        Method::Lagrange => unweighted,
+        Method::Penalty { .. } => dem_step(sim),
+    };
     let hybrid = Hybrid::new(fem, &sim.particles, overlap, method)
         .map_err(|e| EngineError::invalid("scene.hybrid", e))?;
-    let tool_laws: Vec<_> = sim.tools.iter().map(|t| t.law).collect();
-    let dem = critical_step(
-        &sim.particles,
-        sim.bonds.as_ref(),
-        sim.contacts.as_ref().map(|c| &c.law),
-        &tool_laws,
-    );
     let crit = hybrid.critical_step(&sim.particles, dem.dt_s);
     let ts = &scenario.run.time_step;
     let dt = match ts.fixed_s {

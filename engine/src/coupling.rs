@@ -108,6 +108,21 @@ pub struct Hybrid {
     v_before: Vec<Vec3>,
     /// Particle velocities before the DEM step, per link (Lagrange), m/s.
     vp_before: Vec<Vec3>,
+    /// 1/m per FE node and component (0 where prescribed), for the Lagrange solve.
+    inv_mf: Vec<Vec3>,
+    cg: CgBuffers,
+}
+
+/// Scratch of the multiplier solve, kept so the step loop does not allocate.
+#[derive(Clone, Debug, Default)]
+struct CgBuffers {
+    inv_mp: Vec<f64>,
+    b: Vec<Vec3>,
+    lam: Vec<Vec3>,
+    r: Vec<Vec3>,
+    d: Vec<Vec3>,
+    ad: Vec<Vec3>,
+    nodes: Vec<Vec3>,
 }
 
 impl Hybrid {
@@ -141,6 +156,17 @@ impl Hybrid {
                 offset: x - xf,
             });
         }
+        let inv_mf = (0..fem.nodes())
+            .map(|a| {
+                Vec3::from_fn(|k, _| {
+                    if fem.prescribed[a][k] || fem.mass[a] <= 0.0 {
+                        0.0
+                    } else {
+                        1.0 / fem.mass[a]
+                    }
+                })
+            })
+            .collect();
         let mut h = Hybrid {
             fem,
             method,
@@ -149,6 +175,8 @@ impl Hybrid {
             last: HybridSums::default(),
             v_before: Vec::new(),
             vp_before: Vec::new(),
+            inv_mf,
+            cg: CgBuffers::default(),
         };
         h.set_method(method);
         Ok(h)
@@ -247,47 +275,35 @@ impl Hybrid {
         if nl == 0 {
             return;
         }
-        let fem = &self.fem;
-        let inv_mf: Vec<Vec3> = (0..fem.nodes())
-            .map(|a| {
-                Vec3::from_fn(|k, _| {
-                    if fem.prescribed[a][k] || fem.mass[a] <= 0.0 {
-                        0.0
-                    } else {
-                        1.0 / fem.mass[a]
-                    }
-                })
-            })
-            .collect();
-        let inv_mp: Vec<f64> = self
-            .links
-            .iter()
-            .map(|l| p.inv_mass[l.particle as usize])
-            .collect();
+        let mut cg = std::mem::take(&mut self.cg);
+        let (links, fem, inv_mf) = (&self.links, &self.fem, &self.inv_mf);
+        cg.inv_mp.clear();
+        cg.inv_mp
+            .extend(links.iter().map(|l| p.inv_mass[l.particle as usize]));
         // Right-hand side b = −(v*_p − N v*_F) / dt; unknown λ (N), per component.
-        let b: Vec<Vec3> = self
-            .links
-            .iter()
-            .map(|l| {
-                let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
-                -(p.vel[l.particle as usize] - vf) / dt
-            })
-            .collect();
-        let mut scratch = vec![Vec3::zeros(); fem.nodes()];
-        let apply = |x: &[Vec3], out: &mut [Vec3], scratch: &mut [Vec3]| {
-            scratch.fill(Vec3::zeros());
-            for (l, xl) in self.links.iter().zip(x) {
+        cg.b.clear();
+        cg.b.extend(links.iter().map(|l| {
+            let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
+            -(p.vel[l.particle as usize] - vf) / dt
+        }));
+        cg.nodes.resize(fem.nodes(), Vec3::zeros());
+        // y = A x with A = diag(1/m_p) + G M_F⁻¹ Gᵀ.
+        let apply = |x: &[Vec3], out: &mut [Vec3], nodes: &mut [Vec3], inv_mp: &[f64]| {
+            for l in links {
                 for a in 0..4 {
-                    scratch[l.nodes[a] as usize] += xl * l.n[a];
+                    nodes[l.nodes[a] as usize] = Vec3::zeros();
                 }
             }
-            for (a, s) in scratch.iter_mut().enumerate() {
-                *s = s.component_mul(&inv_mf[a]);
+            for (l, xl) in links.iter().zip(x) {
+                for a in 0..4 {
+                    nodes[l.nodes[a] as usize] += xl * l.n[a];
+                }
             }
-            for (k, l) in self.links.iter().enumerate() {
+            for (k, l) in links.iter().enumerate() {
                 let mut y = x[k] * inv_mp[k];
                 for a in 0..4 {
-                    y += scratch[l.nodes[a] as usize] * l.n[a];
+                    let i = l.nodes[a] as usize;
+                    y += nodes[i].component_mul(&inv_mf[i]) * l.n[a];
                 }
                 out[k] = y;
             }
@@ -295,41 +311,46 @@ impl Hybrid {
         let dot = |a: &[Vec3], b: &[Vec3]| -> Vec3 {
             a.iter().zip(b).map(|(x, y)| x.component_mul(y)).sum()
         };
-        let mut lam = vec![Vec3::zeros(); nl];
-        let mut r = b.clone();
-        let mut d = r.clone();
-        let mut ad = vec![Vec3::zeros(); nl];
-        let mut rr = dot(&r, &r);
-        let tol = dot(&b, &b).map(|x| x * 1e-24);
+        cg.lam.clear();
+        cg.lam.resize(nl, Vec3::zeros());
+        cg.r.clone_from(&cg.b);
+        cg.d.clone_from(&cg.r);
+        cg.ad.resize(nl, Vec3::zeros());
+        let mut rr = dot(&cg.r, &cg.r);
+        let tol = dot(&cg.b, &cg.b).map(|x| x * 1e-24);
         let mut it = 0;
         while it < 500 && (0..3).any(|k| rr[k] > tol[k] && rr[k] > 0.0) {
-            apply(&d, &mut ad, &mut scratch);
-            let dad = dot(&d, &ad);
+            apply(&cg.d, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
+            let dad = dot(&cg.d, &cg.ad);
             let alpha = Vec3::from_fn(|k, _| if dad[k] > 0.0 { rr[k] / dad[k] } else { 0.0 });
             for i in 0..nl {
-                lam[i] += d[i].component_mul(&alpha);
-                r[i] -= ad[i].component_mul(&alpha);
+                cg.lam[i] += cg.d[i].component_mul(&alpha);
+                cg.r[i] -= cg.ad[i].component_mul(&alpha);
             }
-            let rr_new = dot(&r, &r);
+            let rr_new = dot(&cg.r, &cg.r);
             let beta = Vec3::from_fn(|k, _| if rr[k] > 0.0 { rr_new[k] / rr[k] } else { 0.0 });
             for i in 0..nl {
-                d[i] = r[i] + d[i].component_mul(&beta);
+                cg.d[i] = cg.r[i] + cg.d[i].component_mul(&beta);
             }
             rr = rr_new;
             it += 1;
         }
-        // Apply the corrections.
-        scratch.fill(Vec3::zeros());
-        for (l, lk) in self.links.iter().zip(&lam) {
+        // Apply the corrections: the nodes' share Nᵀλ first.
+        for l in links {
             for a in 0..4 {
-                scratch[l.nodes[a] as usize] += lk * l.n[a];
+                cg.nodes[l.nodes[a] as usize] = Vec3::zeros();
+            }
+        }
+        for (l, lk) in links.iter().zip(&cg.lam) {
+            for a in 0..4 {
+                cg.nodes[l.nodes[a] as usize] += lk * l.n[a];
             }
         }
         let mut ke = 0.0;
         let mut max_dv = 0.0f64;
-        for (k, l) in self.links.iter().enumerate() {
+        for (k, l) in links.iter().enumerate() {
             let i = l.particle as usize;
-            let dv = lam[k] * (dt * inv_mp[k]);
+            let dv = cg.lam[k] * (dt * cg.inv_mp[k]);
             if measure {
                 ke += 0.5 * p.mass[i] * self.vp_before[k].dot(&dv);
             }
@@ -337,20 +358,27 @@ impl Hybrid {
             p.vel[i] += dv;
             p.pos[i] += dv * dt;
         }
-        for a in 0..self.fem.nodes() {
-            let dv = -scratch[a].component_mul(&inv_mf[a]) * dt;
-            if dv == Vec3::zeros() {
-                continue;
+        // Each linked node once, in ascending order (a node may serve several links).
+        for l in links {
+            for a in 0..4 {
+                let i = l.nodes[a] as usize;
+                let f = cg.nodes[i];
+                if f == Vec3::zeros() {
+                    continue;
+                }
+                cg.nodes[i] = Vec3::zeros();
+                let dv = -f.component_mul(&inv_mf[i]) * dt;
+                if measure {
+                    ke += 0.5 * self.fem.mass[i] * self.v_before[i].dot(&dv);
+                }
+                self.fem.v[i] += dv;
+                self.fem.u[i] += dv * dt;
             }
-            if measure {
-                ke += 0.5 * self.fem.mass[a] * self.v_before[a].dot(&dv);
-            }
-            self.fem.v[a] += dv;
-            self.fem.u[a] += dv * dt;
         }
         self.last.kinetic_correction_j = ke;
         self.last.max_dv = max_dv;
         self.last.iterations = it;
+        self.cg = cg;
     }
 
     /// Extra squared frequency the penalty adds (Gershgorin over its rows), 1/s².

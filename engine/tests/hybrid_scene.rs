@@ -131,3 +131,112 @@ fn hybrid_pick_keeps_the_rock_near_the_tool_and_balances_energy() {
         assert!(force.norm() > 0.0, "the pick never touched the rock");
     }
 }
+
+/// Timing helper, not a check: `HYBRID_BENCH=a.json,b.json HYBRID_STEPS=2000
+/// cargo test --release -p rockcut-engine --test hybrid_scene bench -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn bench_scenarios() {
+    let files = std::env::var("HYBRID_BENCH").unwrap_or_default();
+    let steps: u64 = std::env::var("HYBRID_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2000);
+    for f in files.split(',').filter(|f| !f.is_empty()) {
+        let s: Scenario = serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
+        let t0 = std::time::Instant::now();
+        let mut b = rockcut_engine::build(&s).unwrap();
+        let build_s = t0.elapsed().as_secs_f64();
+        let t1 = std::time::Instant::now();
+        for _ in 0..steps {
+            b.sim.step().unwrap();
+        }
+        let run_s = t1.elapsed().as_secs_f64();
+        let t = &b.sim.timers;
+        if let Some(h) = &b.sim.hybrid {
+            println!(
+                "last CG iterations {}, links {}",
+                h.last.iterations,
+                h.links.len()
+            );
+        }
+        println!(
+            "{f}: {} particles, {} FE nodes, {} elements, dt {:.3e} s, build {build_s:.1} s, {steps} steps {run_s:.2} s ({:.1} µs/step, {:.2} s per simulated ms); bonds {:.2} contacts {:.2} tools {:.2} integrate {:.2} neighbours {:.2} fem {:.2} s",
+            b.sim.particles.len(),
+            b.sim.hybrid.as_ref().map_or(0, |h| h.fem.nodes()),
+            b.sim.hybrid.as_ref().map_or(0, |h| h.fem.tets.len()),
+            b.sim.settings.dt,
+            run_s / steps as f64 * 1e6,
+            run_s / (steps as f64 * b.sim.settings.dt) * 1e-3,
+            t.bonds_s, t.contacts_s, t.tools_s, t.integrate_s, t.neighbours_s, t.fem_s
+        );
+    }
+}
+
+/// Where the bonds break in a full run, to size a hybrid's DEM zone:
+/// `HYBRID_DAMAGE=scenario.json cargo test --release -p rockcut-engine --test hybrid_scene damage -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn damage_extent() {
+    let Ok(f) = std::env::var("HYBRID_DAMAGE") else {
+        return;
+    };
+    let s: Scenario = serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
+    let mut b = rockcut_engine::build(&s).unwrap();
+    b.sim
+        .run(&b.plan, &mut rockcut_engine::NullObserver)
+        .unwrap();
+    let Scene::PickCutting(p) = &s.scene else {
+        return;
+    };
+    let yc = 0.5 * p.block_m[1];
+    let ev = &b.sim.bonds.as_ref().unwrap().events;
+    let mut dy: Vec<f64> = ev.iter().map(|e| (e.position_m[1] - yc).abs()).collect();
+    let mut dz: Vec<f64> = ev.iter().map(|e| p.block_m[2] - e.position_m[2]).collect();
+    dy.sort_by(f64::total_cmp);
+    dz.sort_by(f64::total_cmp);
+    let q = |v: &[f64], f: f64| v[((v.len() - 1) as f64 * f) as usize];
+    println!("{} breaks; |y - y_tool| p50 {:.4} p90 {:.4} p99 {:.4} max {:.4} m; depth p50 {:.4} p90 {:.4} p99 {:.4} max {:.4} m",
+        ev.len(), q(&dy, 0.5), q(&dy, 0.9), q(&dy, 0.99), q(&dy, 1.0), q(&dz, 0.5), q(&dz, 0.9), q(&dz, 0.99), q(&dz, 1.0));
+}
+
+/// Full runs for the hybrid comparison, in one process one after the other:
+/// `HYBRID_RUN=a.json,b.json [HYBRID_WINDOW_S=3e-4] cargo test --release -p rockcut-engine
+/// --test hybrid_scene full_runs -- --ignored --nocapture`. Prints the mean natural
+/// force of tool 0 and the wall and process CPU time of the run (build excluded
+/// and included).
+#[test]
+#[ignore]
+fn full_runs() {
+    let files = std::env::var("HYBRID_RUN").unwrap_or_default();
+    let window: Option<f64> = std::env::var("HYBRID_WINDOW_S")
+        .ok()
+        .and_then(|s| s.parse().ok());
+    for f in files.split(',').filter(|f| !f.is_empty()) {
+        let s: Scenario = serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
+        let t0 = std::time::Instant::now();
+        let mut b = rockcut_engine::build(&s).unwrap();
+        let build_s = t0.elapsed().as_secs_f64();
+        if let Some(w) = window {
+            b.plan.total_steps = (w / b.sim.settings.dt).ceil() as u64;
+        }
+        let t1 = std::time::Instant::now();
+        b.sim
+            .run(&b.plan, &mut rockcut_engine::NullObserver)
+            .unwrap();
+        let run_s = t1.elapsed().as_secs_f64();
+        let sum = b.sim.summary(&b.info.kind, run_s);
+        let nat = sum.tools[0].natural.as_ref().unwrap();
+        println!(
+            "{f}: {} particles, {} FE elements, {} steps, {:.4e} s simulated; build {build_s:.1} s, run {run_s:.1} s wall ({:.2} s per simulated ms); mean force {:?} N; bonds broken {}; energy error {:.3e}",
+            b.sim.particles.len(),
+            b.sim.hybrid.as_ref().map_or(0, |h| h.fem.tets.len()),
+            sum.steps,
+            sum.simulated_time_s,
+            run_s / sum.simulated_time_s * 1e-3,
+            nat.mean_force_n,
+            sum.bonds_broken,
+            sum.energy_balance_error
+        );
+    }
+}

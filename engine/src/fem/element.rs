@@ -91,6 +91,21 @@ impl Tet {
         u: &[Vec3; 4],
         corotational: bool,
     ) -> ([Vec3; 4], f64) {
+        self.forces_lame(m.lambda(), m.mu(), self.volume, u, corotational, true)
+    }
+
+    /// [`internal_forces`](Self::internal_forces) with Lamé constants (Pa) and the
+    /// (weighted) volume given, for the step loop; the energy only when asked.
+    #[inline(always)]
+    pub fn forces_lame(
+        &self,
+        lambda: f64,
+        mu: f64,
+        volume: f64,
+        u: &[Vec3; 4],
+        corotational: bool,
+        energy: bool,
+    ) -> ([Vec3; 4], f64) {
         let h = self.displacement_gradient(u);
         let (rot, hl) = if corotational {
             let f = Matrix3::identity() + h;
@@ -100,11 +115,16 @@ impl Tet {
             (None, h)
         };
         let eps = (hl + hl.transpose()) * 0.5;
-        let sigma = m.stress(&eps);
-        let energy = 0.5 * self.volume * sigma.component_mul(&eps).sum();
+        let sigma = Matrix3::identity() * (lambda * eps.trace()) + eps * (2.0 * mu);
+        let energy = if energy {
+            0.5 * volume * sigma.component_mul(&eps).sum()
+        } else {
+            0.0
+        };
         let mut f = [Vec3::zeros(); 4];
+        let sv = sigma * (-volume);
         for a in 0..4 {
-            let t = sigma * self.grad[a] * (-self.volume);
+            let t = sv * self.grad[a];
             f[a] = match rot {
                 Some(r) => r * t,
                 None => t,

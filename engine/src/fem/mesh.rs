@@ -66,13 +66,27 @@ impl TetMesh {
         n: [usize; 3],
         keep: impl Fn(&Vec3) -> bool,
     ) -> TetMesh {
-        let h = (max - min).component_div(&Vec3::new(n[0] as f64, n[1] as f64, n[2] as f64));
+        let lines = |k: usize| -> Vec<f64> {
+            (0..=n[k])
+                .map(|i| min[k] + (max[k] - min[k]) * i as f64 / n[k] as f64)
+                .collect()
+        };
+        Self::grid_mesh_where([&lines(0), &lines(1), &lines(2)], keep)
+    }
+
+    /// A tensor-product grid with the given (ascending) coordinate lines per axis,
+    /// m — graded meshes, coarse where nothing happens — keeping the cells whose
+    /// centre passes `keep`. Tags as for [`box_mesh_where`](Self::box_mesh_where).
+    pub fn grid_mesh_where(lines: [&[f64]; 3], keep: impl Fn(&Vec3) -> bool) -> TetMesh {
+        let n = lines.map(|l| l.len() - 1);
+        let min = Vec3::new(lines[0][0], lines[1][0], lines[2][0]);
+        let max = Vec3::new(lines[0][n[0]], lines[1][n[1]], lines[2][n[2]]);
         let id = |i: usize, j: usize, k: usize| (i + (n[0] + 1) * (j + (n[1] + 1) * k)) as u32;
         let mut nodes = Vec::with_capacity((n[0] + 1) * (n[1] + 1) * (n[2] + 1));
         for k in 0..=n[2] {
             for j in 0..=n[1] {
                 for i in 0..=n[0] {
-                    nodes.push(min + Vec3::new(i as f64, j as f64, k as f64).component_mul(&h));
+                    nodes.push(Vec3::new(lines[0][i], lines[1][j], lines[2][k]));
                 }
             }
         }
@@ -80,9 +94,11 @@ impl TetMesh {
         for k in 0..n[2] {
             for j in 0..n[1] {
                 for i in 0..n[0] {
-                    let centre = min
-                        + Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5)
-                            .component_mul(&h);
+                    let centre = Vec3::new(
+                        0.5 * (lines[0][i] + lines[0][i + 1]),
+                        0.5 * (lines[1][j] + lines[1][j + 1]),
+                        0.5 * (lines[2][k] + lines[2][k + 1]),
+                    );
                     if !keep(&centre) {
                         continue;
                     }

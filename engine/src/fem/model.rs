@@ -221,7 +221,8 @@ impl FemModel {
 
     /// Internal forces (into element slots) and, if asked, the strain energy at u(t).
     fn element_forces(&mut self, energy: bool) -> f64 {
-        let (u, mat, co) = (&self.u, &self.material, self.corotational);
+        let (u, co) = (&self.u, self.corotational);
+        let (lambda, mu) = (self.material.lambda(), self.material.mu());
         let (tets, w) = (&self.tets, &self.tet_weight);
         self.elem_f
             .par_chunks_mut(CHUNK)
@@ -232,9 +233,9 @@ impl FemModel {
                     let e = c * CHUNK + k;
                     let t = &tets[e];
                     let ue = t.nodes.map(|a| u[a as usize]);
-                    let (f, en) = t.internal_forces(mat, &ue, co);
-                    fs[k] = f.map(|x| x * w[e]);
-                    es[k] = en * w[e];
+                    let (f, en) = t.forces_lame(lambda, mu, t.volume * w[e], &ue, co, energy);
+                    fs[k] = f;
+                    es[k] = en;
                 }
             });
         if energy {

@@ -4,9 +4,10 @@
 //!
 //! The particles are those of the pure-DEM scene's packing (same region, radii,
 //! seed) whose centres lie in the DEM zone or the overlap, so the rock near the
-//! tool is the same rock. The FE mesh is a structured box of cells of about
-//! `element_size_m`, without the cells inside the DEM zone; the zone is snapped
-//! outward to cell faces. The FE material has the calibrated macroscopic E and ν
+//! tool is the same rock. The FE mesh is a graded tensor grid of hexahedral cells
+//! (six tetrahedra each): `element_size_m` at the DEM zone's faces, growing with
+//! the distance from it, twice as long along the cut; cells inside the DEM zone
+//! are left out. The zone is snapped outward to multiples of the element size. The FE material has the calibrated macroscopic E and ν
 //! of the bonded rock and its bulk density ρ × solid fraction; its supports are
 //! the DEM scene's fixed faces (absorbing faces become Lysmer–Kuhlemeyer dashpots).
 use super::cutting::{block, linear_with, pick_with};
@@ -23,46 +24,91 @@ use rockcut_proto::*;
 
 const FAR: f64 = 1e3;
 
-/// The structured cell grid over the block.
+/// Growth of the element size with the distance from the DEM zone, m per m.
+const GROWTH: f64 = 0.5;
+/// Largest element as a multiple of `element_size_m`.
+const MAX_SIZE: f64 = 4.0;
+/// Element length along an axis the DEM zone spans entirely (the cut direction),
+/// as a multiple of `element_size_m`: nothing varies along it at the zone's faces.
+const ALONG_SIZE: f64 = 2.0;
+
+/// The graded tensor grid over the block: cells of `element_size_m` at the DEM
+/// zone's faces, growing by [`GROWTH`] with the distance up to [`MAX_SIZE`] ×.
 struct Grid {
-    n: [usize; 3],
-    h: Vec3,
+    lines: [Vec<f64>; 3],
 }
 
 impl Grid {
-    fn new(b: &[f64; 3], e: f64) -> Grid {
-        let n = [0, 1, 2].map(|k| ((b[k] / e).round() as usize).max(1));
-        Grid {
-            n,
-            h: Vec3::new(b[0] / n[0] as f64, b[1] / n[1] as f64, b[2] / n[2] as f64),
+    /// Lines along one axis of the block [0, len] with the zone's faces `faces`
+    /// (those inside the block become lines), by equidistributing 1/h(x).
+    fn axis(len: f64, faces: &[f64], e: f64) -> Vec<f64> {
+        let inner: Vec<f64> = faces
+            .iter()
+            .cloned()
+            .filter(|&f| f > 1e-9 * len && f < len * (1.0 - 1e-9))
+            .collect();
+        let h = |x: f64| {
+            if inner.is_empty() {
+                ALONG_SIZE * e
+            } else {
+                let d = inner
+                    .iter()
+                    .map(|f| (x - f).abs())
+                    .fold(f64::INFINITY, f64::min);
+                (e + GROWTH * d).min(MAX_SIZE * e)
+            }
+        };
+        let mut breaks = vec![0.0];
+        breaks.extend(inner.iter().cloned());
+        breaks.push(len);
+        breaks.sort_by(f64::total_cmp);
+        let mut lines = vec![0.0];
+        for w in breaks.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            const S: usize = 2000;
+            let dx = (b - a) / S as f64;
+            let mut cum = vec![0.0; S + 1];
+            for i in 0..S {
+                cum[i + 1] = cum[i] + dx / h(a + (i as f64 + 0.5) * dx);
+            }
+            let n = (cum[S].round() as usize).max(1);
+            let mut i = 0;
+            for c in 1..n {
+                let target = cum[S] * c as f64 / n as f64;
+                while cum[i + 1] < target {
+                    i += 1;
+                }
+                let frac = (target - cum[i]) / (cum[i + 1] - cum[i]);
+                lines.push(a + (i as f64 + frac) * dx);
+            }
+            lines.push(b);
         }
+        lines
     }
-    /// Round `lo` down and `hi` up to cell faces (inside the block keeps its meaning).
-    fn snap(&self, lo: Vec3, hi: Vec3) -> (Vec3, Vec3) {
-        let snap_lo = |k: usize| {
-            if lo[k] <= -FAR * 0.5 {
-                lo[k]
+
+    fn new(b: &[f64; 3], e: f64, core: &(Vec3, Vec3)) -> Grid {
+        let lines = [0, 1, 2].map(|k| Self::axis(b[k], &[core.0[k], core.1[k]], e));
+        Grid { lines }
+    }
+
+    /// Snap `lo` down and `hi` up to multiples of `e` (inside the block).
+    fn snap(lo: Vec3, hi: Vec3, e: f64) -> (Vec3, Vec3) {
+        let f = |x: f64, up: bool| {
+            if x.abs() >= 0.5 * FAR {
+                x
+            } else if up {
+                (x / e - 1e-9).ceil() * e
             } else {
-                (lo[k] / self.h[k] + 1e-9).floor() * self.h[k]
+                (x / e + 1e-9).floor() * e
             }
         };
-        let snap_hi = |k: usize| {
-            if hi[k] >= FAR * 0.5 {
-                hi[k]
-            } else {
-                (hi[k] / self.h[k] - 1e-9).ceil() * self.h[k]
-            }
-        };
-        (
-            Vec3::new(snap_lo(0), snap_lo(1), snap_lo(2)),
-            Vec3::new(snap_hi(0), snap_hi(1), snap_hi(2)),
-        )
+        (lo.map(|x| f(x, false)), hi.map(|x| f(x, true)))
     }
 }
 
 /// The DEM core: the user box, or |y − y_tool| < half-width and z > top − depth
-/// along the whole cut; snapped outward to cell faces.
-fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64, grid: &Grid) -> (Vec3, Vec3) {
+/// along the whole cut; snapped outward to multiples of the element size.
+fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64) -> (Vec3, Vec3) {
     let (lo, hi) = match &h.dem_box {
         Some(z) => (
             Vec3::new(z.min_m[0], z.min_m[1], z.min_m[2]),
@@ -73,7 +119,7 @@ fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64, grid: &Grid) -> (Vec3, Vec3) 
             Vec3::new(FAR, y_tool + h.dem_half_width_m, FAR),
         ),
     };
-    grid.snap(lo, hi)
+    Grid::snap(lo, hi, h.element_size_m)
 }
 
 /// E and ν of the bonded rock as a continuum: the calibration's measured values
@@ -148,9 +194,8 @@ fn attach(
         poisson_ratio: nu,
         density_kg_m3: p.rock.density_kg_m3 * built.info.solid_fraction,
     };
-    let mesh = TetMesh::box_mesh_where(Vec3::zeros(), Vec3::from(p.b), grid.n, |c| {
-        overlap.distance(c) > 0.0
-    });
+    let l = &grid.lines;
+    let mesh = TetMesh::grid_mesh_where([&l[0], &l[1], &l[2]], |c| overlap.distance(c) > 0.0);
     if mesh.tets.is_empty() {
         return Err(EngineError::invalid(
             "scene.hybrid",
@@ -229,8 +274,8 @@ fn build_hybrid(
     dem: impl FnOnce(Packing) -> Result<(BuiltScene, f64), EngineError>,
 ) -> Result<BuiltScene, EngineError> {
     let spec = rock_spec(p.rock, block(&p.b))?;
-    let grid = Grid::new(&p.b, p.h.element_size_m);
-    let (core_min, core_max) = core(p.h, &p.b, p.y_tool, &grid);
+    let (core_min, core_max) = core(p.h, &p.b, p.y_tool);
+    let grid = Grid::new(&p.b, p.h.element_size_m, &(core_min, core_max));
     let overlap = Overlap {
         core_min,
         core_max,

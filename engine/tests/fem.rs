@@ -375,3 +375,93 @@ fn cylinder_meshes_have_the_right_volume_and_tags() {
         assert!(s.norm() < 1e-12, "open surface {s}");
     }
 }
+
+/// Gmsh 4.1 ASCII: a box written as a .msh (node tags offset, a physical surface
+/// on x−, a point entity and a line block to skip) reads back with the same
+/// volume, node count and the tag on exactly the x− faces; bad files say why and where.
+#[test]
+fn gmsh_import_reads_tets_and_physical_surfaces() {
+    use rockcut_engine::fem::gmsh::{read_msh, GmshError, UNTAGGED};
+    let m = TetMesh::box_mesh(Vec3::zeros(), Vec3::new(1.0, 2.0, 3.0), [2, 2, 3]);
+    let xmin: Vec<_> = m.faces.iter().filter(|f| f.tag == mesh::X_MIN).collect();
+    let mut s = String::from("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$PhysicalNames\n1\n2 11 \"inlet\"\n$EndPhysicalNames\n");
+    s += "$Entities\n1 0 1 1\n1 0 0 0 0\n1 0 0 0 0 2 3 1 11 0\n1 0 0 0 1 2 3 0 0\n$EndEntities\n";
+    s += &format!(
+        "$Nodes\n1 {n} 101 {}\n3 1 0 {n}\n",
+        100 + m.nodes.len(),
+        n = m.nodes.len()
+    );
+    for i in 0..m.nodes.len() {
+        s += &format!("{}\n", i + 101);
+    }
+    for x in &m.nodes {
+        s += &format!("{} {} {}\n", x.x * 1000.0, x.y * 1000.0, x.z * 1000.0);
+    }
+    s += &format!(
+        "$EndNodes\n$Elements\n3 {} 1 {}\n",
+        m.tets.len() + xmin.len() + 1,
+        m.tets.len() + xmin.len() + 1
+    );
+    s += "1 5 1 1\n1 101 102\n";
+    s += &format!("2 1 2 {}\n", xmin.len());
+    for (k, f) in xmin.iter().enumerate() {
+        // Reversed orientation on purpose: the reader orients faces from the tets.
+        s += &format!(
+            "{} {} {} {}\n",
+            k + 2,
+            f.nodes[2] + 101,
+            f.nodes[1] + 101,
+            f.nodes[0] + 101
+        );
+    }
+    s += &format!("3 1 4 {}\n", m.tets.len());
+    for (k, t) in m.tets.iter().enumerate() {
+        s += &format!(
+            "{} {} {} {} {}\n",
+            k + 100,
+            t[0] + 101,
+            t[1] + 101,
+            t[2] + 101,
+            t[3] + 101
+        );
+    }
+    s += "$EndElements\n";
+    let r = read_msh(&s, 1e-3).unwrap();
+    let vol = |m: &TetMesh| (0..m.tets.len()).map(|e| m.tet_volume(e)).sum::<f64>();
+    assert_eq!(r.nodes.len(), m.nodes.len());
+    assert_eq!(r.tets.len(), m.tets.len());
+    assert!((vol(&r) - 6.0).abs() < 1e-12, "volume {}", vol(&r));
+    assert_eq!(r.faces.iter().filter(|f| f.tag == 11).count(), xmin.len());
+    assert!(r.faces.iter().filter(|f| f.tag == 11).all(|f| {
+        let a = r.face_area_vector(&f.nodes);
+        a.x < 0.0 && r.nodes[f.nodes[0] as usize].x.abs() < 1e-12
+    }));
+    assert_eq!(
+        r.faces.iter().filter(|f| f.tag == UNTAGGED).count(),
+        m.faces.len() - xmin.len()
+    );
+    // Errors name the line and the cause.
+    let old = read_msh("$MeshFormat\n2.2 0 8\n$EndMeshFormat\n", 1.0).unwrap_err();
+    assert_eq!(
+        old,
+        GmshError::Syntax {
+            line: 2,
+            reason: "unsupported format version \"2.2\" (need 4.1)".into()
+        }
+    );
+    let bad = s.replacen(
+        &format!("\n{} {} ", 100, m.tets[0][0] + 101),
+        &format!("\n{} {} ", 100, 99999),
+        1,
+    );
+    match read_msh(&bad, 1.0).unwrap_err() {
+        GmshError::Syntax { reason, .. } => {
+            assert!(reason.contains("unknown node 99999"), "{reason}")
+        }
+        e => panic!("{e}"),
+    }
+    assert!(matches!(
+        read_msh("hello\n", 1.0),
+        Err(GmshError::Syntax { line: 1, .. })
+    ));
+}

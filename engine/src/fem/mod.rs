@@ -2,6 +2,7 @@
 //! (`element`) and the lumped-mass central-difference model (`model`). Only a
 //! hybrid scene builds any of it.
 pub mod element;
+pub mod gmsh;
 pub mod mesh;
 pub mod model;
 

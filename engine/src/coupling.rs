@@ -10,8 +10,8 @@
 //! * **Lagrange multipliers** — after both sides have taken their trial step,
 //!   multipliers λ_p make v_p = Σ N_a v_a hold exactly at t + dt/2 (so χ stays at
 //!   round-off): (1/m_p) λ_p + Σ_a N_a^p Σ_q N_a^q λ_q / m_a = −(v*_p − N v*_F)/dt,
-//!   a sparse SPD system per Cartesian component, solved by conjugate gradients
-//!   (serial, fixed order, relative residual 1e-12).
+//!   a sparse SPD system per Cartesian component, solved by Jacobi-preconditioned
+//!   conjugate gradients (serial, fixed order, relative residual [`TOL`]).
 //!
 //! Bridging weights: the FE weight α_F(x) rises linearly from 0 at the DEM side of
 //! the overlap to 1 at its FE side, α_D = 1 − α_F. They are applied once, when the
@@ -122,7 +122,19 @@ struct CgBuffers {
     r: Vec<Vec3>,
     d: Vec<Vec3>,
     ad: Vec<Vec3>,
+    z: Vec<Vec3>,
+    pre: Vec<Vec3>,
     nodes: Vec<Vec3>,
+}
+
+/// Relative residual of the multiplier solve (per component, ‖r‖ / ‖b‖).
+pub const TOL: f64 = 1e-9;
+const MAX_ITER: u32 = 200;
+
+/// Component k of the residual still above tolerance.
+fn cg_active(r: &[Vec3], k: usize, tol2: f64) -> bool {
+    let rr: f64 = r.iter().map(|x| x[k] * x[k]).sum();
+    rr > tol2 && rr > 0.0
 }
 
 impl Hybrid {
@@ -311,28 +323,40 @@ impl Hybrid {
         let dot = |a: &[Vec3], b: &[Vec3]| -> Vec3 {
             a.iter().zip(b).map(|(x, y)| x.component_mul(y)).sum()
         };
+        // Jacobi preconditioner: 1 / diag(A), diag = 1/m_p + Σ_a N_a² / m_a.
+        cg.pre.clear();
+        cg.pre.extend(links.iter().zip(&cg.inv_mp).map(|(l, &im)| {
+            let mut d = Vec3::repeat(im);
+            for a in 0..4 {
+                d += inv_mf[l.nodes[a] as usize] * (l.n[a] * l.n[a]);
+            }
+            d.map(|x| if x > 0.0 { 1.0 / x } else { 0.0 })
+        }));
         cg.lam.clear();
         cg.lam.resize(nl, Vec3::zeros());
         cg.r.clone_from(&cg.b);
-        cg.d.clone_from(&cg.r);
+        cg.z.clear();
+        cg.z.extend(cg.r.iter().zip(&cg.pre).map(|(r, m)| r.component_mul(m)));
+        cg.d.clone_from(&cg.z);
         cg.ad.resize(nl, Vec3::zeros());
-        let mut rr = dot(&cg.r, &cg.r);
-        let tol = dot(&cg.b, &cg.b).map(|x| x * 1e-24);
+        let mut rz = dot(&cg.r, &cg.z);
+        let tol = dot(&cg.b, &cg.b).map(|x| x * TOL * TOL);
         let mut it = 0;
-        while it < 500 && (0..3).any(|k| rr[k] > tol[k] && rr[k] > 0.0) {
+        while it < MAX_ITER && (0..3).any(|k| cg_active(&cg.r, k, tol[k])) {
             apply(&cg.d, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
             let dad = dot(&cg.d, &cg.ad);
-            let alpha = Vec3::from_fn(|k, _| if dad[k] > 0.0 { rr[k] / dad[k] } else { 0.0 });
+            let alpha = Vec3::from_fn(|k, _| if dad[k] > 0.0 { rz[k] / dad[k] } else { 0.0 });
             for i in 0..nl {
                 cg.lam[i] += cg.d[i].component_mul(&alpha);
                 cg.r[i] -= cg.ad[i].component_mul(&alpha);
+                cg.z[i] = cg.r[i].component_mul(&cg.pre[i]);
             }
-            let rr_new = dot(&cg.r, &cg.r);
-            let beta = Vec3::from_fn(|k, _| if rr[k] > 0.0 { rr_new[k] / rr[k] } else { 0.0 });
+            let rz_new = dot(&cg.r, &cg.z);
+            let beta = Vec3::from_fn(|k, _| if rz[k] > 0.0 { rz_new[k] / rz[k] } else { 0.0 });
             for i in 0..nl {
-                cg.d[i] = cg.r[i] + cg.d[i].component_mul(&beta);
+                cg.d[i] = cg.z[i] + cg.d[i].component_mul(&beta);
             }
-            rr = rr_new;
+            rz = rz_new;
             it += 1;
         }
         // Apply the corrections: the nodes' share Nᵀλ first.

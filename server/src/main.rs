@@ -13,6 +13,7 @@ mod api;
 mod bench;
 mod dashboard;
 mod execute;
+mod fem_snapshot;
 mod input;
 mod jobs;
 mod local_run;

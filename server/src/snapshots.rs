@@ -275,6 +275,7 @@ impl McapSink {
     pub fn snapshot(&mut self, sim: &Simulation) -> Result<(), Error> {
         let data = point_cloud_json(sim);
         self.put(self.ch.particles, sim.time_s, sim.step, &data)?;
+        crate::fem_snapshot::write(&mut self.w, &mut self.sequence, sim)?;
         for t in &sim.tools {
             let q = t.rotation.quaternion();
             let msg = json!({

@@ -178,6 +178,51 @@ fn dem_packing(
     Ok(packing)
 }
 
+/// The tools move along x only: every point of a tool's surface inside the block
+/// must lie in the DEM core across the cut (y, z) — the FE side has no contact
+/// with tools, and the overlap's particles are tied to it.
+fn tool_stays_in_zone(
+    sim: &crate::simulation::Simulation,
+    p: &Plan,
+    zone: &Overlap,
+) -> Result<(), EngineError> {
+    const K: usize = 8;
+    for t in &sim.tools {
+        let m = &t.mesh;
+        for tri in &m.triangles {
+            let v = tri.map(|i| t.position + t.rotation * m.vertices[i as usize]);
+            for a in 0..=K {
+                for b in 0..=K - a {
+                    let (wa, wb) = (a as f64 / K as f64, b as f64 / K as f64);
+                    let x = v[0] * wa + v[1] * wb + v[2] * (1.0 - wa - wb);
+                    if x.z >= p.b[2] || x.z <= 0.0 || x.y <= 0.0 || x.y >= p.b[1] {
+                        continue;
+                    }
+                    let inside =
+                        x.y >= zone.core_min.y && x.y <= zone.core_max.y && x.z >= zone.core_min.z;
+                    if !inside {
+                        let field = if p.h.dem_box.is_some() {
+                            "scene.hybrid.dem_box"
+                        } else if x.z < zone.core_min.z {
+                            "scene.hybrid.dem_depth_m"
+                        } else {
+                            "scene.hybrid.dem_half_width_m"
+                        };
+                        return Err(EngineError::invalid(
+                            field,
+                            format!(
+                                "the tool {} reaches ({:.4}, {:.4}) m in y, z, outside the DEM zone y ∈ [{:.4}, {:.4}], z ≥ {:.4} m (snapped to the element size): widen the zone",
+                                t.name, x.y, x.z, zone.core_min.y, zone.core_max.y, zone.core_min.z
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Mesh, weights, links and time step: turn a DEM scene on the reduced packing into the hybrid.
 fn attach(
     built: &mut BuiltScene,
@@ -211,6 +256,7 @@ fn attach(
         fem.add_absorbing(t);
     }
     let sim = &mut built.sim;
+    tool_stays_in_zone(sim, p, &overlap)?;
     let mean_kn = sim.bonds.as_ref().map_or(0.0, |b| {
         b.params.iter().map(|q| q.kn).sum::<f64>() / b.params.len().max(1) as f64
     });

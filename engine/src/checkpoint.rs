@@ -46,6 +46,8 @@ pub struct Checkpoint {
     /// FE displacements and half-step velocities (hybrid scenes; empty otherwise).
     pub fem_u: Vec<Vec3>,
     pub fem_v: Vec<Vec3>,
+    /// The Lagrange multipliers of the last step (warm start of the next solve), N.
+    pub coupling_lambda: Vec<Vec3>,
 }
 
 impl Simulation {
@@ -89,6 +91,10 @@ impl Simulation {
             needs_rebuild: self.needs_rebuild,
             fem_u: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.u.clone()),
             fem_v: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.v.clone()),
+            coupling_lambda: self
+                .hybrid
+                .as_ref()
+                .map_or(Vec::new(), |h| h.lambda.clone()),
         }
     }
 
@@ -186,6 +192,7 @@ impl Simulation {
         if let Some(h) = &mut self.hybrid {
             h.fem.u = c.fem_u;
             h.fem.v = c.fem_v;
+            h.lambda = c.coupling_lambda;
         }
         Ok(())
     }

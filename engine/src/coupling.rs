@@ -110,6 +110,9 @@ pub struct Hybrid {
     vp_before: Vec<Vec3>,
     /// 1/m per FE node and component (0 where prescribed), for the Lagrange solve.
     inv_mf: Vec<Vec3>,
+    /// The last step's multipliers, N: the next solve starts from them (they are
+    /// state: checkpointed, so a restart continues bit-identically).
+    pub lambda: Vec<Vec3>,
     cg: CgBuffers,
 }
 
@@ -128,7 +131,7 @@ struct CgBuffers {
 }
 
 /// Relative residual of the multiplier solve (per component, ‖r‖ / ‖b‖).
-pub const TOL: f64 = 1e-9;
+pub const TOL: f64 = 1e-8;
 const MAX_ITER: u32 = 200;
 
 /// Component k of the residual still above tolerance.
@@ -188,6 +191,7 @@ impl Hybrid {
             v_before: Vec::new(),
             vp_before: Vec::new(),
             inv_mf,
+            lambda: Vec::new(),
             cg: CgBuffers::default(),
         };
         h.set_method(method);
@@ -332,13 +336,20 @@ impl Hybrid {
             }
             d.map(|x| if x > 0.0 { 1.0 / x } else { 0.0 })
         }));
-        cg.lam.clear();
-        cg.lam.resize(nl, Vec3::zeros());
-        cg.r.clone_from(&cg.b);
+        // Warm start from the last step's multipliers: r = b − A λ₀.
+        if self.lambda.len() == nl {
+            cg.lam.clone_from(&self.lambda);
+        } else {
+            cg.lam.clear();
+            cg.lam.resize(nl, Vec3::zeros());
+        }
+        cg.ad.resize(nl, Vec3::zeros());
+        apply(&cg.lam, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
+        cg.r.clear();
+        cg.r.extend(cg.b.iter().zip(&cg.ad).map(|(b, a)| b - a));
         cg.z.clear();
         cg.z.extend(cg.r.iter().zip(&cg.pre).map(|(r, m)| r.component_mul(m)));
         cg.d.clone_from(&cg.z);
-        cg.ad.resize(nl, Vec3::zeros());
         let mut rz = dot(&cg.r, &cg.z);
         let tol = dot(&cg.b, &cg.b).map(|x| x * TOL * TOL);
         let mut it = 0;
@@ -402,6 +413,7 @@ impl Hybrid {
         self.last.kinetic_correction_j = ke;
         self.last.max_dv = max_dv;
         self.last.iterations = it;
+        self.lambda.clone_from(&cg.lam);
         self.cg = cg;
     }
 
@@ -452,8 +464,7 @@ pub fn apply_weights(
         .iter()
         .map(|x| (1.0 - overlap.fe_weight(x)).max(W_MIN))
         .collect();
-    for i in 0..p.len() {
-        let w = wp[i];
+    for (i, &w) in wp.iter().enumerate() {
         if w < 1.0 {
             p.mass[i] *= w;
             p.inv_mass[i] /= w;

@@ -310,32 +310,37 @@ fn coupled_energy_is_conserved_by_the_ledger() {
     }
 }
 
-/// A hybrid state restored onto a fresh build continues bit-identically.
+/// A hybrid state restored onto a fresh build continues bit-identically (both
+/// ties; the Lagrange multipliers' warm start is part of the state).
 #[test]
 fn hybrid_checkpoint_restores_bit_identically() {
-    let make = || {
-        let mut b = coupled_bar(60, 4, 40, E, Method::Penalty { stiffness_n_m: 1.0 });
-        launch(&mut b, 0.1, 0.1, 1e-6);
-        b
-    };
-    let mut a = make();
-    for _ in 0..300 {
-        a.sim.step().unwrap();
+    for method in [Method::Penalty { stiffness_n_m: 1.0 }, Method::Lagrange] {
+        let make = || {
+            let mut b = coupled_bar(60, 4, 40, E, method);
+            launch(&mut b, 0.2, 0.1, 1e-6);
+            b
+        };
+        let mut a = make();
+        for _ in 0..300 {
+            a.sim.step().unwrap();
+        }
+        let cp = a.sim.checkpoint();
+        for _ in 0..300 {
+            a.sim.step().unwrap();
+        }
+        let mut b = make();
+        b.sim.restore(cp).unwrap();
+        for _ in 0..300 {
+            b.sim.step().unwrap();
+        }
+        let (ha, hb) = (
+            a.sim.hybrid.as_ref().unwrap(),
+            b.sim.hybrid.as_ref().unwrap(),
+        );
+        assert!(ha.fem.v.iter().any(|v| v.x != 0.0), "nothing moved");
+        assert_eq!(ha.fem.u, hb.fem.u);
+        assert_eq!(ha.fem.v, hb.fem.v);
+        assert_eq!(a.sim.particles.pos, b.sim.particles.pos);
+        assert_eq!(a.sim.particles.vel, b.sim.particles.vel);
     }
-    let cp = a.sim.checkpoint();
-    for _ in 0..300 {
-        a.sim.step().unwrap();
-    }
-    let mut b = make();
-    b.sim.restore(cp).unwrap();
-    for _ in 0..300 {
-        b.sim.step().unwrap();
-    }
-    let (ha, hb) = (
-        a.sim.hybrid.as_ref().unwrap(),
-        b.sim.hybrid.as_ref().unwrap(),
-    );
-    assert_eq!(ha.fem.u, hb.fem.u);
-    assert_eq!(ha.fem.v, hb.fem.v);
-    assert_eq!(a.sim.particles.pos, b.sim.particles.pos);
 }

@@ -73,7 +73,6 @@ fn elastic_bar_front_speed_stress_and_fixed_end_doubling() {
     let mut prev = [0.0; 2];
     let mut t = 0.0;
     let mut sigma_behind = f64::NAN;
-    let sigma_fixed;
     let t_stress = 0.8 * l / c + 0.5 * ramp;
     let t_fixed = 1.35 * l / c + 0.5 * ramp;
     while t < t_fixed {
@@ -102,7 +101,7 @@ fn elastic_bar_front_speed_stress_and_fixed_end_doubling() {
             sigma_behind = mean_sxx(&m, 0.2, 0.5);
         }
     }
-    sigma_fixed = mean_sxx(&m, 0.8, 0.95);
+    let sigma_fixed = mean_sxx(&m, 0.8, 0.95);
     let c_meas = (stations[1] - stations[0]) / (arrival[1] - arrival[0]);
     let s0 = RHO * c * v0;
     println!(
@@ -307,8 +306,8 @@ fn critical_step_from_the_mesh_is_safe_and_sharp() {
         let norm = y.iter().map(|v| v.norm_squared()).sum::<f64>().sqrt();
         let unorm = m.u.iter().map(|v| v.norm_squared()).sum::<f64>().sqrt();
         lam = norm / unorm;
-        for a in 0..m.nodes() {
-            m.u[a] = y[a] / norm * 1e-6;
+        for (u, ya) in m.u.iter_mut().zip(&y) {
+            *u = ya / norm * 1e-6;
         }
     }
     let dt_true = 2.0 / lam.sqrt();
@@ -350,7 +349,7 @@ fn critical_step_from_the_mesh_is_safe_and_sharp() {
     );
     assert!(runs[0] < 1e-7, "stable run grew to {}", runs[0]);
     assert!(
-        !(runs[1] < 1e-3),
+        runs[1].is_nan() || runs[1] >= 1e-3,
         "run above the critical step stayed bounded: {}",
         runs[1]
     );

@@ -70,8 +70,8 @@ impl Tet {
     /// Displacement gradient H = Σ u_a ⊗ ∇N_a.
     pub fn displacement_gradient(&self, u: &[Vec3; 4]) -> Matrix3<f64> {
         let mut h = Matrix3::zeros();
-        for a in 0..4 {
-            h += u[a] * self.grad[a].transpose();
+        for (ua, g) in u.iter().zip(&self.grad) {
+            h += ua * g.transpose();
         }
         h
     }
@@ -123,9 +123,9 @@ impl Tet {
         };
         let mut f = [Vec3::zeros(); 4];
         let sv = sigma * (-volume);
-        for a in 0..4 {
-            let t = sv * self.grad[a];
-            f[a] = match rot {
+        for (fa, g) in f.iter_mut().zip(&self.grad) {
+            let t = sv * g;
+            *fa = match rot {
                 Some(r) => r * t,
                 None => t,
             };

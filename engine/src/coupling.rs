@@ -16,7 +16,9 @@
 //! Bridging weights: the FE weight α_F(x) rises linearly from 0 at the DEM side of
 //! the overlap to 1 at its FE side, α_D = 1 − α_F. They are applied once, when the
 //! scene is built: element stiffness and lumped mass by α_F at the element
-//! centre, particle mass and inertia by α_D at the centre, bond stiffness and
+//! centre, particle mass (not its rotational inertia: the FE has no rotations
+//! to share it with, and a light spinning particle would set the step) by α_D at
+//! the centre, bond stiffness and
 //! strength by the smaller of its two particles' weights (so no particle's k/m
 //! grows and the DEM step is unchanged). Weights are clamped to [`W_MIN`].
 use crate::fem::mesh::PointLocator;
@@ -450,7 +452,7 @@ impl Hybrid {
     }
 }
 
-/// Apply the bridging weights once, at build time: particle mass and inertia by
+/// Apply the bridging weights once, at build time: particle mass (not inertia) by
 /// α_D, bond kn, kt, Rn, Rt by min(α_D,i, α_D,j), element weights by α_F at the
 /// centroid (and the FE lumped masses from them).
 pub fn apply_weights(
@@ -468,7 +470,6 @@ pub fn apply_weights(
         if w < 1.0 {
             p.mass[i] *= w;
             p.inv_mass[i] /= w;
-            p.inv_inertia[i] /= w;
         }
     }
     if let Some(b) = bonds {

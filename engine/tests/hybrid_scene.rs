@@ -262,3 +262,40 @@ fn full_runs() {
         );
     }
 }
+
+/// Linear cutting builds a hybrid too, with Lysmer–Kuhlemeyer dashpots on the FE
+/// sides when `absorbing_sides` is set, and runs.
+#[test]
+fn hybrid_linear_cutting_builds_with_absorbing_fe_sides() {
+    let v = serde_json::json!({
+        "version": 1, "name": "tiny hybrid linear cut", "seed": 3,
+        "scene": {
+            "kind": "linear_cutting",
+            "rock": {"density_kg_m3": 2630.0, "radius_min_m": 0.002, "radius_max_m": 0.003,
+                "model": {"from": "micro",
+                    "bond": {"modulus_pa": 1e11, "shear_stiffness_ratio": 0.3, "tensile_strength_pa": 4e7,
+                             "shear_strength_pa": 8e7, "radius_factor": 1.0, "gap_tolerance": 0.1},
+                    "contact": {"model": "linear", "young_modulus_pa": 1e11, "poisson_ratio": 0.25,
+                                "friction": 0.5, "restitution": 0.5, "shear_stiffness_ratio": 0.3}}},
+            "block_m": [0.08, 0.05, 0.03],
+            "cutter": {"radius_m": 0.05, "tip_width_m": 0.006, "flank_half_angle_rad": 0.3, "segments": 48},
+            "penetration_m": 0.004, "speed_m_s": 10.0, "cutting_length_m": 0.01,
+            "contact": {"stiffness_modulus_pa": 1e10, "friction": 0.8, "restitution": 0.5},
+            "absorbing_sides": true,
+            "model": "hybrid",
+            "hybrid": {"dem_half_width_m": 0.01, "dem_depth_m": 0.012, "overlap_m": 0.005, "element_size_m": 0.005}
+        },
+        "run": {"duration_s": 1.0, "force_interval_s": 1e-5, "energy_interval_steps": 100, "energy_error_limit": 0.5}
+    });
+    let s: Scenario = serde_json::from_value(v).unwrap();
+    let mut built = rockcut_engine::build(&s).unwrap();
+    let h = built.sim.hybrid.as_ref().unwrap();
+    assert!(!h.links.is_empty());
+    assert!(
+        !h.fem.damp.is_empty(),
+        "absorbing sides should put dashpots on the FE faces"
+    );
+    for _ in 0..2000 {
+        built.sim.step().unwrap();
+    }
+}

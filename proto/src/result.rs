@@ -77,12 +77,14 @@ pub struct EnergyReport {
     pub gravity_work_j: f64,
     /// Kinetic energy carried away by particles that left the domain or were removed, J.
     pub removed_j: f64,
-    /// Hybrid scenes: FE kinetic and strain energy, coupling (penalty) strain energy, J.
-    #[serde(default, skip_serializing_if = "is_zero")]
+    /// Hybrid scenes: FE kinetic and strain energy, coupling (penalty) strain
+    /// energy, J (0 for pure DEM). Always serialised: checkpoints use postcard,
+    /// which cannot skip fields.
+    #[serde(default)]
     pub fem_kinetic_j: f64,
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default)]
     pub fem_strain_j: f64,
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default)]
     pub coupling_strain_j: f64,
     pub error: f64,
 }
@@ -113,8 +115,4 @@ pub struct RunSummary {
     pub scene_outputs: std::collections::BTreeMap<String, f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lab_test: Option<LabTestResult>,
-}
-
-fn is_zero(x: &f64) -> bool {
-    *x == 0.0
 }

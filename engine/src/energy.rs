@@ -21,6 +21,14 @@ pub struct EnergyLedger {
     /// Stored − initial − work + losses at the last check, J.
     #[serde(default)]
     pub imbalance_j: f64,
+    /// Hybrid scenes: FE kinetic and strain energy and the coupling (penalty)
+    /// strain energy at the last check, J (also inside the stored total).
+    #[serde(default)]
+    pub fem_kinetic_j: f64,
+    #[serde(default)]
+    pub fem_strain_j: f64,
+    #[serde(default)]
+    pub coupling_strain_j: f64,
     /// Largest |error| seen at any check.
     pub worst_error: f64,
     pub last: EnergyReport,
@@ -40,14 +48,16 @@ impl EnergyLedger {
     /// (F(t)·v dt) stand for the interval t ± dt/2, of which only the first half
     /// has passed at t: they count half. That makes the sums trapezoid rules,
     /// exact for a linear spring, instead of left-point rules ahead by ½ F v dt.
+    /// `extra_stored_j` is the FE and coupling energy of a hybrid scene (0 otherwise).
     pub fn check(
         &mut self,
         kinetic_j: f64,
         bond_strain_j: f64,
         contact_strain_j: f64,
+        extra_stored_j: f64,
         flows_before: (f64, f64),
     ) -> &EnergyReport {
-        let stored = kinetic_j + bond_strain_j + contact_strain_j;
+        let stored = kinetic_j + bond_strain_j + contact_strain_j + extra_stored_j;
         let e0 = *self.initial_j.get_or_insert(stored);
         let (work_now, loss_now) = self.flows();
         let work = work_now - 0.5 * (work_now - flows_before.0);
@@ -76,6 +86,9 @@ impl EnergyLedger {
             gravity_work_j: self.gravity_work_j,
             removed_j: self.removed_j,
             worn_j: self.worn_j,
+            fem_kinetic_j: self.fem_kinetic_j,
+            fem_strain_j: self.fem_strain_j,
+            coupling_strain_j: self.coupling_strain_j,
             error,
         };
         &self.last

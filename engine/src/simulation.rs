@@ -64,6 +64,8 @@ pub struct StageTimers {
     pub tools_s: f64,
     pub integrate_s: f64,
     pub monitors_s: f64,
+    /// Coupling forces and the FE step (hybrid scenes only).
+    pub fem_s: f64,
 }
 
 #[derive(Clone, Debug)]
@@ -88,6 +90,8 @@ pub struct Simulation {
     pub scene_outputs: std::collections::BTreeMap<String, f64>,
     /// A virtual laboratory test's measurement, sampled by the run loop.
     pub probe: Option<crate::scenes::lab::LabProbe>,
+    /// The FE subdomain and its coupling (hybrid scenes); None builds and runs none of it.
+    pub hybrid: Option<Box<crate::coupling::Hybrid>>,
     /// Bound on how far any particle (tool surface) moved since the last rebuild, m.
     pub(crate) particle_travel: f64,
     pub(crate) tool_travel: f64,
@@ -126,6 +130,7 @@ impl Simulation {
             dampers: Vec::new(),
             scene_outputs: Default::default(),
             probe: None,
+            hybrid: None,
             particle_travel: 0.0,
             tool_travel: 0.0,
             needs_rebuild: true,
@@ -228,7 +233,7 @@ impl Simulation {
             self.timers.contacts_s += secs(t);
         }
 
-        let external = !self.tools.is_empty() || !self.dampers.is_empty();
+        let external = !self.tools.is_empty() || !self.dampers.is_empty() || self.hybrid.is_some();
         if external {
             self.particles.force.fill(Vec3::zeros());
             self.particles.torque.fill(Vec3::zeros());
@@ -240,6 +245,11 @@ impl Simulation {
                 self.particles.force[i] += f;
                 self.energy.damping_j -= f.dot(&v) * dt;
             }
+        }
+        if let Some(h) = &mut self.hybrid {
+            let t = Instant::now();
+            h.apply_constraint_forces(&mut self.particles, check);
+            self.timers.fem_s += secs(t);
         }
         if !self.tools.is_empty() {
             let t = Instant::now();
@@ -286,6 +296,29 @@ impl Simulation {
         );
         self.timers.integrate_s += secs(t);
 
+        // The FE side moves from u(t) with the forces at t; a Lagrange coupling
+        // then corrects both sides' velocities at t + dt/2.
+        let mut fem_stored = 0.0;
+        let mut coupling_travel = 0.0;
+        if let Some(h) = &mut self.hybrid {
+            let t = Instant::now();
+            let s = h.step_fem(&mut self.particles, dt, check);
+            self.energy.damping_j += s.fem.damping_j;
+            self.energy.boundary_work_j += s.fem.boundary_work_j;
+            fem_stored =
+                s.fem.kinetic_j + s.fem.strain_j + s.coupling_strain_j + s.kinetic_correction_j;
+            coupling_travel = s.max_dv * dt;
+            if check {
+                self.energy.fem_kinetic_j = s.fem.kinetic_j;
+                self.energy.fem_strain_j = s.fem.strain_j;
+                self.energy.coupling_strain_j = s.coupling_strain_j;
+            }
+            self.timers.fem_s += secs(t);
+            if let Some(a) = s.fem.first_bad {
+                return Err(self.unstable(0, format!("non-finite velocity at FE node {a}")));
+            }
+        }
+
         let t = Instant::now();
         self.energy.damping_j += sums.damping_j;
         for tool in &self.tools {
@@ -307,7 +340,7 @@ impl Simulation {
                 ),
             ));
         }
-        self.particle_travel += max_speed * dt;
+        self.particle_travel += max_speed * dt + coupling_travel;
         let tool_motion = self
             .tools
             .iter()
@@ -325,7 +358,13 @@ impl Simulation {
         if check {
             let report =
                 self.energy
-                    .check(sums.kinetic_j, bond_strain, contact_strain, flows_before);
+                    .check(
+                        sums.kinetic_j,
+                        bond_strain,
+                        contact_strain,
+                        fem_stored,
+                        flows_before,
+                    );
             let error = report.error;
             if error > self.settings.energy_error_limit {
                 let i = self.fastest_particle();
@@ -473,5 +512,24 @@ impl Simulation {
 
     pub fn is_empty(&self) -> bool {
         self.particles.is_empty()
+    }
+}
+
+/// The FE side of a hybrid scene, for snapshots: reference positions, displacements
+/// (m) and connectivity.
+pub struct FemNodes<'a> {
+    pub reference_m: &'a [Vec3],
+    pub displacement_m: &'a [Vec3],
+    pub tets: &'a [[u32; 4]],
+}
+
+impl Simulation {
+    /// FE nodes and displacements of a hybrid scene; None for pure DEM.
+    pub fn fem_nodes(&self) -> Option<FemNodes<'_>> {
+        self.hybrid.as_ref().map(|h| FemNodes {
+            reference_m: &h.fem.mesh.nodes,
+            displacement_m: &h.fem.u,
+            tets: &h.fem.mesh.tets,
+        })
     }
 }

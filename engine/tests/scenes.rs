@@ -83,6 +83,8 @@ fn linear_cutting(wear_constant: f64) -> Scenario {
             particle_ring: None,
             graded: None,
             damping: DampingSpec { local: 0.05 },
+            model: Default::default(),
+            hybrid: None,
         }),
         run: run_spec(),
     }
@@ -224,6 +226,8 @@ fn pick_forces_resist_the_cut() {
             contact: tool_contact(),
             graded: None,
             damping: DampingSpec { local: 0.05 },
+            model: Default::default(),
+            hybrid: None,
         }),
         run: run_spec(),
     };

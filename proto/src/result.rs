@@ -80,6 +80,15 @@ pub struct EnergyReport {
     /// Contact strain energy given up when worn tool surfaces receded, J.
     #[serde(default)]
     pub worn_j: f64,
+    /// Hybrid scenes: FE kinetic and strain energy, coupling (penalty) strain
+    /// energy, J (0 for pure DEM). Always serialised: checkpoints use postcard,
+    /// which cannot skip fields.
+    #[serde(default)]
+    pub fem_kinetic_j: f64,
+    #[serde(default)]
+    pub fem_strain_j: f64,
+    #[serde(default)]
+    pub coupling_strain_j: f64,
     pub error: f64,
 }
 

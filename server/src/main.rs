@@ -17,6 +17,7 @@ mod dashboard;
 mod execute;
 #[cfg(test)]
 mod fuzz_tests;
+mod fem_snapshot;
 mod input;
 mod jobs;
 mod limits;

@@ -62,21 +62,26 @@ fn graded_packing(
     })
 }
 
-/// The packing of a cutting scene's block (graded or the generic uniform one), and
-/// the rock with its radius range widened to cover the coarse layer.
+/// The packing of a cutting scene's block: the one given (a hybrid's subset), the
+/// graded one, or None for the generic uniform one; a graded rock gets its radius
+/// range widened to cover the coarse layer.
 fn block_packing(
     b: &[f64; 3],
     rock: &mut RockSpec,
     graded: &Option<GradedSpec>,
     seed: u64,
+    given: Option<Packing>,
 ) -> Result<Option<Packing>, EngineError> {
-    let Some(g) = graded else { return Ok(None) };
-    let packing = graded_packing(b, rock, g, seed)?;
+    let Some(g) = graded else { return Ok(given) };
+    let packing = match given {
+        Some(p) => p,
+        None => graded_packing(b, rock, g, seed)?,
+    };
     rock.radius_max_m *= g.coarse_factor;
     Ok(Some(packing))
 }
 
-fn block(b: &[f64; 3]) -> RegionSpec {
+pub(crate) fn block(b: &[f64; 3]) -> RegionSpec {
     RegionSpec::Box {
         min_m: [0.0; 3],
         max_m: *b,
@@ -208,6 +213,19 @@ fn ring_centres(s: &LinearCuttingScene, a: f64, depth: f64) -> Vec<Vec3> {
 }
 
 pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+    match s.model {
+        RockDiscretisation::Dem => Ok(linear_with(s, scenario, None)?.0),
+        RockDiscretisation::Hybrid => super::hybrid::linear(s, scenario),
+    }
+}
+
+/// Linear cutting on the given packing (None: packed here); also returns the
+/// run's duration, s.
+pub(crate) fn linear_with(
+    s: &LinearCuttingScene,
+    scenario: &Scenario,
+    given: Option<Packing>,
+) -> Result<(BuiltScene, f64), EngineError> {
     let b = s.block_m;
     let rock = rock_spec(&s.rock, block(&b))?;
     let (r, p) = (s.cutter.radius_m, s.penetration_m);
@@ -240,7 +258,7 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
     };
     let travel = (s.cutting_length_m + (x0.abs())) / s.speed_m_s;
     let mut rock = rock;
-    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed)?;
+    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed, given)?;
     let (g, sc) = scene_with_tool(
         rock.clone(),
         tool,
@@ -330,10 +348,23 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
             .insert("ring_spheres".into(), ring.members.len() as f64);
     }
     built.info.kind = "linear_cutting".into();
-    Ok(built)
+    Ok((built, travel))
 }
 
 pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+    match s.model {
+        RockDiscretisation::Dem => Ok(pick_with(s, scenario, None)?.0),
+        RockDiscretisation::Hybrid => super::hybrid::pick(s, scenario),
+    }
+}
+
+/// Pick cutting on the given packing (None: packed here); also returns the run's
+/// duration, s.
+pub(crate) fn pick_with(
+    s: &PickCuttingScene,
+    scenario: &Scenario,
+    given: Option<Packing>,
+) -> Result<(BuiltScene, f64), EngineError> {
     let b = s.block_m;
     let rock = rock_spec(&s.rock, block(&b))?;
     let (a, half) = (s.attack_angle_rad, 0.5 * s.tip_angle_rad);
@@ -357,7 +388,7 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
     };
     let travel = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
     let mut rock = rock;
-    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed)?;
+    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed, given)?;
     let (g, sc) = scene_with_tool(rock, tool, false, &s.damping, scenario, travel);
     let mut built = build_generic(&g, &sc, packing)?;
     built.sim.tools[0].frame = Some(cutting_frame("cutting"));
@@ -374,7 +405,7 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
             .insert("evans_cutting_force_n".into(), evans);
     }
     built.info.kind = "pick_cutting".into();
-    Ok(built)
+    Ok((built, travel))
 }
 
 #[cfg(test)]

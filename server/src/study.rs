@@ -7,7 +7,8 @@
 //!   finest); observed order of convergence of the mean forces in particle size;
 //! - `dt`: time-step safety factor × ½, × 1, × 2 (capped at 0.9 of critical); the
 //!   finest is half the scenario's step;
-//! - `model`: `dem` against `hybrid` (for scenes with a `model` field);
+//! - `model`: `dem` against `hybrid` (the scenario's `scene.hybrid` block; the DEM
+//!   variant drops it);
 //! - `graded`: uniform radii against fine radii near the tool path and coarse
 //!   ones below (linear and pick cutting).
 //!
@@ -116,12 +117,20 @@ fn variants(base: &Value, families: &[String]) -> Result<Vec<Variant>, String> {
                 }
             }
             "model" => {
+                if base.pointer("/scene/hybrid").is_none() {
+                    return Err("--vary model: the scenario needs a `scene.hybrid` block \
+                                (zone, overlap, element size), e.g. scenarios/pick-small-hybrid.json"
+                        .into());
+                }
                 for (k, model) in ["dem", "hybrid"].into_iter().enumerate() {
                     let mut s = base.clone();
                     let scene = field(&mut s, &["scene"])?
                         .as_object_mut()
                         .ok_or("`scene` is not an object".to_string())?;
                     scene.insert("model".into(), Value::from(model));
+                    if model == "dem" {
+                        scene.remove("hybrid");
+                    }
                     out.push(Variant {
                         family: "model",
                         name: format!("model-{model}"),

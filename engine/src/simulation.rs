@@ -356,15 +356,13 @@ impl Simulation {
         }
         self.recorder.accumulate(&self.tools);
         if check {
-            let report =
-                self.energy
-                    .check(
-                        sums.kinetic_j,
-                        bond_strain,
-                        contact_strain,
-                        fem_stored,
-                        flows_before,
-                    );
+            let report = self.energy.check(
+                sums.kinetic_j,
+                bond_strain,
+                contact_strain,
+                fem_stored,
+                flows_before,
+            );
             let error = report.error;
             if error > self.settings.energy_error_limit {
                 let i = self.fastest_particle();

@@ -295,7 +295,19 @@ fn mismatched_impedance_reflects_the_analytic_ratio() {
 /// spring) to 1e-3 of the pulse energy, checked by the engine's own ledger.
 #[test]
 fn coupled_energy_is_conserved_by_the_ledger() {
-    for method in [Method::Penalty { stiffness_n_m: 1.0 }, Method::Lagrange] {
+    // The hard case of issue 7: the penalty from 0.1× to 100× its default
+    // (the bond kn) stays stable, the step shrinking with it.
+    for method in [
+        Method::Penalty { stiffness_n_m: 0.1 },
+        Method::Penalty { stiffness_n_m: 1.0 },
+        Method::Penalty {
+            stiffness_n_m: 10.0,
+        },
+        Method::Penalty {
+            stiffness_n_m: 100.0,
+        },
+        Method::Lagrange,
+    ] {
         let mut bar = coupled_bar(80, 4, 60, E, method);
         bar.sim.settings.energy_error_limit = 1e-3;
         let x0 = bar.l_f - bar.l_o - 0.15;

@@ -467,5 +467,8 @@ fn graded_rock_is_fine_near_the_tool_and_coarse_below() {
     // Not asserted: this cut wedges spheres in the rim's concave corners, where
     // the per-patch contact choice can switch between near-equal depths (see
     // docs/hard-cases.md); printed for the record.
-    eprintln!("graded tiny cut: energy-balance error at the end {:.3e}", sim.energy.last.error);
+    eprintln!(
+        "graded tiny cut: energy-balance error at the end {:.3e}",
+        sim.energy.last.error
+    );
 }

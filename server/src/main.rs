@@ -15,9 +15,9 @@ mod auth;
 mod bench;
 mod dashboard;
 mod execute;
+mod fem_snapshot;
 #[cfg(test)]
 mod fuzz_tests;
-mod fem_snapshot;
 mod input;
 mod jobs;
 mod limits;

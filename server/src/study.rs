@@ -148,10 +148,13 @@ fn variants(base: &Value, families: &[String]) -> Result<Vec<Variant>, String> {
                     .or_else(|| num("/scene/penetration_m"))
                     .ok_or("--vary graded: the scene has no depth_of_cut_m or penetration_m")?;
                 let (rmin, rmax) = (
-                    num("/scene/rock/radius_min_m").ok_or("--vary graded: no scene.rock.radius_min_m")?,
-                    num("/scene/rock/radius_max_m").ok_or("--vary graded: no scene.rock.radius_max_m")?,
+                    num("/scene/rock/radius_min_m")
+                        .ok_or("--vary graded: no scene.rock.radius_min_m")?,
+                    num("/scene/rock/radius_max_m")
+                        .ok_or("--vary graded: no scene.rock.radius_max_m")?,
                 );
-                let block_depth = num("/scene/block_m/2").ok_or("--vary graded: no scene.block_m")?;
+                let block_depth =
+                    num("/scene/block_m/2").ok_or("--vary graded: no scene.block_m")?;
                 let fine = (2.0 * depth + 4.0 * rmax).min(0.5 * block_depth);
                 let factor = (8.0 * rmin / rmax).min(2.0);
                 for (k, graded) in [false, true].into_iter().enumerate() {

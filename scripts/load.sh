@@ -24,8 +24,9 @@ import json, sys
 s = json.load(open("scenarios/tiny-cut.json"))
 s["name"] = "load test"
 s["run"]["duration_s"] = 5.0
-# Slower than the example (2 m/s) so that the tool is still in the block when a window ends.
-s["scene"]["tools"][0]["velocity_m_s"] = [0.5, 0.0, 0.0]
+# Slower than the example (2 m/s) so that the tool is still in the block when a window ends
+# (at 0.5 m/s it reaches the fixed far end within a window and the run fails its energy check).
+s["scene"]["tools"][0]["velocity_m_s"] = [0.2, 0.0, 0.0]
 s["run"]["snapshot_interval_s"] = 0.0
 json.dump(s, open(sys.argv[1], "w"))
 PY

@@ -103,6 +103,9 @@ enum Command {
         /// Worker threads per run (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Reuse variants already run into OUT (same scenario) instead of running them again.
+        #[arg(long)]
+        reuse: bool,
     },
     /// Run the bonded-block benchmark and print one JSON line.
     Bench {
@@ -162,11 +165,13 @@ fn try_main(cli: Cli) -> Result<(), String> {
             vary,
             out,
             threads,
+            reuse,
         } => study::run(
             &scenario,
             &vary,
             &out,
             threads.unwrap_or_else(default_threads),
+            reuse,
         ),
         Command::Bench {
             packing,

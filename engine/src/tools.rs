@@ -68,6 +68,7 @@ struct Scratch {
     hits: Vec<Option<(Vec3, Feature)>>,
     order: Vec<(f64, usize, Vec3, Vec3)>,
     accepted: Vec<Accepted>,
+    donors: Vec<usize>,
 }
 
 /// Two contact normals closer than this (cos 60°) belong to one surface patch: wide
@@ -83,6 +84,9 @@ struct Accepted {
     c: Vec3,
     nb: Vec3,
     depth: f64,
+    /// Candidate (in the group) whose tangential history this contact carries:
+    /// `k`, or a dropped candidate's when the contact moved to a new facet.
+    history: usize,
 }
 
 /// Named unit axes in global coordinates (e.g. rolling, side, normal).
@@ -249,19 +253,9 @@ impl Tool {
             let group = end - start;
             self.select(start, end, &xb, r, &mut scratch);
             let accepted = &scratch.accepted;
-            // A contact that moved to a neighbouring facet keeps its tangential
-            // history: hand the history of a dropped candidate to a new one.
-            for a in 0..accepted.len() {
-                let ka = start + accepted[a].k;
-                if self.ft[ka] != Vec3::zeros() {
-                    continue;
-                }
-                let donor = (start..end).find(|&q| {
-                    self.ft[q] != Vec3::zeros() && accepted.iter().all(|b| start + b.k != q)
-                });
-                if let Some(q) = donor {
-                    self.ft[ka] = self.ft[q];
-                    self.ft[q] = Vec3::zeros();
+            for a in accepted {
+                if a.history != a.k {
+                    self.ft[start + a.k] = std::mem::take(&mut self.ft[start + a.history]);
                 }
             }
             for k in 0..group {
@@ -385,7 +379,29 @@ impl Tool {
         order.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
         for &(depth, k, c, nb) in order.iter() {
             if accepted.iter().all(|a| a.nb.dot(&nb) < SAME_PATCH_COS) {
-                accepted.push(Accepted { k, c, nb, depth });
+                accepted.push(Accepted {
+                    k,
+                    c,
+                    nb,
+                    depth,
+                    history: k,
+                });
+            }
+        }
+        // A contact that moved to a neighbouring facet keeps its tangential
+        // history: a new contact takes the history of a dropped candidate.
+        let zero = Vec3::zeros();
+        let donors = &mut s.donors;
+        donors.clear();
+        donors.extend(
+            (0..group).filter(|&q| self.ft[start + q] != zero && accepted.iter().all(|a| a.k != q)),
+        );
+        let mut next = donors.iter();
+        for a in accepted.iter_mut() {
+            if self.ft[start + a.k] == zero {
+                if let Some(&q) = next.next() {
+                    a.history = q;
+                }
             }
         }
     }
@@ -411,7 +427,7 @@ impl Tool {
                 for a in &scratch.accepted {
                     total += self
                         .law
-                        .stored_energy(a.depth, r_eff, &self.ft[start + a.k]);
+                        .stored_energy(a.depth, r_eff, &self.ft[start + a.history]);
                 }
             }
             start = end;

@@ -464,11 +464,5 @@ fn graded_rock_is_fine_near_the_tool_and_coarse_below() {
     // graded (−0.2 kN against +0.8 kN uniform): only the normal force is asserted.
     let _ = rolling;
     assert!(normal > 100.0, "normal {normal} N");
-    // Not asserted: this cut wedges spheres in the rim's concave corners, where
-    // the per-patch contact choice can switch between near-equal depths (see
-    // docs/hard-cases.md); printed for the record.
-    eprintln!(
-        "graded tiny cut: energy-balance error at the end {:.3e}",
-        sim.energy.last.error
-    );
+    assert_energy_closes(&sim);
 }

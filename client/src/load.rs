@@ -11,7 +11,6 @@
 use crate::http::{Api, CliError, Result};
 use rockcut_proto::{Job, RunSummary};
 use serde_json::json;
-use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -206,33 +205,202 @@ impl Tally {
     }
 }
 
-fn poller(api: &Api, ids: &[u64], k: usize, args: &LoadArgs, until: Instant, tally: &Tally) {
-    let client = reqwest::blocking::Client::builder()
-        .timeout(Duration::from_secs(10))
-        .default_headers(auth_headers(api))
-        .build()
-        .expect("http client");
+/// What every traffic task needs: one HTTP client (one connection pool) for all.
+struct Traffic {
+    client: reqwest::Client,
+    base: String,
+    tally: Arc<Tally>,
+    stop: Arc<AtomicBool>,
+}
+
+/// One status watcher: GET a job every `poll_interval_ms` until `until`.
+/// Starts `offset` late so that the watchers do not all fire at once.
+async fn poller(
+    t: Arc<Traffic>,
+    ids: Arc<Vec<u64>>,
+    k: usize,
+    args: LoadArgs,
+    offset: Duration,
+    until: Instant,
+) {
+    tokio::time::sleep(offset).await;
     let mut lat = Vec::new();
     let mut n = 0;
     while Instant::now() < until && n < args.max_requests_per_client {
         let id = ids[(k + n as usize) % ids.len()];
-        let t = Instant::now();
-        match client.get(format!("{}/v1/jobs/{id}", api.base)).send() {
-            Ok(r) if r.status().is_success() => match r.bytes() {
-                Ok(_) => lat.push(t.elapsed().as_secs_f64() * 1e3),
-                Err(e) => tally.error(format!("status body: {e}")),
+        let t0 = Instant::now();
+        match t
+            .client
+            .get(format!("{}/v1/jobs/{id}", t.base))
+            .send()
+            .await
+        {
+            Ok(r) if r.status().is_success() => match r.bytes().await {
+                Ok(_) => lat.push(t0.elapsed().as_secs_f64() * 1e3),
+                Err(e) => t.tally.error(format!("status body: {e}")),
             },
-            Ok(r) => tally.error(format!("status: HTTP {}", r.status())),
-            Err(e) => tally.error(format!("status: {e}")),
+            Ok(r) => t.tally.error(format!("status: HTTP {}", r.status())),
+            Err(e) => t.tally.error(format!("status: {e}")),
         }
         n += 1;
-        std::thread::sleep(Duration::from_millis(args.poll_interval_ms));
+        tokio::time::sleep(Duration::from_millis(args.poll_interval_ms)).await;
     }
-    tally
+    t.tally
         .latencies_ms
         .lock()
         .unwrap_or_else(|p| p.into_inner())
         .extend(lat);
+}
+
+/// What a stream's parser made of one complete SSE event.
+enum Event {
+    Continue,
+    End,
+}
+
+fn on_event(event: &str, data: &str, next: &mut u64, tally: &Tally) -> Event {
+    if event == "forces" {
+        match serde_json::from_str::<rockcut_proto::ForceBatch>(data) {
+            Ok(b) if b.first == *next => {
+                *next += b.samples.len() as u64;
+                tally.stream_events.fetch_add(1, Ordering::Relaxed);
+                tally
+                    .stream_samples
+                    .fetch_add(b.samples.len() as u64, Ordering::Relaxed);
+            }
+            Ok(b) => {
+                tally.error(format!("stream: batch at {} after {next}", b.first));
+                *next = b.first + b.samples.len() as u64;
+            }
+            Err(e) => tally.error(format!("stream event: {e}")),
+        }
+        Event::Continue
+    } else if event == "end" {
+        Event::End
+    } else {
+        Event::Continue
+    }
+}
+
+/// Follow one job's stream until `stop`, checking that batches are contiguous.
+async fn streamer(t: Arc<Traffic>, id: u64, args: LoadArgs) {
+    let mut next = 0u64;
+    let mut connections = 0;
+    while !t.stop.load(Ordering::Relaxed) && connections < args.max_requests_per_client {
+        connections += 1;
+        t.tally.stream_connections.fetch_add(1, Ordering::Relaxed);
+        let mut req = t
+            .client
+            .get(format!("{}/v1/jobs/{id}/forces/stream", t.base));
+        if next > 0 {
+            req = req.header("Last-Event-ID", (next - 1).to_string());
+        }
+        let mut resp = match req.send().await {
+            Ok(r) if r.status().is_success() => r,
+            Ok(r) => {
+                t.tally.error(format!("stream: HTTP {}", r.status()));
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                continue;
+            }
+            Err(e) => {
+                t.tally.error(format!("stream: {e}"));
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                continue;
+            }
+        };
+        let (mut buf, mut event, mut data) = (Vec::<u8>::new(), String::new(), String::new());
+        loop {
+            // Wake at least once a second to see `stop` on a quiet stream.
+            let chunk = match tokio::time::timeout(Duration::from_secs(1), resp.chunk()).await {
+                Err(_) if t.stop.load(Ordering::Relaxed) => return,
+                Err(_) => continue,
+                Ok(Ok(Some(c))) => c,
+                Ok(Ok(None)) | Ok(Err(_)) => break,
+            };
+            buf.extend_from_slice(&chunk);
+            while let Some(nl) = buf.iter().position(|&b| b == b'\n') {
+                let line: Vec<u8> = buf.drain(..=nl).collect();
+                let line = String::from_utf8_lossy(&line[..nl]);
+                let line = line.trim_end_matches('\r');
+                if line.is_empty() {
+                    if let Event::End = on_event(&event, &data, &mut next, &t.tally) {
+                        return;
+                    }
+                    event.clear();
+                    data.clear();
+                    if t.stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                } else if let Some(v) = line.strip_prefix("event:") {
+                    event = v.trim().to_string();
+                } else if let Some(v) = line.strip_prefix("data:") {
+                    data.push_str(v.trim_start());
+                }
+            }
+        }
+        if !t.stop.load(Ordering::Relaxed) {
+            t.tally
+                .error("stream: connection closed before the job ended".into());
+        }
+    }
+}
+
+/// Start the watchers on one thread of their own: a single-threaded async
+/// runtime, so that 70 clients cost the machine one thread, not 140 (a blocking
+/// reqwest client keeps a runtime thread of its own), and disturb the
+/// simulation threads they share the cores with as little as a load generator can.
+fn start_traffic(
+    api: &Api,
+    ids: &[u64],
+    args: &LoadArgs,
+    until: Instant,
+    tally: Arc<Tally>,
+    stop: Arc<AtomicBool>,
+) -> Result<std::thread::JoinHandle<()>> {
+    let client = reqwest::Client::builder()
+        .default_headers(auth_headers(api))
+        .connect_timeout(Duration::from_secs(10))
+        .build()
+        .map_err(other)?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(other)?;
+    let traffic = Arc::new(Traffic {
+        client,
+        base: api.base.clone(),
+        tally,
+        stop,
+    });
+    let ids = Arc::new(ids.to_vec());
+    let args = args.clone();
+    Ok(std::thread::spawn(move || {
+        rt.block_on(async move {
+            let mut tasks = Vec::new();
+            let spread = Duration::from_millis(args.poll_interval_ms);
+            for k in 0..args.pollers {
+                let offset = spread * k as u32 / args.pollers.max(1) as u32;
+                tasks.push(tokio::spawn(poller(
+                    traffic.clone(),
+                    ids.clone(),
+                    k,
+                    args.clone(),
+                    offset,
+                    until,
+                )));
+            }
+            for k in 0..args.streamers {
+                tasks.push(tokio::spawn(streamer(
+                    traffic.clone(),
+                    ids[k % ids.len()],
+                    args.clone(),
+                )));
+            }
+            for t in tasks {
+                let _ = t.await;
+            }
+        })
+    }))
 }
 
 fn auth_headers(api: &Api) -> reqwest::header::HeaderMap {
@@ -245,98 +413,23 @@ fn auth_headers(api: &Api) -> reqwest::header::HeaderMap {
     h
 }
 
-/// Follow one job's stream until `stop`, checking that batches are contiguous.
-fn streamer(api: &Api, id: u64, args: &LoadArgs, stop: &AtomicBool, tally: &Tally) {
-    let client = reqwest::blocking::Client::builder()
-        .connect_timeout(Duration::from_secs(10))
-        .default_headers(auth_headers(api))
-        .build()
-        .expect("http client");
-    let mut next = 0u64;
-    let mut connections = 0;
-    while !stop.load(Ordering::Relaxed) && connections < args.max_requests_per_client {
-        connections += 1;
-        tally.stream_connections.fetch_add(1, Ordering::Relaxed);
-        let mut req = client.get(format!("{}/v1/jobs/{id}/forces/stream", api.base));
-        if next > 0 {
-            req = req.header("Last-Event-ID", (next - 1).to_string());
-        }
-        let resp = match req.send() {
-            Ok(r) if r.status().is_success() => r,
-            Ok(r) => {
-                tally.error(format!("stream: HTTP {}", r.status()));
-                std::thread::sleep(Duration::from_millis(500));
-                continue;
-            }
-            Err(e) => {
-                tally.error(format!("stream: {e}"));
-                std::thread::sleep(Duration::from_millis(500));
-                continue;
-            }
-        };
-        let (mut event, mut data) = (String::new(), String::new());
-        for line in BufReader::new(resp).lines() {
-            let Ok(line) = line else { break };
-            if line.is_empty() {
-                if event == "forces" {
-                    match serde_json::from_str::<rockcut_proto::ForceBatch>(&data) {
-                        Ok(b) if b.first == next => {
-                            next += b.samples.len() as u64;
-                            tally.stream_events.fetch_add(1, Ordering::Relaxed);
-                            tally
-                                .stream_samples
-                                .fetch_add(b.samples.len() as u64, Ordering::Relaxed);
-                        }
-                        Ok(b) => {
-                            tally.error(format!("stream: batch at {} after {next}", b.first));
-                            next = b.first + b.samples.len() as u64;
-                        }
-                        Err(e) => tally.error(format!("stream event: {e}")),
-                    }
-                } else if event == "end" {
-                    return;
-                }
-                event.clear();
-                data.clear();
-                if stop.load(Ordering::Relaxed) {
-                    return;
-                }
-            } else if let Some(v) = line.strip_prefix("event:") {
-                event = v.trim().to_string();
-            } else if let Some(v) = line.strip_prefix("data:") {
-                data.push_str(v.trim_start());
-            }
-        }
-        if !stop.load(Ordering::Relaxed) {
-            tally.error("stream: connection closed before the job ended".into());
-        }
-    }
-}
-
 fn phase(api: &Api, body: &[u8], args: &LoadArgs, loaded: bool) -> Result<(Phase, Arc<Tally>)> {
     let ids = submit_all(api, body, args.jobs)?;
     wait_running(api, &ids)?;
     let tally = Arc::new(Tally::default());
     let stop = Arc::new(AtomicBool::new(false));
     let window = Duration::from_secs_f64(args.duration_s);
-    let mut handles = Vec::new();
+    let mut traffic = None;
     if loaded {
         let until = Instant::now() + window;
-        for k in 0..args.pollers {
-            let (api, ids, tally) = (api.clone(), ids.clone(), tally.clone());
-            let a = args.clone();
-            handles.push(std::thread::spawn(move || {
-                poller(&api, &ids, k, &a, until, &tally)
-            }));
-        }
-        for k in 0..args.streamers {
-            let (api, id, tally, stop) =
-                (api.clone(), ids[k % ids.len()], tally.clone(), stop.clone());
-            let a = args.clone();
-            handles.push(std::thread::spawn(move || {
-                streamer(&api, id, &a, &stop, &tally)
-            }));
-        }
+        traffic = Some(start_traffic(
+            api,
+            &ids,
+            args,
+            until,
+            tally.clone(),
+            stop.clone(),
+        )?);
         // Let the streamers catch up with the history before measuring.
         std::thread::sleep(Duration::from_millis(500));
     }
@@ -352,7 +445,7 @@ fn phase(api: &Api, body: &[u8], args: &LoadArgs, loaded: bool) -> Result<(Phase
         .map(|(a, b)| ((b.0 - a.0) / window_s, (b.1 - a.1) / window_s));
     stop.store(true, Ordering::Relaxed);
     let particles = finish(api, &ids)?;
-    for h in handles {
+    if let Some(h) = traffic {
         let _ = h.join();
     }
     let steps: Vec<u64> = s1.iter().zip(&s0).map(|(a, b)| a - b).collect();

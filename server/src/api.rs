@@ -40,7 +40,8 @@ async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) 
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .map(str::to_owned);
+        .map(str::to_owned)
+        .or_else(|| dashboard_token(&req));
     let auth = st.auth.clone();
     let caller = match auth.cached(header.as_deref()) {
         Ok(Some(c)) => Ok(c),
@@ -63,6 +64,19 @@ async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) 
         }
         Err(AuthError::Store(e)) => AppError::Internal(format!("token lookup: {e}")).into_response(),
     }
+}
+
+/// A browser cannot send a header when it opens a page, so the dashboard
+/// (`GET /`, and only it) also takes its token from `?token=`; the page then
+/// sends it as a header on every API call and removes it from the address bar.
+fn dashboard_token(req: &Request) -> Option<String> {
+    if req.method() != axum::http::Method::GET || req.uri().path() != "/" {
+        return None;
+    }
+    let token = form_urlencoded::parse(req.uri().query()?.as_bytes())
+        .find(|(k, _)| k == "token")?
+        .1;
+    Some(format!("Bearer {token}"))
 }
 
 /// Errors that axum itself produces (405, an undecodable path or query) come

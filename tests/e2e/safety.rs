@@ -77,6 +77,20 @@ fn auth_tokens_owners_and_admins() {
     ] {
         assert_eq!(status_as(&s, "GET", p, None), 401, "{p} without a token");
     }
+    // The dashboard page (only it) takes the token from the query, since a
+    // browser opening a page sends no header; the page sends it as a header.
+    let page = http()
+        .get(format!("{}/?token={ada}", s.url))
+        .send()
+        .unwrap();
+    assert_eq!(page.status(), 200);
+    assert!(page.text().unwrap().contains("\"Authorization\""));
+    for p in [
+        "/?token=rct_wrong".to_string(),
+        format!("/v1/jobs?token={ada}"),
+    ] {
+        assert_eq!(status_as(&s, "GET", &p, None), 401, "{p}");
+    }
     let r = http()
         .get(format!("{}/v1/jobs", s.url))
         .bearer_auth("rct_wrong")

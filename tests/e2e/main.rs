@@ -594,4 +594,20 @@ fn dashboard_in_headless_chromium() {
     }
     assert_eq!(done, total, "after the end the plot holds every sample");
     assert!(done > running, "the plot gained points as samples arrived");
+    drop(s);
+
+    // With auth on, the page opened with ?token= lists and streams with that token.
+    let data = dir.join("data");
+    let token = safety::create_token(&data, "ada", true);
+    let s = Server::start(&data, &["--auth", "on"]);
+    let mut seen = 0;
+    for (k, wait) in [4000, 8000, 16000].into_iter().enumerate() {
+        let profile = dir.join(format!("p3-{k}"));
+        let url = format!("{}/?token={token}&job={id}", s.url);
+        seen = dashboard_points(&browser, &url, &profile, wait).unwrap_or(0);
+        if seen == total {
+            break;
+        }
+    }
+    assert_eq!(seen, total, "with auth on, the page streams every sample");
 }

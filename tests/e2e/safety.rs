@@ -5,7 +5,7 @@ use serde_json::{json, Value};
 use std::process::Command;
 
 /// `rockcut-server token create`: its last stdout line.
-fn create_token(data: &std::path::Path, user: &str, admin: bool) -> String {
+pub(crate) fn create_token(data: &std::path::Path, user: &str, admin: bool) -> String {
     let mut cmd = Command::new(server_bin());
     cmd.args(["token", "create", "--user", user, "--data"])
         .arg(data);

@@ -44,6 +44,16 @@ pub fn fem_nodes_json(sim: &Simulation) -> Option<Vec<u8>> {
     )
 }
 
+/// The `/fem/nodes` channel's id (added on first use; the same id after that).
+pub fn channel<W: Write + Seek>(w: &mut mcap::Writer<W>) -> Result<u16, mcap::McapError> {
+    let schema = w.add_schema(
+        "foxglove.PointCloud",
+        "jsonschema",
+        include_str!("schemas/PointCloud.json").as_bytes(),
+    )?;
+    w.add_channel(schema, TOPIC_FEM_NODES, "json", &BTreeMap::new())
+}
+
 /// Write the FE nodes of this snapshot (nothing for a pure-DEM scene).
 pub fn write<W: Write + Seek>(
     w: &mut mcap::Writer<W>,
@@ -53,12 +63,7 @@ pub fn write<W: Write + Seek>(
     let Some(data) = fem_nodes_json(sim) else {
         return Ok(());
     };
-    let schema = w.add_schema(
-        "foxglove.PointCloud",
-        "jsonschema",
-        include_str!("schemas/PointCloud.json").as_bytes(),
-    )?;
-    let ch = w.add_channel(schema, TOPIC_FEM_NODES, "json", &BTreeMap::new())?;
+    let ch = channel(w)?;
     *sequence = sequence.wrapping_add(1);
     let h = MessageHeader {
         channel_id: ch,

@@ -249,6 +249,9 @@ impl McapSink {
                     TOPIC_FORCES => Some(sink.ch.forces),
                     TOPIC_CHECKPOINTS => Some(sink.ch.checkpoints),
                     t if t.ends_with("/wear") => Some(sink.wear_channel(t)?),
+                    crate::fem_snapshot::TOPIC_FEM_NODES => {
+                        Some(crate::fem_snapshot::channel(&mut sink.w)?)
+                    }
                     t => sink.ch.tools.get(t).copied(),
                 };
                 if let Some(id) = id {

@@ -183,8 +183,14 @@ pub fn run(args: &BenchArgs) -> Result<serde_json::Value, String> {
     })
 }
 
-/// Build a scenario and time `steps` steps of it: the cost of a real scene.
-pub fn scene(file: &Path, steps: u64, threads: usize) -> Result<serde_json::Value, String> {
+/// Build a scenario, run `skip` steps untimed, and time the next `steps`: the
+/// cost of a real scene, per stage.
+pub fn scene(
+    file: &Path,
+    skip: u64,
+    steps: u64,
+    threads: usize,
+) -> Result<serde_json::Value, String> {
     let text = std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?;
     let scenario: Scenario =
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", file.display()))?;
@@ -197,25 +203,42 @@ pub fn scene(file: &Path, steps: u64, threads: usize) -> Result<serde_json::Valu
         let built = rockcut_engine::build(&scenario).map_err(|e| e.to_string())?;
         let build_s = t_build.elapsed().as_secs_f64();
         let mut sim = built.sim;
+        let total = built.plan.total_steps;
+        for _ in 0..skip.min(total) {
+            sim.step().map_err(|e| e.to_string())?;
+        }
+        sim.timers = Default::default();
+        let (step0, time0) = (sim.step, sim.time_s);
         let t = Instant::now();
-        for _ in 0..steps.min(built.plan.total_steps) {
+        for _ in 0..steps.min(total - sim.step.min(total)) {
             sim.step().map_err(|e| e.to_string())?;
         }
         let wall = t.elapsed().as_secs_f64();
         let n = sim.particles.len();
+        let timed = (sim.step - step0).max(1);
         Ok(serde_json::json!({
             "scenario": scenario.scene.kind(),
             "particles": n,
             "bonds": sim.bonds.as_ref().map_or(0, |b| b.len()),
-            "steps": sim.step,
+            "skipped_steps": step0,
+            "steps": sim.step - step0,
             "threads": threads,
             "time_step_s": sim.settings.dt,
             "build_s": build_s,
             "wall_s": wall,
-            "particle_steps_per_s": n as f64 * sim.step as f64 / wall,
-            "wall_s_per_simulated_ms": wall / (sim.time_s * 1e3),
-            "steps_for_whole_run": built.plan.total_steps,
-            "estimated_whole_run_wall_s": wall / sim.step as f64 * built.plan.total_steps as f64,
+            "particle_steps_per_s": n as f64 * timed as f64 / wall,
+            "wall_s_per_simulated_ms": wall / ((sim.time_s - time0) * 1e3),
+            "steps_for_whole_run": total,
+            "estimated_whole_run_wall_s": wall / timed as f64 * total as f64,
+            "stage_s": {
+                "neighbours": sim.timers.neighbours_s,
+                "bonds": sim.timers.bonds_s,
+                "contacts": sim.timers.contacts_s,
+                "tools": sim.timers.tools_s,
+                "integrate": sim.timers.integrate_s,
+                "monitors": sim.timers.monitors_s,
+                "fem": sim.timers.fem_s,
+            },
         }))
     })
 }

@@ -122,6 +122,9 @@ enum Command {
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// With --scenario: run this many steps untimed first (to time mid-cut).
+        #[arg(long, default_value_t = 0, requires = "scenario")]
+        skip_steps: u64,
     },
 }
 
@@ -178,10 +181,11 @@ fn try_main(cli: Cli) -> Result<(), String> {
             scenario: Some(file),
             steps,
             threads,
+            skip_steps,
             ..
         } => {
             let threads = threads.unwrap_or_else(default_threads);
-            let out = bench::scene(&file, steps, threads)?;
+            let out = bench::scene(&file, skip_steps, steps, threads)?;
             println!("{out}");
             let _ = packing;
             Ok(())
@@ -192,6 +196,7 @@ fn try_main(cli: Cli) -> Result<(), String> {
             particles,
             steps,
             threads,
+            ..
         } => {
             let threads = threads.unwrap_or_else(default_threads);
             let out = bench::run(&bench::BenchArgs {

@@ -146,7 +146,8 @@ pub struct ZoneBox {
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
 #[serde(deny_unknown_fields)]
 pub struct HybridSpec {
-    /// Half-width of the DEM zone across the tool path (y), m.
+    /// Half-width of the DEM zone across the tool path (y), m; the zone also
+    /// ends this far beyond the tool's front at the end of the cut (x).
     #[serde(default)]
     pub dem_half_width_m: f64,
     /// Depth of the DEM zone below the top surface (z), m.

@@ -106,6 +106,10 @@ enum Command {
         /// Reuse variants already run into OUT (same scenario) instead of running them again.
         #[arg(long)]
         reuse: bool,
+        /// Run every variant with this many seeds (the scenario's seed, +1, …) and
+        /// compare means over them, with their standard deviations.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
+        seeds: u64,
     },
     /// Run the bonded-block benchmark and print one JSON line.
     Bench {
@@ -169,12 +173,14 @@ fn try_main(cli: Cli) -> Result<(), String> {
             out,
             threads,
             reuse,
+            seeds,
         } => study::run(
             &scenario,
             &vary,
             &out,
             threads.unwrap_or_else(default_threads),
             reuse,
+            seeds,
         ),
         Command::Bench {
             packing,

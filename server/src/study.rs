@@ -12,6 +12,11 @@
 //! - `graded`: uniform radii against fine radii near the tool path and coarse
 //!   ones below (linear and pick cutting).
 //!
+//! With `--seeds N` every variant runs with N packing seeds; the report compares
+//! the means over the seeds and gives their standard deviations, so that a
+//! difference between variants can be told from the run-to-run scatter of a
+//! single chaotic cut.
+//!
 //! Variants are edits of the scenario's JSON, so any scene kind whose rock has
 //! `radius_min_m`/`radius_max_m` can be studied. Runs go to `DIR/runs/NAME/`
 //! through the same `execute` path as jobs.
@@ -41,6 +46,70 @@ struct Variant {
 struct Run {
     variant: Variant,
     summary: RunSummary,
+}
+
+/// The runs of one variant over its seeds.
+struct Group<'a> {
+    variant: &'a Variant,
+    runs: Vec<&'a RunSummary>,
+}
+
+impl Group<'_> {
+    /// Each metric's mean over the seeds and its sample standard deviation.
+    fn metrics(&self) -> Vec<(String, f64, f64)> {
+        let all: Vec<Vec<(String, f64)>> = self.runs.iter().map(|s| metrics(s)).collect();
+        let n = all.len() as f64;
+        (0..all[0].len())
+            .map(|k| {
+                let mean = all.iter().map(|m| m[k].1).sum::<f64>() / n;
+                let var = if all.len() > 1 {
+                    all.iter().map(|m| (m[k].1 - mean).powi(2)).sum::<f64>() / (n - 1.0)
+                } else {
+                    0.0
+                };
+                (all[0][k].0.clone(), mean, var.sqrt())
+            })
+            .collect()
+    }
+
+    fn mean_of(&self, f: impl Fn(&RunSummary) -> f64) -> f64 {
+        self.runs.iter().map(|s| f(s)).sum::<f64>() / self.runs.len() as f64
+    }
+}
+
+/// The runs grouped by variant, in the order the variants were first run.
+fn groups(runs: &[Run]) -> Vec<Group<'_>> {
+    let mut out: Vec<Group> = Vec::new();
+    for r in runs {
+        match out
+            .iter_mut()
+            .find(|g| g.variant.family == r.variant.family && g.variant.name == r.variant.name)
+        {
+            Some(g) => g.runs.push(&r.summary),
+            None => out.push(Group {
+                variant: &r.variant,
+                runs: vec![&r.summary],
+            }),
+        }
+    }
+    out
+}
+
+/// Seed `k` of a variant: the scenario's seed + k.
+fn with_seed(v: &Variant, k: u64) -> Result<Variant, String> {
+    let mut scenario = v.scenario.clone();
+    if k > 0 {
+        let seed = field(&mut scenario, &["seed"])?;
+        let s0 = seed.as_u64().ok_or("`seed` is not an unsigned integer")?;
+        *seed = Value::from(s0 + k);
+    }
+    Ok(Variant {
+        family: v.family,
+        name: v.name.clone(),
+        level: v.level,
+        label: v.label.clone(),
+        scenario,
+    })
 }
 
 fn field<'a>(v: &'a mut Value, path: &[&str]) -> Result<&'a mut Value, String> {
@@ -256,16 +325,22 @@ pub fn run(
     out: &Path,
     threads: usize,
     reuse: bool,
+    seeds: u64,
 ) -> Result<(), String> {
     let bytes =
         std::fs::read(scenario_path).map_err(|e| format!("{}: {e}", scenario_path.display()))?;
     parse_scenario(&bytes)
         .map_err(|e| format!("{}: invalid scenario at {e}", scenario_path.display()))?;
     let base: Value = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
-    let list = variants(&base, families)?;
+    let mut list = Vec::new();
+    for v in variants(&base, families)? {
+        for k in 0..seeds {
+            list.push((with_seed(&v, k)?, k));
+        }
+    }
     std::fs::create_dir_all(out.join("runs")).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut runs: Vec<Run> = Vec::new();
-    for mut v in list {
+    for (mut v, seed_index) in list {
         let text = serde_json::to_vec(&v.scenario).map_err(|e| e.to_string())?;
         let scenario = parse_scenario(&text)
             .map_err(|e| format!("variant {}: invalid scenario at {e}", v.name))?;
@@ -284,7 +359,11 @@ pub fn run(
             });
             continue;
         }
-        let dir = out.join("runs").join(&v.name);
+        let dir = out.join("runs").join(if seed_index == 0 {
+            v.name.clone()
+        } else {
+            format!("{}-seed{seed_index}", v.name)
+        });
         if reuse {
             if let Some(summary) = finished_run(&dir, &v.scenario) {
                 eprintln!("study: {} reused from {}", v.name, dir.display());
@@ -303,7 +382,10 @@ pub fn run(
             checkpoint_every_intervals: None,
             limits: None,
         };
-        eprintln!("study: running {} ({})", v.name, v.label);
+        eprintln!(
+            "study: running {} ({}, seed +{seed_index})",
+            v.name, v.label
+        );
         match execute(&scenario, &RunFiles::new(&dir), &cfg, false, &mut Quiet) {
             Outcome::Succeeded(summary) => {
                 eprintln!(
@@ -321,69 +403,100 @@ pub fn run(
             }
         }
     }
-    let report = report(scenario_path, &runs, out)?;
+    let report = report(scenario_path, &runs, seeds, out)?;
     std::fs::write(out.join("report.md"), report).map_err(|e| e.to_string())?;
     eprintln!("study: wrote {}", out.join("report.md").display());
     Ok(())
 }
 
 /// The reference of a family: its finest member (smallest radii, smallest step, DEM).
-fn reference<'a>(runs: &'a [Run], family: &str) -> Option<&'a Run> {
-    runs.iter()
-        .filter(|r| r.variant.family == family)
+fn reference<'a, 'b>(groups: &'b [Group<'a>], family: &str) -> Option<&'b Group<'a>> {
+    groups
+        .iter()
+        .filter(|g| g.variant.family == family)
         .min_by(|a, b| a.variant.level.total_cmp(&b.variant.level))
 }
 
-fn report(scenario_path: &Path, runs: &[Run], out: &Path) -> Result<String, String> {
+fn report(scenario_path: &Path, runs: &[Run], seeds: u64, out: &Path) -> Result<String, String> {
+    let groups = groups(runs);
     let mut md = String::new();
     let _ = writeln!(md, "# Study of `{}`\n", scenario_path.display());
     let _ = writeln!(
         md,
-        "Generated by `rockcut-server study {} --vary {} --out {}` (rockcut {}). \
+        "Generated by `rockcut-server study {} --vary {}{} --out {}` (rockcut {}). \
          Each family is compared with its finest member (marked *ref*); errors are \
          relative, |x − x_ref| / |x_ref|. Wall times are those each run recorded \
          (with `--reuse`, possibly in an earlier invocation on a differently loaded machine).\n",
         scenario_path.display(),
         {
-            let mut f: Vec<&str> = runs.iter().map(|r| r.variant.family).collect();
+            let mut f: Vec<&str> = groups.iter().map(|g| g.variant.family).collect();
             f.dedup();
             f.join(",")
+        },
+        if seeds > 1 {
+            format!(" --seeds {seeds}")
+        } else {
+            String::new()
         },
         out.display(),
         env!("CARGO_PKG_VERSION")
     );
+    if seeds > 1 {
+        let _ = writeln!(
+            md,
+            "Every variant ran with {seeds} packing seeds (the scenario's seed and the next \
+             {}). Values are means over the seeds ± the sample standard deviation; wall \
+             times are means; errors compare means. A difference smaller than about \
+             2 sd/√{seeds} of the two variants is within the seed-to-seed scatter.\n",
+            seeds - 1
+        );
+    }
+    let pm = |x: f64, sd: f64| {
+        if seeds > 1 {
+            format!("{x:.4e} ± {sd:.2e}")
+        } else {
+            format!("{x:.4e}")
+        }
+    };
     // (family, quantity 0 mean / 1 peak / 2 damaged volume, wall time, error)
     let mut front: Vec<(&'static str, usize, f64, f64)> = Vec::new();
-    let mut families: Vec<&str> = runs.iter().map(|r| r.variant.family).collect();
+    let mut families: Vec<&str> = groups.iter().map(|g| g.variant.family).collect();
     families.dedup();
     for fam in &families {
-        let Some(reference) = reference(runs, fam) else {
+        let Some(reference) = reference(&groups, fam) else {
             continue;
         };
-        let ref_metrics = metrics(&reference.summary);
+        let ref_metrics = reference.metrics();
         let _ = writeln!(md, "## Family `{fam}`\n");
         let mut head = "| variant | particles | steps | dt (s) | wall (s) |".to_string();
         let mut rule = "|---|---|---|---|---|".to_string();
-        for (name, _) in &ref_metrics {
+        for (name, _, _) in &ref_metrics {
             let _ = write!(head, " {name} | err |");
             rule.push_str("---|---|");
         }
         let _ = writeln!(md, "{head}\n{rule}");
-        for r in runs.iter().filter(|r| r.variant.family == *fam) {
-            let s = &r.summary;
-            let is_ref = std::ptr::eq(r, reference);
+        for g in groups.iter().filter(|g| g.variant.family == *fam) {
+            let s = g.runs[0];
+            let is_ref = std::ptr::eq(g, reference);
+            let wall = g.mean_of(|s| s.wall_time_s);
             let _ = write!(
                 md,
                 "| {}{} | {} | {} | {:.3e} | {:.1} |",
-                r.variant.label,
+                g.variant.label,
                 if is_ref { " *ref*" } else { "" },
                 s.particles,
                 s.steps,
                 s.time_step_s,
-                s.wall_time_s
+                wall
             );
-            for ((_, x), (_, x_ref)) in metrics(s).iter().zip(&ref_metrics) {
-                let _ = write!(md, " {x:.4e} | {:.1} % |", 100.0 * rel_error(*x, *x_ref));
+            let m = g.metrics();
+            for ((_, x, sd), (_, x_ref, _)) in m.iter().zip(&ref_metrics) {
+                let _ = write!(
+                    md,
+                    " {} | {:.1} % |",
+                    pm(*x, *sd),
+                    100.0 * rel_error(*x, *x_ref)
+                );
             }
             let _ = writeln!(md);
             if !is_ref {
@@ -392,28 +505,28 @@ fn report(scenario_path: &Path, runs: &[Run], out: &Path) -> Result<String, Stri
                 let k = (0..3)
                     .max_by(|&a, &b| ref_metrics[a].1.abs().total_cmp(&ref_metrics[b].1.abs()))
                     .unwrap_or(0);
-                let m = metrics(s);
                 let d = m.len() - 1;
                 for (q, j) in [(0, k), (1, k + 3), (2, d)] {
-                    front.push((fam, q, s.wall_time_s, rel_error(m[j].1, ref_metrics[j].1)));
+                    front.push((fam, q, wall, rel_error(m[j].1, ref_metrics[j].1)));
                 }
             }
         }
         let _ = writeln!(md);
         if *fam == "resolution" || *fam == "dt" {
-            let fam_runs: Vec<&Run> = {
-                let mut v: Vec<&Run> = runs.iter().filter(|r| r.variant.family == *fam).collect();
+            let fam_groups: Vec<&Group> = {
+                let mut v: Vec<&Group> =
+                    groups.iter().filter(|g| g.variant.family == *fam).collect();
                 v.sort_by(|a, b| a.variant.level.total_cmp(&b.variant.level));
                 v
             };
-            if fam_runs.len() == 3 {
-                let h: Vec<f64> = fam_runs
+            if fam_groups.len() == 3 {
+                let h: Vec<f64> = fam_groups
                     .iter()
-                    .map(|r| {
+                    .map(|g| {
                         if *fam == "dt" {
-                            r.summary.time_step_s
+                            g.runs[0].time_step_s
                         } else {
-                            r.variant.level
+                            g.variant.level
                         }
                     })
                     .collect();
@@ -423,8 +536,8 @@ fn report(scenario_path: &Path, runs: &[Run], out: &Path) -> Result<String, Stri
                     "Observed order of convergence (levels in ratio {ratio:.3}; p = ln(|f₃ − f₂| / |f₂ − f₁|) / ln r, \
                      meaningful only when the differences shrink monotonically):\n"
                 );
-                for (k, (name, _)) in ref_metrics.iter().enumerate().take(3) {
-                    let f = [0, 1, 2].map(|j| metrics(&fam_runs[j].summary)[k].1);
+                for (k, (name, _, _)) in ref_metrics.iter().enumerate().take(3) {
+                    let f = [0, 1, 2].map(|j| fam_groups[j].metrics()[k].1);
                     let p = observed_order(f, ratio);
                     let _ = writeln!(
                         md,
@@ -519,6 +632,38 @@ mod tests {
         // f(h) = 1 + h²: levels h = 1, 2, 4.
         let f = [1.0 + 1.0, 1.0 + 4.0, 1.0 + 16.0];
         assert!((observed_order(f, 2.0).unwrap() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn seeds_are_consecutive_and_groups_give_mean_and_sample_sd() {
+        let v = Variant {
+            family: "model",
+            name: "model-dem".into(),
+            level: 0.0,
+            label: "dem".into(),
+            scenario: serde_json::json!({ "seed": 7 }),
+        };
+        let seeds: Vec<u64> = (0..3)
+            .map(|k| with_seed(&v, k).unwrap().scenario["seed"].as_u64().unwrap())
+            .collect();
+        assert_eq!(seeds, vec![7, 8, 9]);
+        let runs: Vec<Run> = [1.0, 3.0]
+            .into_iter()
+            .map(|d| Run {
+                variant: with_seed(&v, 0).unwrap(),
+                summary: RunSummary {
+                    damaged_volume_m3: d,
+                    wall_time_s: 2.0 * d,
+                    ..Default::default()
+                },
+            })
+            .collect();
+        let g = groups(&runs);
+        assert_eq!(g.len(), 1);
+        let (name, mean, sd) = g[0].metrics().pop().unwrap();
+        assert!(name.starts_with("damaged volume"));
+        assert_eq!((mean, sd), (2.0, 2f64.sqrt()));
+        assert_eq!(g[0].mean_of(|s| s.wall_time_s), 4.0);
     }
 
     #[test]

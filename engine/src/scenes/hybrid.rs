@@ -106,9 +106,11 @@ impl Grid {
     }
 }
 
-/// The DEM core: the user box, or |y − y_tool| < half-width and z > top − depth
-/// along the whole cut; snapped outward to multiples of the element size.
-fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64) -> (Vec3, Vec3) {
+/// The DEM core: the user box, or the tool path's zone: |y − y_tool| < half-width,
+/// z > top − depth, and x up to one half-width beyond the tool's front at the end
+/// of the cut (the rock past it is never cut: finite elements carry it);
+/// snapped outward to multiples of the element size.
+fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64, path_end_x: f64) -> (Vec3, Vec3) {
     let (lo, hi) = match &h.dem_box {
         Some(z) => (
             Vec3::new(z.min_m[0], z.min_m[1], z.min_m[2]),
@@ -116,7 +118,11 @@ fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64) -> (Vec3, Vec3) {
         ),
         None => (
             Vec3::new(-FAR, y_tool - h.dem_half_width_m, b[2] - h.dem_depth_m),
-            Vec3::new(FAR, y_tool + h.dem_half_width_m, FAR),
+            Vec3::new(
+                path_end_x + h.dem_half_width_m,
+                y_tool + h.dem_half_width_m,
+                FAR,
+            ),
         ),
     };
     Grid::snap(lo, hi, h.element_size_m)
@@ -145,6 +151,8 @@ struct Plan<'a> {
     rock: &'a RockMaterial,
     b: [f64; 3],
     y_tool: f64,
+    /// Farthest x the tool's front reaches, at the end of the cut, m.
+    path_end_x: f64,
     fixed: Vec<u32>,
     absorbing: Vec<u32>,
 }
@@ -320,7 +328,7 @@ fn build_hybrid(
     dem: impl FnOnce(Packing) -> Result<(BuiltScene, f64), EngineError>,
 ) -> Result<BuiltScene, EngineError> {
     let spec = rock_spec(p.rock, block(&p.b))?;
-    let (core_min, core_max) = core(p.h, &p.b, p.y_tool);
+    let (core_min, core_max) = core(p.h, &p.b, p.y_tool, p.path_end_x);
     let grid = Grid::new(&p.b, p.h.element_size_m, &(core_min, core_max));
     let overlap = Overlap {
         core_min,
@@ -343,6 +351,10 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
         rock: &s.rock,
         b: s.block_m,
         y_tool: 0.5 * s.block_m[1],
+        // The tip ends at the cutting length; the cone's front generatrix leans
+        // ahead of it when the attack angle is below half the tip angle.
+        path_end_x: s.cutting_length_m
+            + s.depth_of_cut_m * (0.5 * s.tip_angle_rad - s.attack_angle_rad).max(0.0).tan(),
         fixed: vec![mesh::Z_MIN, mesh::X_MAX, mesh::Y_MIN, mesh::Y_MAX],
         absorbing: vec![],
     };
@@ -367,6 +379,11 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
         rock: &s.rock,
         b: s.block_m,
         y_tool: 0.5 * (s.block_m[1] + s.spacing_m.unwrap_or(0.0)),
+        // The disc's centre ends at the cutting length, its contact chord half a chord ahead.
+        path_end_x: s.cutting_length_m
+            + (s.cutter.radius_m.powi(2) - (s.cutter.radius_m - s.penetration_m).powi(2))
+                .max(0.0)
+                .sqrt(),
         fixed,
         absorbing,
     };

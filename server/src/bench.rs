@@ -171,15 +171,21 @@ pub fn run(args: &BenchArgs) -> Result<serde_json::Value, String> {
             "neighbour_rebuilds": sim.rebuilds - rebuilds0,
             "build_s": build_s,
             "energy_error": sim.energy.last.error,
-            "stage_s": {
-                "neighbours": sim.timers.neighbours_s,
-                "bonds": sim.timers.bonds_s,
-                "contacts": sim.timers.contacts_s,
-                "tools": sim.timers.tools_s,
-                "integrate": sim.timers.integrate_s,
-                "monitors": sim.timers.monitors_s,
-            },
+            "stage_s": stage_seconds(&sim.timers),
         }))
+    })
+}
+
+/// Wall time per stage of the step, s (`fem`: coupling and FE, hybrid scenes only).
+fn stage_seconds(t: &rockcut_engine::simulation::StageTimers) -> serde_json::Value {
+    serde_json::json!({
+        "neighbours": t.neighbours_s,
+        "bonds": t.bonds_s,
+        "contacts": t.contacts_s,
+        "tools": t.tools_s,
+        "integrate": t.integrate_s,
+        "monitors": t.monitors_s,
+        "fem": t.fem_s,
     })
 }
 
@@ -230,15 +236,7 @@ pub fn scene(
             "wall_s_per_simulated_ms": wall / ((sim.time_s - time0) * 1e3),
             "steps_for_whole_run": total,
             "estimated_whole_run_wall_s": wall / timed as f64 * total as f64,
-            "stage_s": {
-                "neighbours": sim.timers.neighbours_s,
-                "bonds": sim.timers.bonds_s,
-                "contacts": sim.timers.contacts_s,
-                "tools": sim.timers.tools_s,
-                "integrate": sim.timers.integrate_s,
-                "monitors": sim.timers.monitors_s,
-                "fem": sim.timers.fem_s,
-            },
+            "stage_s": stage_seconds(&sim.timers),
         }))
     })
 }

@@ -15,7 +15,8 @@ use std::time::Instant;
 /// How a run is executed.
 #[derive(Clone, Debug)]
 pub struct ExecConfig {
-    /// Threads of this run's rayon pool.
+    /// The most threads this run's rayon pool uses while stepping: a scene with
+    /// fewer than [`PARTICLES_PER_THREAD`] particles per thread steps on fewer.
     pub threads: usize,
     /// Checkpoint when this much wall time passed since the last one, s.
     pub checkpoint_every_s: Option<f64>,
@@ -23,6 +24,19 @@ pub struct ExecConfig {
     pub checkpoint_every_intervals: Option<u64>,
     /// A shared server's limits, checked on the built scene before its first step.
     pub limits: Option<crate::limits::Limits>,
+}
+
+/// Below this many particles per thread, waking another thread for each of a
+/// step's parallel loops costs more than it saves. Measured mid-cut on this
+/// 2-core machine (`bench --scenario FILE --skip-steps 20000 --steps 5000`),
+/// 2 threads against 1: 1.4× faster at 6,875 particles (pick-small), equal at
+/// 2,062 (linear-cutting-small), 0.71× at 1,713 (the hybrid pick), 0.58× at
+/// 1,111 (tbm-small). Results do not depend on the thread count.
+pub const PARTICLES_PER_THREAD: usize = 3000;
+
+/// The threads a scene of `particles` steps on, at most `requested`.
+pub fn stepping_threads(requested: usize, particles: usize) -> usize {
+    (particles / PARTICLES_PER_THREAD).clamp(1, requested.max(1))
 }
 
 /// What the driver of a run hears and says. All optional.
@@ -357,7 +371,15 @@ fn run_in_pool(
         err: None,
         stop: None,
     };
-    let end = sim.run(&built.plan, &mut rec);
+    let threads = stepping_threads(cfg.threads, sim.particles.len());
+    let end = if threads < cfg.threads.max(1) {
+        match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
+            Ok(pool) => pool.install(|| sim.run(&built.plan, &mut rec)),
+            Err(_) => sim.run(&built.plan, &mut rec),
+        }
+    } else {
+        sim.run(&built.plan, &mut rec)
+    };
     rec.flush_pending(sim.step);
     if let Some(e) = rec.err.take() {
         return Err(e);
@@ -424,6 +446,15 @@ mod tests {
 
     /// Every checkpoint in the MCAP restores onto a freshly built scene and the
     /// run continues to exactly the force samples of the uninterrupted run.
+    #[test]
+    fn small_scenes_step_on_fewer_threads() {
+        assert_eq!(stepping_threads(2, 1_111), 1);
+        assert_eq!(stepping_threads(2, 6_875), 2);
+        assert_eq!(stepping_threads(8, 40_000), 8);
+        assert_eq!(stepping_threads(0, 40_000), 1);
+        assert_eq!(stepping_threads(16, 0), 1);
+    }
+
     #[test]
     fn mcap_checkpoints_continue_bit_identically() {
         let dir = std::env::temp_dir().join(format!("rockcut-exec-{}", std::process::id()));

@@ -444,8 +444,6 @@ mod tests {
         s
     }
 
-    /// Every checkpoint in the MCAP restores onto a freshly built scene and the
-    /// run continues to exactly the force samples of the uninterrupted run.
     #[test]
     fn small_scenes_step_on_fewer_threads() {
         assert_eq!(stepping_threads(2, 1_111), 1);
@@ -455,6 +453,8 @@ mod tests {
         assert_eq!(stepping_threads(16, 0), 1);
     }
 
+    /// Every checkpoint in the MCAP restores onto a freshly built scene and the
+    /// run continues to exactly the force samples of the uninterrupted run.
     #[test]
     fn mcap_checkpoints_continue_bit_identically() {
         let dir = std::env::temp_dir().join(format!("rockcut-exec-{}", std::process::id()));

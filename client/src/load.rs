@@ -232,6 +232,7 @@ async fn poller(
         match t
             .client
             .get(format!("{}/v1/jobs/{id}", t.base))
+            .timeout(Duration::from_secs(10))
             .send()
             .await
         {

@@ -21,7 +21,7 @@ pub struct LoadArgs {
     /// Scenario of the jobs (long enough to outlast both windows).
     pub scenario: PathBuf,
     /// Jobs running at once in each phase.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=64))]
     pub jobs: usize,
     /// Clients polling job status.
     #[arg(long, default_value_t = 50)]
@@ -296,14 +296,19 @@ async fn streamer(t: Arc<Traffic>, id: u64, args: LoadArgs) {
         if next > 0 {
             req = req.header("Last-Event-ID", (next - 1).to_string());
         }
-        let mut resp = match req.send().await {
-            Ok(r) if r.status().is_success() => r,
-            Ok(r) => {
+        let sent = tokio::time::timeout(Duration::from_secs(10), req.send()).await;
+        let mut resp = match sent {
+            Err(_) => {
+                t.tally.error("stream: no answer within 10 s".into());
+                continue;
+            }
+            Ok(Ok(r)) if r.status().is_success() => r,
+            Ok(Ok(r)) => {
                 t.tally.error(format!("stream: HTTP {}", r.status()));
                 tokio::time::sleep(Duration::from_millis(500)).await;
                 continue;
             }
-            Err(e) => {
+            Ok(Err(e)) => {
                 t.tally.error(format!("stream: {e}"));
                 tokio::time::sleep(Duration::from_millis(500)).await;
                 continue;

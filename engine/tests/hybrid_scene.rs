@@ -65,6 +65,28 @@ fn hybrid_validation_names_the_field() {
     assert_eq!(err.field, "scene.hybrid", "{err:?}");
 }
 
+/// The tool-path zone ends one half-width past the pick's end point (snapped
+/// up to the element size); beyond it, and past the overlap, only elements.
+#[test]
+fn the_zone_ends_one_half_width_past_the_end_of_the_cut() {
+    // Cut 20 mm, half-width 17 mm: the zone ends at 37 mm, snapped to 40 mm;
+    // the overlap (5 mm) keeps particles whose centres lie below 45 mm.
+    let built = rockcut_engine::build(&tiny_pick("hybrid", Some(zone()))).unwrap();
+    let p = &built.sim.particles;
+    let max_x = (0..p.len()).map(|i| p.pos[i].x).fold(f64::MIN, f64::max);
+    assert!(max_x < 0.045, "a particle at x = {max_x} m");
+    assert!(max_x > 0.040, "the overlap holds particles: {max_x}");
+    let fe = built.sim.fem_nodes().unwrap();
+    assert!(
+        fe.reference_m.iter().any(|x| x.x > 0.07 && x.z > 0.035),
+        "elements carry the uncut rock near the surface past the zone"
+    );
+    // The pure-DEM scene keeps particles along the whole block.
+    let dem = rockcut_engine::build(&tiny_pick("dem", None)).unwrap();
+    let q = &dem.sim.particles;
+    assert!((0..q.len()).any(|i| q.pos[i].x > 0.07));
+}
+
 /// The hybrid keeps the pure-DEM packing's particles near the tool (same
 /// positions), replaces the rest by elements, and runs a cut whose energy balance
 /// closes within 0.05 of the pure-DEM one (see docs/coupling.md: open question) and the overlap tied to round-off (Lagrange) or to O(F/k) (penalty).

@@ -67,15 +67,29 @@ async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) 
 }
 
 /// A browser cannot send a header when it opens a page, so the dashboard
-/// (`GET /`, and only it) also takes its token from `?token=`; the page then
-/// sends it as a header on every API call and removes it from the address bar.
+/// (`GET /`, and only it) also takes its token from `?token=` or from the cookie
+/// that page sets ([`dashboard::TOKEN_COOKIE`]); the page sends the token as a
+/// header on every API call and removes it from the address bar.
 fn dashboard_token(req: &Request) -> Option<String> {
     if req.method() != axum::http::Method::GET || req.uri().path() != "/" {
         return None;
     }
-    let token = form_urlencoded::parse(req.uri().query()?.as_bytes())
-        .find(|(k, _)| k == "token")?
-        .1;
+    let from_query = req.uri().query().and_then(|q| {
+        form_urlencoded::parse(q.as_bytes())
+            .find(|(k, _)| k == "token")
+            .map(|(_, v)| v.into_owned())
+    });
+    let token = from_query.or_else(|| {
+        req.headers()
+            .get_all(header::COOKIE)
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(';'))
+            .find_map(|c| {
+                let (k, v) = c.trim().split_once('=')?;
+                (k == dashboard::TOKEN_COOKIE).then(|| v.to_string())
+            })
+    })?;
     Some(format!("Bearer {token}"))
 }
 

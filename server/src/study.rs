@@ -99,9 +99,16 @@ fn groups(runs: &[Run]) -> Vec<Group<'_>> {
 fn with_seed(v: &Variant, k: u64) -> Result<Variant, String> {
     let mut scenario = v.scenario.clone();
     if k > 0 {
-        let seed = field(&mut scenario, &["seed"])?;
+        // `seed` may be left out (it defaults to 0).
+        let obj = scenario
+            .as_object_mut()
+            .ok_or("the scenario is not an object")?;
+        let seed = obj.entry("seed").or_insert(Value::from(0u64));
         let s0 = seed.as_u64().ok_or("`seed` is not an unsigned integer")?;
-        *seed = Value::from(s0 + k);
+        *seed = Value::from(
+            s0.checked_add(k)
+                .ok_or("`seed` + the number of --seeds passes 2^64 - 1")?,
+        );
     }
     Ok(Variant {
         family: v.family,
@@ -332,8 +339,14 @@ pub fn run(
     parse_scenario(&bytes)
         .map_err(|e| format!("{}: invalid scenario at {e}", scenario_path.display()))?;
     let base: Value = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
+    let mut unique: Vec<String> = Vec::new();
+    for f in families {
+        if !unique.contains(f) {
+            unique.push(f.clone());
+        }
+    }
     let mut list = Vec::new();
-    for v in variants(&base, families)? {
+    for v in variants(&base, &unique)? {
         for k in 0..seeds {
             list.push((with_seed(&v, k)?, k));
         }
@@ -468,7 +481,12 @@ fn report(scenario_path: &Path, runs: &[Run], seeds: u64, out: &Path) -> Result<
         };
         let ref_metrics = reference.metrics();
         let _ = writeln!(md, "## Family `{fam}`\n");
-        let mut head = "| variant | particles | steps | dt (s) | wall (s) |".to_string();
+        let mut head = if seeds > 1 {
+            "| variant | particles (seed 1) | steps (seed 1) | dt (s) (seed 1) | wall (s) |"
+        } else {
+            "| variant | particles | steps | dt (s) | wall (s) |"
+        }
+        .to_string();
         let mut rule = "|---|---|---|---|---|".to_string();
         for (name, _, _) in &ref_metrics {
             let _ = write!(head, " {name} | err |");
@@ -647,6 +665,16 @@ mod tests {
             .map(|k| with_seed(&v, k).unwrap().scenario["seed"].as_u64().unwrap())
             .collect();
         assert_eq!(seeds, vec![7, 8, 9]);
+        let unseeded = Variant {
+            scenario: serde_json::json!({}),
+            ..with_seed(&v, 0).unwrap()
+        };
+        assert_eq!(with_seed(&unseeded, 2).unwrap().scenario["seed"], 2);
+        let top = Variant {
+            scenario: serde_json::json!({ "seed": u64::MAX }),
+            ..with_seed(&v, 0).unwrap()
+        };
+        assert!(with_seed(&top, 1).is_err());
         let runs: Vec<Run> = [1.0, 3.0]
             .into_iter()
             .map(|d| Run {

@@ -28,8 +28,9 @@ const FAR: f64 = 1e3;
 const GROWTH: f64 = 0.5;
 /// Largest element as a multiple of `element_size_m`.
 const MAX_SIZE: f64 = 4.0;
-/// Element length along an axis the DEM zone spans entirely (the cut direction),
-/// as a multiple of `element_size_m`: nothing varies along it at the zone's faces.
+/// Element length along an axis the DEM zone spans entirely (the cut direction,
+/// when the zone runs to the far end), as a multiple of `element_size_m`: nothing
+/// varies along it at the zone's faces.
 const ALONG_SIZE: f64 = 2.0;
 
 /// The graded tensor grid over the block: cells of `element_size_m` at the DEM
@@ -116,14 +117,20 @@ fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64, path_end_x: f64) -> (Vec3, Ve
             Vec3::new(z.min_m[0], z.min_m[1], z.min_m[2]),
             Vec3::new(z.max_m[0], z.max_m[1], z.max_m[2]),
         ),
-        None => (
-            Vec3::new(-FAR, y_tool - h.dem_half_width_m, b[2] - h.dem_depth_m),
-            Vec3::new(
-                path_end_x + h.dem_half_width_m,
-                y_tool + h.dem_half_width_m,
-                FAR,
-            ),
-        ),
+        None => {
+            // A zone ending within one element of the far end runs to it: a
+            // thin layer of elements there would only cut the FE step.
+            let x_end = path_end_x + h.dem_half_width_m;
+            let x_end = if x_end > b[0] - h.element_size_m {
+                FAR
+            } else {
+                x_end
+            };
+            (
+                Vec3::new(-FAR, y_tool - h.dem_half_width_m, b[2] - h.dem_depth_m),
+                Vec3::new(x_end, y_tool + h.dem_half_width_m, FAR),
+            )
+        }
     };
     Grid::snap(lo, hi, h.element_size_m)
 }

@@ -3,10 +3,8 @@
 //! `/particles`): per node x, y, z (current position X + u), ux, uy, uz and |u|
 //! as float32, m. Pure-DEM runs write no such channel. The channel is added on
 //! first use (the MCAP writer returns the same id for the same channel).
-use base64::Engine as _;
 use mcap::records::MessageHeader;
 use rockcut_engine::Simulation;
-use serde_json::json;
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
 
@@ -24,24 +22,9 @@ pub fn fem_nodes_json(sim: &Simulation) -> Option<Vec<u8>> {
             data.extend_from_slice(&(f as f32).to_le_bytes());
         }
     }
-    let fields: Vec<_> = FIELDS
-        .iter()
-        .enumerate()
-        .map(|(k, name)| json!({ "name": name, "offset": 4 * k, "type": 7 }))
-        .collect();
-    let ns = (sim.time_s * 1e9).round() as u64;
-    Some(
-        json!({
-            "timestamp": { "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 },
-            "frame_id": "world",
-            "pose": { "position": { "x": 0.0, "y": 0.0, "z": 0.0 }, "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 } },
-            "point_stride": STRIDE,
-            "fields": fields,
-            "data": base64::engine::general_purpose::STANDARD.encode(&data),
-        })
-        .to_string()
-        .into_bytes(),
-    )
+    Some(crate::snapshots::point_cloud_message(
+        sim.time_s, &FIELDS, &data,
+    ))
 }
 
 /// The `/fem/nodes` channel's id (added on first use; the same id after that).
@@ -77,6 +60,7 @@ pub fn write<W: Write + Seek>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use base64::Engine as _;
     use rockcut_engine::coupling::{Hybrid, Method, Overlap};
     use rockcut_engine::fem::{Elastic, FemModel, TetMesh};
     use rockcut_engine::particles::{Particles, Vec3};

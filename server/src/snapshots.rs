@@ -388,18 +388,24 @@ pub fn point_cloud_json(sim: &Simulation) -> Vec<u8> {
             data.extend_from_slice(&(f as f32).to_le_bytes());
         }
     }
-    let fields: Vec<_> = FIELDS
+    point_cloud_message(sim.time_s, &FIELDS, &data)
+}
+
+/// A `foxglove.PointCloud` JSON message in the world frame: `data` holds, per
+/// point, one little-endian float32 per name in `fields`.
+pub fn point_cloud_message(time_s: f64, fields: &[&str], data: &[u8]) -> Vec<u8> {
+    let described: Vec<_> = fields
         .iter()
         .enumerate()
         .map(|(k, name)| json!({ "name": name, "offset": 4 * k, "type": 7 }))
         .collect();
     json!({
-        "timestamp": stamp(sim.time_s),
+        "timestamp": stamp(time_s),
         "frame_id": "world",
         "pose": { "position": { "x": 0.0, "y": 0.0, "z": 0.0 }, "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 } },
-        "point_stride": STRIDE,
-        "fields": fields,
-        "data": base64::engine::general_purpose::STANDARD.encode(&data),
+        "point_stride": 4 * fields.len(),
+        "fields": described,
+        "data": base64::engine::general_purpose::STANDARD.encode(data),
     })
     .to_string()
     .into_bytes()

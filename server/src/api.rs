@@ -7,10 +7,10 @@
 //! are an admin.
 use crate::auth::{Auth, AuthError, Caller};
 use crate::input::parse_scenario;
-use crate::jobs::{Jobs, JobsConfig, JobsError, LiveJob};
+use crate::jobs::{Admission, Jobs, JobsConfig, JobsError, LiveJob};
 use crate::limits::{Exceeded, Limits};
 use crate::store::Store;
-use crate::{dashboard, openapi, snapshots, stream, vtk, ServeArgs};
+use crate::{dashboard, openapi, queue, snapshots, stream, vtk, ServeArgs};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Extension, Path, Query, Request, State};
@@ -135,7 +135,7 @@ pub fn app(state: AppState) -> Router {
         .route("/openapi.json", get(openapi_json))
         .route("/v1/schema/scenario", get(scenario_schema))
         .route("/v1/jobs", post(submit).get(list))
-        .route("/v1/jobs/{id}", get(job))
+        .route("/v1/jobs/{id}", get(job).delete(delete_job))
         .route("/v1/jobs/{id}/cancel", post(cancel))
         .route("/v1/jobs/{id}/forces", get(forces))
         .route("/v1/jobs/{id}/forces/stream", get(forces_stream))
@@ -165,6 +165,8 @@ pub enum AppError {
     Limit(Exceeded),
     /// Over a per-user limit (429).
     TooMany(String),
+    /// Over the per-user disk quota (429).
+    Quota(String),
     BadRequest(String, Option<String>),
     Conflict(&'static str, String),
     TooLarge(String),
@@ -202,6 +204,10 @@ impl IntoResponse for AppError {
                 StatusCode::TOO_MANY_REQUESTS,
                 ApiError::new("too_many_jobs", m, None),
             ),
+            AppError::Quota(m) => (
+                StatusCode::TOO_MANY_REQUESTS,
+                ApiError::new("disk_quota_exceeded", m, None),
+            ),
             AppError::BadRequest(m, field) => (
                 StatusCode::BAD_REQUEST,
                 ApiError::new("bad_request", m, field),
@@ -231,6 +237,8 @@ impl From<JobsError> for AppError {
                 AppError::Conflict("not_cancellable", e.to_string())
             }
             e @ JobsError::TooManyJobs { .. } => AppError::TooMany(e.to_string()),
+            e @ JobsError::DiskQuota { .. } => AppError::Quota(e.to_string()),
+            e @ JobsError::NotDeletable(..) => AppError::Conflict("not_deletable", e.to_string()),
             e => AppError::Internal(e.to_string()),
         }
     }
@@ -282,8 +290,8 @@ async fn scenario_schema() -> Response {
 
 #[derive(Deserialize)]
 struct SubmitQuery {
-    #[serde(default)]
-    priority: i32,
+    /// In [`queue::MIN_PRIORITY`]…[`queue::MAX_PRIORITY`]; above normal for admins only.
+    priority: Option<i64>,
 }
 
 async fn submit(
@@ -293,6 +301,15 @@ async fn submit(
     body: Result<Bytes, BytesRejection>,
 ) -> ApiResult<Response> {
     let Query(q) = q.map_err(|e| AppError::BadRequest(e.body_text(), Some("priority".into())))?;
+    let priority = match queue::check_priority(q.priority.unwrap_or(0), caller.admin) {
+        Ok(p) => p,
+        Err(e @ queue::PriorityError::OutOfRange(_)) => {
+            return Err(AppError::BadRequest(e.to_string(), Some("priority".into())))
+        }
+        Err(e @ queue::PriorityError::AdminOnly(_)) => {
+            return Err(AppError::Forbidden(e.to_string()))
+        }
+    };
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
             AppError::TooLarge(format!(
@@ -308,9 +325,13 @@ async fn submit(
         .check_scenario(&scenario)
         .map_err(AppError::Limit)?;
     let jobs = st.jobs.clone();
-    let max_active = st.limits.max_jobs_per_user;
+    let admission = Admission {
+        max_active: st.limits.max_jobs_per_user,
+        max_disk_bytes: st.limits.max_disk_bytes_per_user,
+        job_bytes: st.limits.estimated_output_bytes(&scenario),
+    };
     let job =
-        blocking(move || Ok(jobs.submit(&scenario, q.priority, &caller.user, max_active)?)).await?;
+        blocking(move || Ok(jobs.submit(&scenario, priority, &caller.user, &admission)?)).await?;
     let mut resp = (StatusCode::CREATED, Json(&job)).into_response();
     if let Ok(v) = HeaderValue::from_str(&job.links.self_) {
         resp.headers_mut().insert(header::LOCATION, v);
@@ -363,6 +384,27 @@ async fn cancel(
     let job = live(&st, &id, &caller).await?;
     let jobs = st.jobs.clone();
     Ok(Json(blocking(move || Ok(jobs.cancel(job.id)?)).await?).into_response())
+}
+
+#[derive(Deserialize)]
+struct DeleteQuery {
+    /// Cancel a queued or running job first (else such a job is refused, 409).
+    #[serde(default)]
+    cancel: bool,
+}
+
+/// Delete a finished job: its row, its files. 204.
+async fn delete_job(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+    q: Result<Query<DeleteQuery>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = q.map_err(|e| AppError::BadRequest(e.body_text(), Some("cancel".into())))?;
+    let job = live(&st, &id, &caller).await?;
+    let jobs = st.jobs.clone();
+    blocking(move || Ok(jobs.delete(job.id, q.cancel)?)).await?;
+    Ok(StatusCode::NO_CONTENT.into_response())
 }
 
 /// The job, if the caller may see it: in memory when it is (no store access,
@@ -582,6 +624,7 @@ async fn metrics(State(st): State<AppState>) -> ApiResult<Response> {
 pub fn serve(args: ServeArgs) -> Result<(), String> {
     std::fs::create_dir_all(args.data.join("jobs"))
         .map_err(|e| format!("{}: {e}", args.data.display()))?;
+    let mut data_lock = crate::datalock::DataLock::acquire(&args.data, &args.bind.to_string())?;
     let store =
         Store::open(&args.data.join("rockcut.sqlite")).map_err(|e| format!("store: {e}"))?;
     let cores = crate::default_threads();
@@ -594,6 +637,8 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
             checkpoint_every_intervals: args.checkpoint_every_samples,
             limits: Some(args.limits.clone()),
         },
+        max_crashes: args.max_job_crashes,
+        retain_s: args.retain_days.filter(|d| *d > 0.0).map(|d| d * 86_400.0),
     };
     let auth_on = crate::auth::auth_enabled(args.auth, &args.bind);
     tracing::info!(
@@ -628,6 +673,7 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
             .await
             .map_err(|e| format!("bind {}: {e}", args.bind))?;
         let addr = listener.local_addr().map_err(|e| e.to_string())?;
+        data_lock.note_bind(&addr.to_string())?;
         println!("rockcut-server listening on http://{addr}");
         use std::io::Write;
         let _ = std::io::stdout().flush();

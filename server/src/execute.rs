@@ -1,6 +1,14 @@
 //! Running one scenario into a directory: `forces.csv`, `snapshots.mcap`,
 //! `result.json`, and `checkpoint.bin` while it runs. The one code path of both
 //! `rockcut-server run` and the server's jobs, so their outputs agree byte for byte.
+//!
+//! Finishing order (every crash point resumes to the same files): the force log
+//! and the partial MCAP are synced; the maps and `result.json` are written (1);
+//! the MCAP is sealed and renamed to `snapshots.mcap` (2); `checkpoint.bin` is
+//! removed (3); the caller then records the final state. On resume,
+//! `result.json` means the run reached its end: a partial MCAP still there is
+//! sealed (all its messages kept) and the checkpoint removed; no `result.json`
+//! means the run resumes from its checkpoint.
 use crate::snapshots::{
     decode_checkpoint, encode_checkpoint, write_atomic, CheckpointFile, Error, McapSink, RunFiles,
     RunMeta, CHECKPOINT_FORMAT,
@@ -56,6 +64,11 @@ pub trait Hooks {
     fn shutdown_requested(&self) -> bool {
         false
     }
+    /// Finishing step `step` (1–3, see the module doc) is done. An error stops
+    /// the run there, as a crash would (tests inject crashes through this).
+    fn finishing(&mut self, _step: u32) -> Result<(), Error> {
+        Ok(())
+    }
 }
 
 #[derive(Debug)]
@@ -76,6 +89,8 @@ fn at<T, E: std::fmt::Display>(path: &std::path::Path, r: Result<T, E>) -> Resul
 enum Stop {
     Cancel,
     Shutdown,
+    /// Over the server's `max_wall_time_s` (the job's wall time over all its attempts).
+    WallTime(f64),
 }
 
 struct Recorder<'a> {
@@ -226,6 +241,12 @@ impl Observer for Recorder<'_> {
             self.stop = Some(Stop::Cancel);
             return true;
         }
+        if let Some(max) = self.cfg.limits.as_ref().map(|l| l.max_wall_time_s) {
+            if self.wall() > max {
+                self.stop = Some(Stop::WallTime(max));
+                return true;
+            }
+        }
         let shutdown = self.hooks.shutdown_requested();
         if shutdown || self.checkpoint_due() {
             let r = self.checkpoint(sim);
@@ -261,13 +282,6 @@ pub fn execute(
     })
 }
 
-fn finished_on_disk(files: &RunFiles) -> Option<RunSummary> {
-    if files.checkpoint().exists() || !files.mcap().exists() {
-        return None;
-    }
-    serde_json::from_slice(&std::fs::read(files.result()).ok()?).ok()
-}
-
 fn run_in_pool(
     scenario: &Scenario,
     files: &RunFiles,
@@ -277,7 +291,7 @@ fn run_in_pool(
 ) -> Result<Outcome, Error> {
     at(&files.dir, std::fs::create_dir_all(&files.dir))?;
     if resume {
-        if let Some(s) = finished_on_disk(files) {
+        if let Some(s) = resume_finished(scenario, files)? {
             return Ok(Outcome::Succeeded(s));
         }
     }
@@ -391,30 +405,79 @@ fn run_in_pool(
     at(&csv, rec.csv.flush())?;
     at(&csv, rec.csv.get_ref().sync_data())?;
     let wall = rec.wall();
-    let Recorder { mcap, .. } = rec;
+    let Recorder { mut mcap, .. } = rec;
     let stop = rec.stop;
+    let end = match (end, stop) {
+        (Ok(RunEnd::Stopped), Some(Stop::WallTime(max))) => Err(format!(
+            "max_wall_time_s: the job ran for {wall:.1} s of wall time, this server's limit is {max} s (--max-wall-time-s)"
+        )),
+        (Ok(e), _) => Ok(e),
+        (Err(e), _) => Err(e.to_string()),
+    };
+    let end = match end {
+        Err(e) => {
+            // A failed run has no result: its MCAP is kept for inspection.
+            at(
+                &files.mcap(),
+                mcap.finish(&files.mcap_partial(), &files.mcap()),
+            )?;
+            let _ = std::fs::remove_file(files.checkpoint());
+            return Ok(Outcome::Failed(e));
+        }
+        Ok(end) => end,
+    };
+    at(&files.mcap_partial(), mcap.sync())?;
+    let summary = sim.summary(kind, wall);
+    at(&files.dir, crate::maps::write(&sim, scenario, &files.dir))?;
+    at(
+        &files.result(),
+        write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?),
+    )?;
+    rec.hooks.finishing(1)?;
     at(
         &files.mcap(),
         mcap.finish(&files.mcap_partial(), &files.mcap()),
     )?;
-    let outcome = match end {
-        Err(e) => Outcome::Failed(e.to_string()),
-        Ok(end) => {
-            let summary = sim.summary(kind, wall);
-            at(&files.dir, crate::maps::write(&sim, scenario, &files.dir))?;
-            at(
-                &files.result(),
-                write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?),
-            )?;
-            if end == RunEnd::Stopped && stop == Some(Stop::Cancel) {
-                Outcome::Cancelled(summary)
-            } else {
-                Outcome::Succeeded(summary)
-            }
-        }
+    rec.hooks.finishing(2)?;
+    at(&files.checkpoint(), remove_if_there(&files.checkpoint()))?;
+    rec.hooks.finishing(3)?;
+    Ok(if end == RunEnd::Stopped && stop == Some(Stop::Cancel) {
+        Outcome::Cancelled(summary)
+    } else {
+        Outcome::Succeeded(summary)
+    })
+}
+
+fn remove_if_there(path: &std::path::Path) -> std::io::Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        r => r,
+    }
+}
+
+/// A run that reached its end before the process stopped (`result.json` is
+/// written first when finishing): complete what finishing left undone and
+/// report it. `None`: the run has not reached its end.
+fn resume_finished(scenario: &Scenario, files: &RunFiles) -> Result<Option<RunSummary>, Error> {
+    let Ok(bytes) = std::fs::read(files.result()) else {
+        return Ok(None);
     };
-    let _ = std::fs::remove_file(files.checkpoint());
-    Ok(outcome)
+    let Ok(summary) = serde_json::from_slice::<RunSummary>(&bytes) else {
+        return Ok(None);
+    };
+    if !files.mcap().exists() {
+        if !files.mcap_partial().exists() {
+            return Ok(None);
+        }
+        // Stopped between steps 1 and 2: seal the partial file with all it holds.
+        let built = rockcut_engine::build(scenario).map_err(|e| e.to_string())?;
+        let meta = RunMeta::of(scenario, &built);
+        let partial = files.mcap_partial();
+        let sink = at(&partial, McapSink::recover(&partial, &meta, u64::MAX, 0))?;
+        at(&files.mcap(), sink.finish(&partial, &files.mcap()))?;
+    }
+    at(&files.checkpoint(), remove_if_there(&files.checkpoint()))?;
+    Ok(Some(summary))
 }
 
 #[cfg(test)]

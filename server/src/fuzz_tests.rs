@@ -477,6 +477,8 @@ mod http {
                     checkpoint_every_intervals: Some(3),
                     limits: Some(limits.clone()),
                 },
+                max_crashes: 2,
+                retain_s: None,
             };
             let jobs = Jobs::start(store.clone(), dir, cfg).unwrap();
             let router = app(AppState {

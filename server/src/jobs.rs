@@ -1,18 +1,24 @@
 //! The job queue and its workers. Jobs run on plain threads outside the tokio
-//! runtime, each inside its own rayon pool (see `execute`). The queue is FIFO
-//! within a priority; higher priorities run first.
+//! runtime, each inside its own rayon pool (see `execute`). Which queued job
+//! runs next is the fair-share order of [`crate::queue`].
 //!
-//! Durability: a job is in SQLite before `POST` answers. At startup, jobs left
-//! `running` by a crash go back to `queued` and resume from `checkpoint.bin`; a
-//! clean shutdown checkpoints every running job first. A worker only starts a job
-//! that is `queued` (checked under the job's lock), so none runs twice.
+//! Durability: a job is in SQLite before `POST` answers, and so is a cancel
+//! before it is acknowledged. At startup, jobs left `running` by a crash go back
+//! to `queued` and resume from `checkpoint.bin`, unless a cancel is on record
+//! (then `cancelled`) or they were under way at two crashes in a row with no
+//! checkpoint between (then `failed`: the poison-job guard); a clean shutdown
+//! checkpoints every running job first. A worker only starts a job that is
+//! `queued` (checked under the job's lock), so none runs twice.
+//!
+//! A cancel accepted while the job finishes wins: the job is reported
+//! `cancelled` (its result, if it reached the end, is kept).
 use crate::execute::{execute, ExecConfig, Hooks, Outcome};
+use crate::queue::FairQueue;
 use crate::snapshots::RunFiles;
 use crate::store::{JobRow, Store};
 use rockcut_proto::job::parse_forces_csv_row;
 use rockcut_proto::{ForceSample, Job, JobLinks, JobProgress, JobState, Scenario};
-use std::cmp::Reverse;
-use std::collections::{BinaryHeap, HashMap};
+use std::collections::HashMap;
 use std::io::BufRead;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -25,6 +31,10 @@ pub struct JobsConfig {
     /// Jobs run at the same time.
     pub workers: usize,
     pub exec: ExecConfig,
+    /// A job under way at this many crashes in a row (no checkpoint between) is failed.
+    pub max_crashes: u32,
+    /// Finished jobs older than this are deleted by a periodic sweep, s.
+    pub retain_s: Option<f64>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -33,14 +43,36 @@ pub enum JobsError {
     NotFound(u64),
     #[error("job {0} is {1} and can no longer be cancelled")]
     NotCancellable(u64, JobState),
+    #[error("job {0} is {1}; cancel it first (or delete with ?cancel=true)")]
+    NotDeletable(u64, JobState),
+    #[error("cannot delete the files of job {0}: {1}")]
+    Files(u64, String),
     #[error("max_jobs_per_user: {user} already has {active} queued or running job(s), this server's limit is {limit} (--max-jobs-per-user); wait for one to end or cancel one")]
     TooManyJobs {
         user: String,
         active: u64,
         limit: u64,
     },
+    #[error("max_disk_bytes_per_user: {user}'s jobs take {used} bytes on disk and this job may write about {need} more, above this server's limit of {limit} bytes (--max-disk-bytes-per-user); delete finished jobs (rockcut delete ID)")]
+    DiskQuota {
+        user: String,
+        used: u64,
+        need: u64,
+        limit: u64,
+    },
     #[error("store: {0}")]
     Store(#[from] rusqlite::Error),
+}
+
+/// What a user may still queue: jobs and disk.
+#[derive(Clone, Debug)]
+pub struct Admission {
+    /// Most queued + running jobs of the user.
+    pub max_active: u64,
+    /// Most bytes of all the user's job files, the new job's estimate included.
+    pub max_disk_bytes: u64,
+    /// The new job's estimated output, bytes.
+    pub job_bytes: u64,
 }
 
 /// The mutable status of one job, mirrored to SQLite at every state change and checkpoint.
@@ -121,6 +153,23 @@ impl LiveJob {
     }
 }
 
+/// Longest a `DELETE ?cancel=true` waits for a running job to stop, s.
+pub const DELETE_WAIT_S: f64 = 10.0;
+
+/// Bytes of every file under `dir` (0 when it does not exist).
+fn dir_bytes(dir: &std::path::Path) -> u64 {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    entries
+        .flatten()
+        .map(|e| match e.file_type() {
+            Ok(t) if t.is_dir() => dir_bytes(&e.path()),
+            _ => e.metadata().map_or(0, |m| m.len()),
+        })
+        .sum()
+}
+
 pub fn now_s() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -131,7 +180,7 @@ pub struct Jobs {
     pub store: Arc<Store>,
     root: PathBuf,
     cfg: JobsConfig,
-    queue: Mutex<BinaryHeap<(i32, Reverse<u64>)>>,
+    queue: Mutex<FairQueue>,
     wake: Condvar,
     live: Mutex<HashMap<u64, Arc<LiveJob>>>,
     shutdown: AtomicBool,
@@ -149,14 +198,20 @@ impl Jobs {
         root: PathBuf,
         cfg: JobsConfig,
     ) -> Result<Arc<Jobs>, JobsError> {
-        let resumed = store.requeue_running()?;
+        let (resumed, poisoned) = store.recover_after_stop(cfg.max_crashes, now_s())?;
         if resumed > 0 {
             tracing::info!("{resumed} job(s) were running at the last stop; they resume from their checkpoints");
+        }
+        if poisoned > 0 {
+            tracing::warn!(
+                "{poisoned} job(s) were running at {} stops in a row: failed, not run again",
+                cfg.max_crashes
+            );
         }
         let jobs = Arc::new(Jobs {
             store,
             root,
-            queue: Mutex::new(BinaryHeap::new()),
+            queue: Mutex::new(FairQueue::default()),
             wake: Condvar::new(),
             live: Mutex::new(HashMap::new()),
             shutdown: AtomicBool::new(false),
@@ -167,8 +222,8 @@ impl Jobs {
         });
         {
             let mut q = jobs.queue.lock().unwrap();
-            for (id, prio) in jobs.store.queued()? {
-                q.push((prio, Reverse(id)));
+            for (id, prio, owner) in jobs.store.queued()? {
+                q.push(id, prio, &owner);
             }
         }
         for k in 0..jobs.cfg.workers.max(1) {
@@ -179,6 +234,14 @@ impl Jobs {
                 .expect("spawn worker thread");
             jobs.workers.lock().unwrap().push(h);
         }
+        if let Some(retain_s) = jobs.cfg.retain_s {
+            let j = jobs.clone();
+            let h = std::thread::Builder::new()
+                .name("rockcut-retention".into())
+                .spawn(move || j.sweeper(retain_s))
+                .expect("spawn retention thread");
+            jobs.workers.lock().unwrap().push(h);
+        }
         Ok(jobs)
     }
 
@@ -186,23 +249,33 @@ impl Jobs {
         RunFiles::new(self.root.join("jobs").join(id.to_string()))
     }
 
-    /// Queue a job of `owner`, unless they already have `max_active` queued or running.
+    /// Queue a job of `owner`, unless they already have `max_active` queued or
+    /// running or their files and this job's output would pass their disk quota.
     pub fn submit(
         &self,
         scenario: &Scenario,
         priority: i32,
         owner: &str,
-        max_active: u64,
+        admit: &Admission,
     ) -> Result<Job, JobsError> {
         let json = serde_json::to_string(scenario).expect("a scenario serialises");
         let id = {
             let _admit = self.admission.lock().unwrap_or_else(|p| p.into_inner());
             let active = self.store.active_jobs_of(owner)?;
-            if active >= max_active {
+            if active >= admit.max_active {
                 return Err(JobsError::TooManyJobs {
                     user: owner.to_string(),
                     active,
-                    limit: max_active,
+                    limit: admit.max_active,
+                });
+            }
+            let used = self.disk_bytes_of(owner)?;
+            if used.saturating_add(admit.job_bytes) > admit.max_disk_bytes {
+                return Err(JobsError::DiskQuota {
+                    user: owner.to_string(),
+                    used,
+                    need: admit.job_bytes,
+                    limit: admit.max_disk_bytes,
                 });
             }
             self.store.insert(
@@ -214,7 +287,7 @@ impl Jobs {
                 owner,
             )?
         };
-        self.queue.lock().unwrap().push((priority, Reverse(id)));
+        self.queue.lock().unwrap().push(id, priority, owner);
         self.wake.notify_one();
         Ok(self.live(id)?.ok_or(JobsError::NotFound(id))?.to_job())
     }
@@ -292,6 +365,8 @@ impl Jobs {
             let mut st = job.lock();
             match st.state {
                 JobState::Queued => {
+                    self.store.request_cancel(id)?;
+                    self.queue.lock().unwrap().remove(id);
                     st.state = JobState::Cancelled;
                     st.finished_s = Some(now_s());
                     let n = job.forces().len() as u64;
@@ -305,7 +380,11 @@ impl Jobs {
                         now_s(),
                     )?;
                 }
-                JobState::Running => job.cancel.store(true, Ordering::SeqCst),
+                JobState::Running => {
+                    // On record first: a crash from here on still ends it cancelled.
+                    self.store.request_cancel(id)?;
+                    job.cancel.store(true, Ordering::SeqCst);
+                }
                 JobState::Cancelled => {}
                 s => return Err(JobsError::NotCancellable(id, s)),
             }
@@ -314,9 +393,83 @@ impl Jobs {
         Ok(job.to_job())
     }
 
+    /// Delete a job in a final state: its row first (it is gone from the API at
+    /// once), then its files and its memory. A queued or running job is refused
+    /// unless `cancel_first`: then it is cancelled and, when running, waited for
+    /// (up to [`DELETE_WAIT_S`]) until it has stopped.
+    pub fn delete(&self, id: u64, cancel_first: bool) -> Result<(), JobsError> {
+        let job = self.live(id)?.ok_or(JobsError::NotFound(id))?;
+        let state = job.status().state;
+        if !state.is_terminal() {
+            if !cancel_first {
+                return Err(JobsError::NotDeletable(id, state));
+            }
+            self.cancel(id)?;
+            let t0 = Instant::now();
+            while !job.status().state.is_terminal() {
+                if t0.elapsed().as_secs_f64() > DELETE_WAIT_S {
+                    return Err(JobsError::NotDeletable(id, job.status().state));
+                }
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        }
+        self.store.delete(id)?;
+        self.live.lock().unwrap().remove(&id);
+        let dir = self.job_dir(id).dir;
+        match std::fs::remove_dir_all(&dir) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                Err(JobsError::Files(id, format!("{}: {e}", dir.display())))
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// Bytes on disk of every file of `owner`'s jobs.
+    pub fn disk_bytes_of(&self, owner: &str) -> Result<u64, JobsError> {
+        let ids = self.store.job_ids_of(owner)?;
+        Ok(ids.iter().map(|&id| dir_bytes(&self.job_dir(id).dir)).sum())
+    }
+
+    /// Delete the jobs that finished more than `retain_s` ago, and the folders
+    /// of jobs the store no longer has (a delete cut short by a crash).
+    pub fn sweep(&self, retain_s: f64) -> Result<usize, JobsError> {
+        let old = self.store.finished_before(now_s() - retain_s)?;
+        for &id in &old {
+            self.delete(id, false)?;
+        }
+        let Ok(entries) = std::fs::read_dir(self.root.join("jobs")) else {
+            return Ok(old.len());
+        };
+        for e in entries.flatten() {
+            let Some(id) = e.file_name().to_str().and_then(|n| n.parse::<u64>().ok()) else {
+                continue;
+            };
+            if self.store.get(id)?.is_none() {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+        Ok(old.len())
+    }
+
+    fn sweeper(&self, retain_s: f64) {
+        let every = (retain_s / 10.0).clamp(1.0, 3600.0);
+        let mut last: Option<Instant> = None;
+        while !self.shutdown.load(Ordering::SeqCst) {
+            if last.is_none_or(|t| t.elapsed().as_secs_f64() >= every) {
+                match self.sweep(retain_s) {
+                    Ok(0) => {}
+                    Ok(n) => tracing::info!("retention: deleted {n} finished job(s)"),
+                    Err(e) => tracing::error!("retention sweep: {e}"),
+                }
+                last = Some(Instant::now());
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+        }
+    }
+
     /// Queue length: jobs waiting for a worker.
     pub fn queue_len(&self) -> usize {
-        self.store.queued().map_or(0, |q| q.len())
+        self.queue.lock().unwrap().len()
     }
 
     /// Sum of the step rates of the running jobs.
@@ -339,24 +492,25 @@ impl Jobs {
         }
     }
 
-    fn next(&self) -> Option<u64> {
+    fn next(&self) -> Option<(u64, String)> {
         let mut q = self.queue.lock().unwrap();
         loop {
             if self.shutdown.load(Ordering::SeqCst) {
                 return None;
             }
-            if let Some((_, Reverse(id))) = q.pop() {
-                return Some(id);
+            if let Some(next) = q.pop() {
+                return Some(next);
             }
             q = self.wake.wait(q).unwrap();
         }
     }
 
     fn worker(&self) {
-        while let Some(id) = self.next() {
+        while let Some((id, owner)) = self.next() {
             if let Err(e) = self.run_job(id) {
                 tracing::error!("job {id}: {e}");
             }
+            self.queue.lock().unwrap().done(&owner);
         }
     }
 
@@ -379,6 +533,9 @@ impl Jobs {
                 return Ok(());
             }
         };
+        if row.cancel_requested {
+            job.cancel.store(true, Ordering::SeqCst);
+        }
         {
             let mut st = job.lock();
             if st.state != JobState::Queued {
@@ -434,6 +591,13 @@ impl Jobs {
         result: Option<String>,
     ) -> Result<(), JobsError> {
         let mut st = job.lock();
+        // `cancel` sets the flag under this lock while the job is running, so a
+        // cancel either sees the final state (409) or is seen here.
+        let state = if state == JobState::Succeeded && job.cancel.load(Ordering::SeqCst) {
+            JobState::Cancelled
+        } else {
+            state
+        };
         let n = job.forces().len() as u64;
         if let Some(s) = result
             .as_deref()
@@ -558,6 +722,28 @@ impl Hooks for JobHooks<'_> {
     fn shutdown_requested(&self) -> bool {
         self.jobs.shutdown.load(Ordering::SeqCst)
     }
+
+    /// `ROCKCUT_CRASH_AT_FINISH_STEP=K` aborts the process after finishing step
+    /// K (a crash injected for the e2e tests and `scripts/chaos.sh`).
+    fn finishing(&mut self, step: u32) -> Result<(), crate::snapshots::Error> {
+        if crash_at_finish_step() == Some(step) {
+            tracing::warn!(
+                "job {}: ROCKCUT_CRASH_AT_FINISH_STEP={step}: aborting",
+                self.job.id
+            );
+            std::process::abort();
+        }
+        Ok(())
+    }
+}
+
+fn crash_at_finish_step() -> Option<u32> {
+    static AT: std::sync::OnceLock<Option<u32>> = std::sync::OnceLock::new();
+    *AT.get_or_init(|| {
+        std::env::var("ROCKCUT_CRASH_AT_FINISH_STEP")
+            .ok()
+            .and_then(|v| v.parse().ok())
+    })
 }
 
 fn live_of(row: JobRow, forces: Vec<ForceSample>) -> LiveJob {

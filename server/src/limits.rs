@@ -10,9 +10,19 @@
 //! volume are checked again and a job over a limit fails at once, naming it.
 //! The particle count only falls during a run, so the snapshot bound holds to
 //! the end.
+//!
+//! Every size a scenario implies that the build allocates is bounded here
+//! before the build: particles, finite elements (an upper bound of the graded
+//! grid), tool triangles; the coupling links are at most the particles. What
+//! the run writes (force samples, snapshots, their bytes: particle clouds,
+//! force messages and `forces.csv`) is bounded at submission when the duration
+//! is known and exactly after the build. Wall time is bounded while running
+//! (`execute` stops a job over `max_wall_time_s`); a run whose lower-bound
+//! estimate (steps × particles × [`MIN_WALL_S_PER_PARTICLE_STEP`]) is over it is
+//! refused before it starts.
 use rockcut_engine::packing::TARGET_FRACTION;
 use rockcut_engine::BuiltScene;
-use rockcut_proto::{RegionSpec, RockMaterial, Scenario, Scene};
+use rockcut_proto::{RegionSpec, RockMaterial, Scenario, Scene, ToolShape};
 use std::f64::consts::PI;
 
 /// Per-job and per-user limits of `serve` (flags or `ROCKCUT_MAX_*`).
@@ -30,13 +40,41 @@ pub struct Limits {
     /// Longest simulated time of one job, s.
     #[arg(long, env = "ROCKCUT_MAX_SIMULATED_TIME_S", default_value_t = 1000.0)]
     pub max_simulated_time_s: f64,
-    /// Largest particle-snapshot volume of one job (before compression), bytes.
-    #[arg(long, env = "ROCKCUT_MAX_SNAPSHOT_BYTES", default_value_t = 50 << 30)]
+    /// Largest output of one job before compression, bytes: particle snapshots,
+    /// force messages and `forces.csv`.
+    #[arg(long, env = "ROCKCUT_MAX_SNAPSHOT_BYTES", default_value_t = DEFAULT_MAX_SNAPSHOT_BYTES)]
     pub max_snapshot_bytes: u64,
+    /// Most snapshots of one job.
+    #[arg(long, env = "ROCKCUT_MAX_SNAPSHOTS", default_value_t = 10_000)]
+    pub max_snapshots: u64,
+    /// Most force samples of one job (one per tool and force interval).
+    #[arg(long, env = "ROCKCUT_MAX_FORCE_SAMPLES", default_value_t = 5_000_000)]
+    pub max_force_samples: u64,
+    /// Most finite elements of a hybrid scene (an upper bound of its graded grid).
+    #[arg(long, env = "ROCKCUT_MAX_FE_ELEMENTS", default_value_t = 5_000_000)]
+    pub max_fe_elements: u64,
+    /// Most triangles of all tool meshes of a scene.
+    #[arg(long, env = "ROCKCUT_MAX_TOOL_TRIANGLES", default_value_t = 2_000_000)]
+    pub max_tool_triangles: u64,
+    /// Longest wall time of one job over all its attempts, s (it fails above).
+    #[arg(long, env = "ROCKCUT_MAX_WALL_TIME_S", default_value_t = 86_400.0)]
+    pub max_wall_time_s: f64,
     /// Most queued + running jobs of one user (429 above).
     #[arg(long, env = "ROCKCUT_MAX_JOBS_PER_USER", default_value_t = 16)]
     pub max_jobs_per_user: u64,
+    /// Most bytes on disk of every file of one user's jobs, with the new job's
+    /// estimated output (429 above; `DELETE /v1/jobs/{id}` frees space).
+    #[arg(long, env = "ROCKCUT_MAX_DISK_BYTES_PER_USER", default_value_t = 50 << 30)]
+    pub max_disk_bytes_per_user: u64,
 }
+
+/// 4 GiB.
+pub const DEFAULT_MAX_SNAPSHOT_BYTES: u64 = 4 << 30;
+
+/// A lower bound of the wall time of one particle-step on any machine this
+/// server runs on (measured ~1e-7 s on one core of the reference machine; 1e-9
+/// leaves room for 100 fast cores), s.
+pub const MIN_WALL_S_PER_PARTICLE_STEP: f64 = 1e-9;
 
 impl Default for Limits {
     fn default() -> Self {
@@ -45,8 +83,14 @@ impl Default for Limits {
             max_particles: 5_000_000,
             max_steps: 1_000_000_000,
             max_simulated_time_s: 1000.0,
-            max_snapshot_bytes: 50 << 30,
+            max_snapshot_bytes: DEFAULT_MAX_SNAPSHOT_BYTES,
+            max_snapshots: 10_000,
+            max_force_samples: 5_000_000,
+            max_fe_elements: 5_000_000,
+            max_tool_triangles: 2_000_000,
+            max_wall_time_s: 86_400.0,
             max_jobs_per_user: 16,
+            max_disk_bytes_per_user: 50 << 30,
         }
     }
 }
@@ -71,6 +115,9 @@ impl std::fmt::Display for Exceeded {
 /// the message around the points.
 const SNAPSHOT_BYTES_PER_PARTICLE: f64 = 36.0 * 4.0 / 3.0;
 const SNAPSHOT_OVERHEAD_BYTES: f64 = 1024.0;
+/// Bytes of one force sample: its `forces.csv` row and its MCAP message (seven
+/// full-precision numbers each, the JSON with its keys).
+const FORCE_SAMPLE_BYTES: f64 = 180.0 + 260.0;
 
 /// The particle count `packing::pack` will draw for this region and radii.
 fn packed(volume_m3: f64, r_min: f64, r_max: f64) -> f64 {
@@ -108,6 +155,52 @@ pub fn estimated_particles(s: &Scenario) -> (f64, String) {
 
 fn snapshot_bytes(particles: f64, snapshots: f64) -> f64 {
     snapshots * (particles * SNAPSHOT_BYTES_PER_PARTICLE + SNAPSHOT_OVERHEAD_BYTES)
+}
+
+/// An upper bound of the finite elements of a hybrid scene: the graded grid has
+/// at most ⌈side / element size⌉ + 3 cells per axis (one more per DEM-zone face
+/// inside the block), six tetrahedra per cell.
+pub fn estimated_fe_elements(s: &Scenario) -> Option<(f64, String)> {
+    let (h, block) = match &s.scene {
+        Scene::LinearCutting(c) => (c.hybrid.as_ref()?, c.block_m),
+        Scene::PickCutting(c) => (c.hybrid.as_ref()?, c.block_m),
+        _ => return None,
+    };
+    let cells: f64 = block
+        .iter()
+        .map(|l| (l / h.element_size_m).ceil() + 3.0)
+        .product();
+    Some((6.0 * cells, "scene.hybrid.element_size_m".into()))
+}
+
+/// Triangles of a parametric tool surface with `segments` around it (side,
+/// caps, flanks: at most eight per segment), or of an STL (50 bytes per
+/// triangle in the binary form, more in ASCII).
+fn shape_triangles(shape: &ToolShape) -> f64 {
+    match shape {
+        ToolShape::Box { .. } => 12.0,
+        ToolShape::Cylinder { segments, .. }
+        | ToolShape::Cone { segments, .. }
+        | ToolShape::DiscCutter { segments, .. } => 8.0 * *segments as f64,
+        ToolShape::Stl { data_base64, .. } => (data_base64.len() as f64 * 0.75 / 50.0).ceil(),
+    }
+}
+
+/// An upper bound of the tool triangles of the scene and the field that sets it.
+pub fn estimated_tool_triangles(s: &Scenario) -> (f64, String) {
+    let disc = |segments: u32| 8.0 * segments as f64;
+    match &s.scene {
+        Scene::Generic(g) => (
+            g.tools.iter().map(|t| shape_triangles(&t.shape)).sum(),
+            "scene.tools".into(),
+        ),
+        Scene::LinearCutting(c) => (disc(c.cutter.segments), "scene.cutter.segments".into()),
+        Scene::Tbm(t) => (
+            t.cutter_positions_m.len() as f64 * disc(t.cutter.segments) + 1024.0,
+            "scene.cutter_positions_m".into(),
+        ),
+        _ => (1024.0, "scene".into()),
+    }
 }
 
 impl Limits {
@@ -167,29 +260,136 @@ impl Limits {
         Ok(())
     }
 
-    /// The checks possible on the scenario alone (cheap; at submission).
-    pub fn check_scenario(&self, s: &Scenario) -> Result<(), Exceeded> {
+    fn count(
+        limit: &'static str,
+        max: u64,
+        n: f64,
+        field: &str,
+        what: &str,
+        hint: &str,
+    ) -> Result<(), Exceeded> {
+        if n > max as f64 {
+            return Err(Exceeded {
+                limit,
+                field: field.into(),
+                message: format!(
+                    "{limit}: the scene would make {n:.0} {what}, above this server's limit of {max} (--{}); {hint}",
+                    limit.replace('_', "-")
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Force samples, snapshots and output bytes of a run of `steps` steps.
+    fn outputs(&self, particles: f64, tools: f64, runs: RunCounts) -> Result<(), Exceeded> {
+        let samples = tools.max(1.0) * runs.force_intervals;
+        Self::count(
+            "max_force_samples",
+            self.max_force_samples,
+            samples,
+            "run.force_interval_s",
+            "force samples",
+            "raise run.force_interval_s",
+        )?;
+        Self::count(
+            "max_snapshots",
+            self.max_snapshots,
+            runs.snapshots,
+            "run.snapshot_interval_s",
+            "snapshots",
+            "raise run.snapshot_interval_s",
+        )?;
+        self.snapshots(
+            snapshot_bytes(particles, runs.snapshots) + samples * FORCE_SAMPLE_BYTES,
+            "run.snapshot_interval_s",
+        )
+    }
+
+    fn wall_time(&self, particle_steps: f64, field: &str) -> Result<(), Exceeded> {
+        let t = particle_steps * MIN_WALL_S_PER_PARTICLE_STEP;
+        if t > self.max_wall_time_s {
+            return Err(Exceeded {
+                limit: "max_wall_time_s",
+                field: field.into(),
+                message: format!(
+                    "max_wall_time_s: the run needs {particle_steps:.3e} particle-steps, at least {t:.0} s of wall time, above this server's limit of {} s (--max-wall-time-s)",
+                    self.max_wall_time_s
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The sizes the build allocates: particles, finite elements, tool triangles.
+    fn check_build_sizes(&self, s: &Scenario) -> Result<f64, Exceeded> {
         let (n, field) = estimated_particles(s);
         self.particles(n, &field, "would pack about")?;
-        let Scene::Generic(_) = &s.scene else {
+        if let Some((e, field)) = estimated_fe_elements(s) {
+            Self::count(
+                "max_fe_elements",
+                self.max_fe_elements,
+                e,
+                &field,
+                "finite elements (at most)",
+                "use a larger scene.hybrid.element_size_m",
+            )?;
+        }
+        let (t, field) = estimated_tool_triangles(s);
+        Self::count(
+            "max_tool_triangles",
+            self.max_tool_triangles,
+            t,
+            &field,
+            "tool triangles (at most)",
+            "use fewer tools or segments, or a coarser mesh",
+        )?;
+        Ok(n)
+    }
+
+    /// The checks possible on the scenario alone (cheap; at submission).
+    pub fn check_scenario(&self, s: &Scenario) -> Result<(), Exceeded> {
+        let n = self.check_build_sizes(s)?;
+        let Scene::Generic(g) = &s.scene else {
             return Ok(());
         };
         let run = &s.run;
         self.simulated_time(run.duration_s, "run.duration_s")?;
+        let every = |i: f64| {
+            if i > 0.0 {
+                (run.duration_s / i).ceil() + 2.0
+            } else {
+                2.0
+            }
+        };
+        let counts = RunCounts {
+            force_intervals: (run.duration_s / run.force_interval_s).ceil(),
+            snapshots: every(run.snapshot_interval_s),
+        };
+        self.outputs(n, g.tools.len() as f64, counts)?;
+        if let Some(dt) = run.time_step.fixed_s {
+            let steps = (run.duration_s / dt).ceil();
+            self.steps(steps, "run.duration_s", "with run.time_step.fixed_s needs")?;
+            self.wall_time(steps * n, "run.duration_s")?;
+        }
+        Ok(())
+    }
+
+    /// The job's bytes on disk as far as they can be told now (for the disk quota).
+    pub fn estimated_output_bytes(&self, s: &Scenario) -> u64 {
+        let Scene::Generic(g) = &s.scene else {
+            return 0;
+        };
+        let (n, _) = estimated_particles(s);
+        let run = &s.run;
         let snaps = if run.snapshot_interval_s > 0.0 {
             (run.duration_s / run.snapshot_interval_s).ceil() + 2.0
         } else {
             2.0
         };
-        self.snapshots(snapshot_bytes(n, snaps), "run.snapshot_interval_s")?;
-        if let Some(dt) = run.time_step.fixed_s {
-            self.steps(
-                (run.duration_s / dt).ceil(),
-                "run.duration_s",
-                "with run.time_step.fixed_s needs",
-            )?;
-        }
-        Ok(())
+        let samples =
+            (g.tools.len() as f64).max(1.0) * (run.duration_s / run.force_interval_s).ceil();
+        (snapshot_bytes(n, snaps) + samples * FORCE_SAMPLE_BYTES).min(u64::MAX as f64) as u64
     }
 
     /// The exact checks on the built scene, before its first step.
@@ -207,8 +407,20 @@ impl Limits {
             0 => 2.0,
             k => (steps / k as f64).ceil() + 2.0,
         };
-        self.snapshots(snapshot_bytes(n, snaps), "run.snapshot_interval_s")
+        let counts = RunCounts {
+            force_intervals: (steps / b.plan.force_every.max(1) as f64).ceil(),
+            snapshots: snaps,
+        };
+        self.outputs(n, b.sim.tools.len() as f64, counts)?;
+        self.wall_time(steps * n, "run.duration_s")
     }
+}
+
+/// What a run writes, counted: force intervals and snapshots.
+#[derive(Clone, Copy)]
+struct RunCounts {
+    force_intervals: f64,
+    snapshots: f64,
 }
 
 #[cfg(test)]

@@ -4,7 +4,8 @@
 //! workers, cancel) · `store` (SQLite) · `execute` (one run into a directory) ·
 //! `snapshots` (MCAP, checkpoint encoding) · `vtk` · `input` (scenario parsing) ·
 //! `local_run` · `dashboard` · `openapi` · `bench` · `auth` (tokens, callers) ·
-//! `limits` (what one job may ask).
+//! `limits` (what one job may ask) · `queue` (fair share, priorities) ·
+//! `datalock` (one server per data directory).
 use clap::{Parser, Subcommand};
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -14,6 +15,7 @@ mod api;
 mod auth;
 mod bench;
 mod dashboard;
+mod datalock;
 mod execute;
 mod fem_snapshot;
 #[cfg(test)]
@@ -24,6 +26,7 @@ mod limits;
 mod local_run;
 mod maps;
 mod openapi;
+mod queue;
 mod snapshots;
 mod store;
 mod stream;
@@ -66,6 +69,14 @@ pub struct ServeArgs {
     /// Require bearer tokens (default: on when binding beyond loopback).
     #[arg(long, env = "ROCKCUT_AUTH", value_enum)]
     pub auth: Option<auth::AuthMode>,
+    /// Delete finished jobs (their rows and files) this many days after they ended.
+    #[arg(long, env = "ROCKCUT_RETAIN_DAYS")]
+    pub retain_days: Option<f64>,
+    /// A job that was running when the server died this many times in a row
+    /// (no checkpoint between) is failed and never picked up again.
+    #[arg(long, env = "ROCKCUT_MAX_JOB_CRASHES", default_value_t = 2,
+          value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_job_crashes: u32,
     #[command(flatten)]
     pub limits: limits::Limits,
 }

@@ -37,6 +37,8 @@ pub struct JobRow {
     pub resumed_from_step: Option<u64>,
     /// Submitting user; `None` for jobs of a database from before accounts.
     pub owner: Option<String>,
+    /// A cancel was accepted; the job ends `cancelled` whatever happens next.
+    pub cancel_requested: bool,
 }
 
 /// A token's holder, as the auth layer sees it.
@@ -90,11 +92,18 @@ CREATE TABLE IF NOT EXISTS tokens (
 ";
 
 /// Columns added after the first release: (name, declaration).
-const ADDED_COLUMNS: [(&str, &str); 3] = [
+const ADDED_COLUMNS: [(&str, &str); 5] = [
     ("owner", "TEXT"),
     ("attempts", "INTEGER NOT NULL DEFAULT 0"),
     ("resumed_from_step", "INTEGER"),
+    // Attempts that were under way when the process died, since the job's last checkpoint.
+    ("crashes", "INTEGER NOT NULL DEFAULT 0"),
+    // A cancel was accepted (200): it holds across a crash and over a finish.
+    ("cancel_requested", "INTEGER NOT NULL DEFAULT 0"),
 ];
+
+/// Why a job stops being picked up after crashing the server (poison-job guard).
+pub const POISON_MESSAGE: &str = "the server stopped twice while running this job (it is not run again; if the scenario is valid, submit it again or ask the operator)";
 
 /// Bring an existing database up to date (idempotent).
 fn migrate(c: &Connection) -> Result<()> {
@@ -112,7 +121,7 @@ fn migrate(c: &Connection) -> Result<()> {
     c.execute_batch("CREATE INDEX IF NOT EXISTS jobs_owner_state ON jobs(owner, state);")
 }
 
-const COLUMNS: &str = "id, name, kind, state, priority, scenario, created_s, started_s, finished_s, error, progress, result, forces_count, resumes, attempts, resumed_from_step, owner";
+const COLUMNS: &str = "id, name, kind, state, priority, scenario, created_s, started_s, finished_s, error, progress, result, forces_count, resumes, attempts, resumed_from_step, owner, cancel_requested";
 
 fn row_of(r: &rusqlite::Row) -> Result<JobRow> {
     let state: String = r.get(3)?;
@@ -137,6 +146,7 @@ fn row_of(r: &rusqlite::Row) -> Result<JobRow> {
         attempts: r.get::<_, i64>(14)? as u32,
         resumed_from_step: r.get::<_, Option<i64>>(15)?.map(|s| s as u64),
         owner: r.get(16)?,
+        cancel_requested: r.get::<_, i64>(17)? != 0,
     })
 }
 
@@ -255,25 +265,86 @@ impl Store {
         })
     }
 
-    /// Queued jobs in run order: priority (high first), then submission.
-    pub fn queued(&self) -> Result<Vec<(u64, i32)>> {
+    /// Queued jobs in submission order: (id, priority, owner).
+    pub fn queued(&self) -> Result<Vec<(u64, i32, String)>> {
         self.with(|c| {
             let mut stmt = c.prepare(
-                "SELECT id, priority FROM jobs WHERE state = 'queued' ORDER BY priority DESC, id",
+                "SELECT id, priority, COALESCE(owner, 'local') FROM jobs WHERE state = 'queued' ORDER BY id",
             )?;
-            let rows = stmt.query_map([], |r| Ok((r.get::<_, i64>(0)? as u64, r.get(1)?)))?;
+            let rows = stmt.query_map([], |r| {
+                Ok((r.get::<_, i64>(0)? as u64, r.get(1)?, r.get(2)?))
+            })?;
             rows.collect()
         })
     }
 
-    /// At startup: jobs that were running when the process died go back to the
-    /// queue (they resume from their checkpoint). Returns how many.
-    pub fn requeue_running(&self) -> Result<usize> {
+    /// Ids of every job of `owner` (a job of a pre-accounts database is `local`'s).
+    pub fn job_ids_of(&self, owner: &str) -> Result<Vec<u64>> {
         self.with(|c| {
-            c.execute(
+            let mut stmt = c.prepare("SELECT id FROM jobs WHERE COALESCE(owner, 'local') = ?1")?;
+            let rows = stmt.query_map([owner], |r| r.get::<_, i64>(0).map(|i| i as u64))?;
+            rows.collect()
+        })
+    }
+
+    /// Jobs in a final state that finished before `before_s`.
+    pub fn finished_before(&self, before_s: f64) -> Result<Vec<u64>> {
+        self.with(|c| {
+            let mut stmt = c.prepare(
+                "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'cancelled') AND finished_s < ?1 ORDER BY id",
+            )?;
+            let rows = stmt.query_map([before_s], |r| r.get::<_, i64>(0).map(|i| i as u64))?;
+            rows.collect()
+        })
+    }
+
+    /// Forget a job and its force index (its files are removed by the caller).
+    pub fn delete(&self, id: u64) -> Result<()> {
+        self.with(|c| {
+            let tx = c.unchecked_transaction()?;
+            tx.execute("DELETE FROM force_index WHERE job_id = ?1", [id as i64])?;
+            tx.execute("DELETE FROM jobs WHERE id = ?1", [id as i64])?;
+            tx.commit()
+        })
+    }
+
+    /// At startup, what the last process left: a job with a cancel on record
+    /// ends `cancelled`; a job that was running when the process died counts a
+    /// crash, and one that crashed it `max_crashes` times since its last
+    /// checkpoint is `failed` (poison-job guard); the others go back to the
+    /// queue and resume from their checkpoints. Returns (requeued, failed).
+    pub fn recover_after_stop(&self, max_crashes: u32, now_s: f64) -> Result<(usize, usize)> {
+        self.with(|c| {
+            let tx = c.unchecked_transaction()?;
+            tx.execute(
+                "UPDATE jobs SET state = 'cancelled', finished_s = ?1 WHERE cancel_requested = 1 AND state IN ('queued', 'running')",
+                [now_s],
+            )?;
+            tx.execute(
+                "UPDATE jobs SET crashes = crashes + 1 WHERE state = 'running'",
+                [],
+            )?;
+            let failed = tx.execute(
+                "UPDATE jobs SET state = 'failed', error = ?1, finished_s = ?2 WHERE state = 'running' AND crashes >= ?3",
+                params![POISON_MESSAGE, now_s, max_crashes.max(1) as i64],
+            )?;
+            let requeued = tx.execute(
                 "UPDATE jobs SET state = 'queued', resumes = resumes + 1 WHERE state = 'running'",
                 [],
-            )
+            )?;
+            tx.commit()?;
+            Ok((requeued, failed))
+        })
+    }
+
+    /// Record an accepted cancel before anyone is told (durable cancel).
+    pub fn request_cancel(&self, id: u64) -> Result<()> {
+        self.with(|c| {
+            c.execute(
+                "UPDATE jobs SET cancel_requested = 1 WHERE id = ?1",
+                [id as i64],
+            )?;
+            Ok(())
         })
     }
 
@@ -320,7 +391,7 @@ impl Store {
         self.with(|c| {
             let tx = c.unchecked_transaction()?;
             tx.execute(
-                "UPDATE jobs SET progress = ?2, forces_count = ?3 WHERE id = ?1",
+                "UPDATE jobs SET progress = ?2, forces_count = ?3, crashes = 0 WHERE id = ?1",
                 params![id as i64, progress, forces_count as i64],
             )?;
             tx.execute(
@@ -394,7 +465,14 @@ mod tests {
         let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
         let b = s.insert("b", "generic", 5, "{}", 2.0, "bob").unwrap();
         let c = s.insert("c", "generic", 0, "{}", 3.0, "ada").unwrap();
-        assert_eq!(s.queued().unwrap(), vec![(b, 5), (a, 0), (c, 0)]);
+        assert_eq!(
+            s.queued().unwrap(),
+            vec![
+                (a, 0, "ada".into()),
+                (b, 5, "bob".into()),
+                (c, 0, "ada".into())
+            ]
+        );
         s.set_running(a, 10.0).unwrap();
         s.checkpointed(
             a,
@@ -407,7 +485,7 @@ mod tests {
             99,
         )
         .unwrap();
-        assert_eq!(s.requeue_running().unwrap(), 1);
+        assert_eq!(s.recover_after_stop(2, 5.0).unwrap(), (1, 0));
         let row = s.get(a).unwrap().unwrap();
         assert_eq!(
             (row.state, row.resumes, row.forces_count, row.progress.step),

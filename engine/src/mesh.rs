@@ -451,15 +451,22 @@ impl TriMesh {
 
     /// Both meshes in one (e.g. disc plus hub); `other`'s indices are offset.
     pub fn merged(&self, other: &TriMesh) -> TriMesh {
-        let off = u32::try_from(self.vertices.len()).unwrap_or(u32::MAX);
         let mut out = self.clone();
-        out.vertices.extend_from_slice(&other.vertices);
+        out.append(other);
+        out
+    }
+
+    /// Add `other` to this mesh in place (its indices offset). Appending n
+    /// meshes one by one copies each once (amortised), where `a = a.merged(b)`
+    /// in a loop copies everything merged so far every time.
+    pub fn append(&mut self, other: &TriMesh) {
+        let off = u32::try_from(self.vertices.len()).unwrap_or(u32::MAX);
+        self.vertices.extend_from_slice(&other.vertices);
         let shifted = other
             .triangles
             .iter()
             .map(|t| t.map(|i| i.saturating_add(off)));
-        out.triangles.extend(shifted);
-        out
+        self.triangles.extend(shifted);
     }
 
     /// Corners of triangle t, or None when t or one of its indices is out of range.
@@ -666,6 +673,9 @@ mod tests {
         assert_solid(&both);
         assert_eq!(both.triangles.len(), 24);
         assert!(rel(both.volume(), 16.0) < 1e-12);
+        let mut appended = c.clone();
+        appended.append(&m);
+        assert_eq!(appended, both, "append is merged in place");
     }
 
     #[test]

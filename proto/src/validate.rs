@@ -7,6 +7,24 @@ use crate::scenes::*;
 /// Largest supported r_max / r_min (the neighbour search is verified up to this).
 pub const MAX_RADIUS_RATIO: f64 = 8.0;
 
+/// Most tools of a generic scene.
+pub const MAX_TOOLS: usize = 64;
+/// Most disc cutters of a TBM head.
+pub const MAX_CUTTERS: usize = 256;
+/// Most fixed faces of a generic scene (a box has six).
+pub const MAX_FIXED_FACES: usize = 6;
+
+/// A list of at most `max` entries.
+fn bounded_list(path: &str, len: usize, max: usize) -> Check {
+    if len > max {
+        return Err(FieldError::new(
+            path,
+            format!("has {len} entries, at most {max} are accepted"),
+        ));
+    }
+    Ok(())
+}
+
 type Check = Result<(), FieldError>;
 
 fn finite(path: &str, v: f64) -> Check {
@@ -99,6 +117,12 @@ impl Scenario {
 impl GenericScene {
     fn validate(&self, p: &str) -> Check {
         self.rock.validate(&format!("{p}.rock"))?;
+        bounded_list(&format!("{p}.tools"), self.tools.len(), MAX_TOOLS)?;
+        bounded_list(
+            &format!("{p}.fixed_faces"),
+            self.fixed_faces.len(),
+            MAX_FIXED_FACES,
+        )?;
         for (k, t) in self.tools.iter().enumerate() {
             t.validate(&format!("{p}.tools[{k}]"))?;
         }
@@ -482,7 +506,13 @@ impl LinearCuttingScene {
             )?;
         }
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)?;
-        hybrid_ok(p, self.model, self.hybrid.as_ref(), &self.block_m)
+        hybrid_ok(
+            p,
+            self.model,
+            self.hybrid.as_ref(),
+            &self.block_m,
+            &self.rock,
+        )
     }
 }
 
@@ -492,6 +522,7 @@ fn hybrid_ok(
     model: RockDiscretisation,
     h: Option<&HybridSpec>,
     block: &[f64; 3],
+    rock: &RockMaterial,
 ) -> Check {
     let Some(h) = h else {
         return match model {
@@ -517,6 +548,17 @@ fn hybrid_ok(
             format!(
                 "must be at most half the smallest block side ({smallest} m), got {}",
                 h.element_size_m
+            ),
+        ));
+    }
+    // Elements smaller than the particles they couple to resolve nothing, and
+    // their count grows as the inverse cube (1e-7 m asked for ~1e16 elements).
+    if h.element_size_m < rock.radius_min_m {
+        return Err(FieldError::new(
+            format!("{q}.element_size_m"),
+            format!(
+                "must be at least the smallest particle radius (scene.rock.radius_min_m = {} m), got {}",
+                rock.radius_min_m, h.element_size_m
             ),
         ));
     }
@@ -572,7 +614,13 @@ impl PickCuttingScene {
             )?;
         }
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)?;
-        hybrid_ok(p, self.model, self.hybrid.as_ref(), &self.block_m)
+        hybrid_ok(
+            p,
+            self.model,
+            self.hybrid.as_ref(),
+            &self.block_m,
+            &self.rock,
+        )
     }
 }
 
@@ -588,6 +636,11 @@ impl TbmScene {
                 "must be below rock_radius_m",
             ));
         }
+        bounded_list(
+            &format!("{p}.cutter_positions_m"),
+            self.cutter_positions_m.len(),
+            MAX_CUTTERS,
+        )?;
         if self.cutter_positions_m.is_empty() {
             return Err(FieldError::new(
                 format!("{p}.cutter_positions_m"),

@@ -329,6 +329,14 @@ fn run_in_pool(
                 (c.forces_count, c.forces_bytes, c.snapshots, c.wall_time_s);
             let step = c.sim.step;
             built.sim.restore(c.sim)?;
+            if !files.mcap_partial().exists() && files.mcap().exists() {
+                // Stopped after the MCAP was sealed and before finishing wrote
+                // its result (an older build's order): it still holds everything.
+                at(
+                    &files.mcap(),
+                    std::fs::rename(files.mcap(), files.mcap_partial()),
+                )?;
+            }
             let csv = files.forces_csv();
             let mut f = at(&csv, OpenOptions::new().write(true).open(&csv))?;
             at(&csv, f.set_len(bytes))?;
@@ -570,6 +578,136 @@ mod tests {
                 });
             assert_eq!(rest.0, all[n..], "continued from sample {n}");
         }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// Stops the run at finishing step `k`, as a crash there would.
+    struct CrashAt(u32);
+    impl Hooks for CrashAt {
+        fn finishing(&mut self, step: u32) -> Result<(), Error> {
+            if step == self.0 {
+                return Err("injected crash".into());
+            }
+            Ok(())
+        }
+    }
+
+    fn particle_snapshots(files: &RunFiles) -> usize {
+        read_messages(&files.mcap())
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == crate::snapshots::TOPIC_PARTICLES)
+            .count()
+    }
+
+    fn often() -> ExecConfig {
+        ExecConfig {
+            threads: 1,
+            checkpoint_every_s: None,
+            checkpoint_every_intervals: Some(5),
+            limits: None,
+        }
+    }
+
+    /// Forces, snapshot count and result of an uninterrupted run.
+    fn reference(dir: &std::path::Path) -> (Vec<u8>, usize, u64) {
+        let files = RunFiles::new(dir);
+        let Outcome::Succeeded(s) = execute(&scenario(), &files, &often(), false, &mut Counted(0))
+        else {
+            panic!("the reference run succeeds")
+        };
+        let csv = std::fs::read(files.forces_csv()).unwrap();
+        (csv, particle_snapshots(&files), s.steps)
+    }
+
+    fn assert_same_files(files: &RunFiles, want: &(Vec<u8>, usize, u64), what: &str) {
+        assert_eq!(
+            std::fs::read(files.forces_csv()).unwrap(),
+            want.0,
+            "{what}: forces.csv"
+        );
+        assert_eq!(particle_snapshots(files), want.1, "{what}: snapshots");
+        assert!(
+            !files.checkpoint().exists() && !files.mcap_partial().exists(),
+            "{what}: leftovers"
+        );
+        let r: RunSummary =
+            serde_json::from_slice(&std::fs::read(files.result()).unwrap()).unwrap();
+        assert_eq!(r.steps, want.2, "{what}: result.json");
+    }
+
+    /// Finding 5: a crash after any finishing step resumes to the same files:
+    /// the same forces.csv bytes, every snapshot, a result, no leftovers.
+    #[test]
+    fn every_finishing_crash_point_resumes_to_the_same_files() {
+        let root = std::env::temp_dir().join(format!("rockcut-finish-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let want = reference(&root.join("ref"));
+        assert!(want.1 >= 3, "the scenario snapshots several times");
+        for k in 1..=3 {
+            let files = RunFiles::new(root.join(format!("crash-{k}")));
+            let crashed = execute(&scenario(), &files, &often(), true, &mut CrashAt(k));
+            assert!(
+                matches!(&crashed, Outcome::Failed(e) if e.contains("injected crash")),
+                "step {k}: {crashed:?}"
+            );
+            let again = execute(&scenario(), &files, &often(), true, &mut Counted(0));
+            assert!(
+                matches!(again, Outcome::Succeeded(_)),
+                "step {k}: {again:?}"
+            );
+            assert_same_files(&files, &want, &format!("crash after finishing step {k}"));
+        }
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// The crash window of the old finishing order (MCAP sealed, then the
+    /// process died before `result.json` and with `checkpoint.bin` still
+    /// there) lost every snapshot before the checkpoint: a job reported
+    /// `succeeded` with 1 of its 7 snapshots. It now resumes to all of them.
+    #[test]
+    fn a_sealed_mcap_with_a_checkpoint_left_keeps_its_snapshots() {
+        let root = std::env::temp_dir().join(format!("rockcut-sealed-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let want = reference(&root.join("ref"));
+        let files = RunFiles::new(root.join("run"));
+        assert!(matches!(
+            execute(&scenario(), &files, &often(), false, &mut Counted(0)),
+            Outcome::Succeeded(_)
+        ));
+        let last = read_messages(&files.mcap())
+            .unwrap()
+            .map(|m| m.unwrap())
+            .filter(|m| m.channel.topic == TOPIC_CHECKPOINTS)
+            .last()
+            .unwrap();
+        std::fs::write(files.checkpoint(), &last.data).unwrap();
+        std::fs::remove_file(files.result()).unwrap();
+        let again = execute(&scenario(), &files, &often(), true, &mut Counted(0));
+        assert!(matches!(again, Outcome::Succeeded(_)), "{again:?}");
+        assert_same_files(&files, &want, "old order's crash window");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// Finding 2: a run over the server's wall-time limit fails naming it.
+    #[test]
+    fn a_run_over_its_wall_time_fails_naming_the_limit() {
+        let dir = std::env::temp_dir().join(format!("rockcut-wall-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let files = RunFiles::new(&dir);
+        let cfg = ExecConfig {
+            limits: Some(crate::limits::Limits {
+                max_wall_time_s: 0.0,
+                ..Default::default()
+            }),
+            ..often()
+        };
+        let out = execute(&scenario(), &files, &cfg, false, &mut Counted(0));
+        assert!(
+            matches!(&out, Outcome::Failed(e) if e.starts_with("max_wall_time_s") && e.contains("--max-wall-time-s")),
+            "{out:?}"
+        );
+        assert!(!files.checkpoint().exists() && !files.result().exists());
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -509,4 +509,140 @@ mod tests {
         };
         assert_eq!(l.check_scenario(&s).unwrap_err().limit, "max_particles");
     }
+
+    /// A small hybrid DEM/FEM pick (micro rock: no calibration).
+    fn hybrid_pick(element_size_m: f64) -> Scenario {
+        serde_json::from_value(serde_json::json!({
+            "version": 1, "name": "tiny hybrid pick", "seed": 3,
+            "scene": {
+                "kind": "pick_cutting",
+                "rock": {"density_kg_m3": 2630.0, "radius_min_m": 0.002, "radius_max_m": 0.003,
+                    "model": {"from": "micro",
+                        "bond": {"modulus_pa": 1e11, "shear_stiffness_ratio": 0.3,
+                                 "tensile_strength_pa": 4e7, "shear_strength_pa": 8e7,
+                                 "radius_factor": 1.0, "gap_tolerance": 0.1},
+                        "contact": {"model": "linear", "young_modulus_pa": 1e11, "poisson_ratio": 0.25,
+                                    "friction": 0.5, "restitution": 0.5, "shear_stiffness_ratio": 0.3}}},
+                "block_m": [0.08, 0.05, 0.04],
+                "tip_angle_rad": 1.396, "attack_angle_rad": 0.785, "tip_length_m": 0.03,
+                "depth_of_cut_m": 0.008, "speed_m_s": 5.0, "cutting_length_m": 0.001,
+                "contact": {"stiffness_modulus_pa": 1e10, "friction": 0.8, "restitution": 0.5},
+                "model": "hybrid",
+                "hybrid": {"dem_half_width_m": 0.017, "dem_depth_m": 0.015, "overlap_m": 0.005,
+                           "element_size_m": element_size_m}
+            },
+            "run": {"duration_s": 1.0, "force_interval_s": 2e-5, "snapshot_interval_s": 1e-4}
+        }))
+        .unwrap()
+    }
+
+    /// Finding 1: `element_size_m: 1e-7` made the mesh builder allocate ~6e16
+    /// bytes and abort the process. It is refused by validation (field named),
+    /// and the element bound refuses a too-fine mesh validation lets through;
+    /// the bound is an upper bound of what the builder makes.
+    #[test]
+    fn a_too_fine_mesh_is_refused_before_building() {
+        let e = hybrid_pick(1e-7).validate().unwrap_err();
+        assert_eq!(e.field, "scene.hybrid.element_size_m", "{e:?}");
+        assert!(e.reason.contains("radius_min_m"), "{e:?}");
+        let e = Limits::default()
+            .check_scenario(&hybrid_pick(1e-7))
+            .unwrap_err();
+        assert_eq!(
+            (e.limit, e.field.as_str()),
+            ("max_fe_elements", "scene.hybrid.element_size_m")
+        );
+        let ok = hybrid_pick(0.005);
+        ok.validate().unwrap();
+        let built = rockcut_engine::build(&ok).unwrap();
+        let tets = built.sim.hybrid.as_ref().unwrap().fem.mesh.tets.len() as f64;
+        let (bound, _) = estimated_fe_elements(&ok).unwrap();
+        assert!(
+            tets > 0.0 && tets <= bound,
+            "{tets} elements, bound {bound}"
+        );
+        let tight = Limits {
+            max_fe_elements: (bound - 1.0) as u64,
+            ..Default::default()
+        };
+        assert_eq!(
+            tight.check_scenario(&ok).unwrap_err().limit,
+            "max_fe_elements"
+        );
+    }
+
+    /// Force samples, snapshots, tool triangles and wall time implied by a
+    /// small scenario are refused at submission, naming the field.
+    #[test]
+    fn outputs_triangles_and_wall_time_are_bounded() {
+        let mut s = tiny();
+        s.run.force_interval_s = 1e-12;
+        s.validate().unwrap();
+        let e = Limits::default().check_scenario(&s).unwrap_err();
+        assert_eq!(
+            (e.limit, e.field.as_str()),
+            ("max_force_samples", "run.force_interval_s")
+        );
+
+        let mut s = tiny();
+        s.run.snapshot_interval_s = 1e-9;
+        let e = Limits::default().check_scenario(&s).unwrap_err();
+        assert_eq!(
+            (e.limit, e.field.as_str()),
+            ("max_snapshots", "run.snapshot_interval_s")
+        );
+
+        let mut s = tiny();
+        let Scene::Generic(g) = &mut s.scene else {
+            panic!("tiny-cut is generic")
+        };
+        let tool = g.tools[0].clone();
+        g.tools = (0..64)
+            .map(|k| {
+                let mut t = tool.clone();
+                t.name = format!("t{k}");
+                t.shape = ToolShape::Cylinder {
+                    radius_m: 0.001,
+                    length_m: 0.001,
+                    segments: 4096,
+                };
+                t
+            })
+            .collect();
+        s.validate().unwrap();
+        let e = Limits::default().check_scenario(&s).unwrap_err();
+        assert_eq!(
+            (e.limit, e.field.as_str()),
+            ("max_tool_triangles", "scene.tools")
+        );
+
+        let mut s = tiny();
+        s.run.time_step.fixed_s = Some(1e-8);
+        let l = Limits {
+            max_wall_time_s: 1e-3,
+            ..Default::default()
+        };
+        let e = l.check_scenario(&s).unwrap_err();
+        assert_eq!(e.limit, "max_wall_time_s", "{e}");
+        let built = rockcut_engine::build(&tiny()).unwrap();
+        let l = Limits {
+            max_wall_time_s: 1e-9,
+            ..Default::default()
+        };
+        assert_eq!(l.check_built(&built).unwrap_err().limit, "max_wall_time_s");
+    }
+
+    /// Finding 16: forces.csv and the force messages count in the output bound.
+    #[test]
+    fn force_output_counts_in_the_byte_limit() {
+        let s = tiny();
+        let mut dense = tiny();
+        dense.run.force_interval_s /= 100.0;
+        let (a, b) = (
+            Limits::default().estimated_output_bytes(&s),
+            Limits::default().estimated_output_bytes(&dense),
+        );
+        assert!(b > a, "{a} {b}");
+        assert!(Limits::default().max_snapshot_bytes <= 4 << 30);
+    }
 }

@@ -523,6 +523,66 @@ mod tests {
         assert!(s.get(999).unwrap().is_none());
     }
 
+    /// Finding 1 (poison-job guard): a job under way at two crashes in a row
+    /// is failed and never queued again; a checkpoint between crashes resets
+    /// the count (the job makes progress).
+    #[test]
+    fn a_job_that_crashed_the_server_twice_is_failed() {
+        let s = Store::in_memory().unwrap();
+        let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        let b = s.insert("b", "generic", 0, "{}", 1.0, "ada").unwrap();
+        s.set_running(a, 2.0).unwrap();
+        s.set_running(b, 2.0).unwrap();
+        assert_eq!(s.recover_after_stop(2, 3.0).unwrap(), (2, 0));
+        s.set_running(a, 4.0).unwrap();
+        s.set_running(b, 4.0).unwrap();
+        s.checkpointed(b, &JobProgress::default(), 1, 0.1, 10)
+            .unwrap();
+        assert_eq!(s.recover_after_stop(2, 5.0).unwrap(), (1, 1));
+        let row = s.get(a).unwrap().unwrap();
+        assert_eq!(row.state, JobState::Failed);
+        assert_eq!(row.error.as_deref(), Some(POISON_MESSAGE));
+        assert!(row.error.unwrap().contains("the server stopped twice"));
+        assert_eq!(s.get(b).unwrap().unwrap().state, JobState::Queued);
+        assert_eq!(s.queued().unwrap(), vec![(b, 0, "ada".into())]);
+        assert_eq!(s.recover_after_stop(2, 6.0).unwrap(), (0, 0));
+        assert_eq!(s.get(a).unwrap().unwrap().state, JobState::Failed);
+    }
+
+    /// Finding 13: a cancel on record holds across a crash: the job does not
+    /// resume, it ends `cancelled`.
+    #[test]
+    fn a_recorded_cancel_survives_a_crash() {
+        let s = Store::in_memory().unwrap();
+        let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        s.set_running(a, 2.0).unwrap();
+        s.request_cancel(a).unwrap();
+        assert_eq!(s.recover_after_stop(2, 3.0).unwrap(), (0, 0));
+        let row = s.get(a).unwrap().unwrap();
+        assert_eq!(
+            (row.state, row.cancel_requested),
+            (JobState::Cancelled, true)
+        );
+        assert!(s.queued().unwrap().is_empty());
+    }
+
+    #[test]
+    fn delete_and_retention_queries() {
+        let s = Store::in_memory().unwrap();
+        let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        let b = s.insert("b", "generic", 0, "{}", 1.0, "bob").unwrap();
+        let p = JobProgress::default();
+        s.finish(a, JobState::Succeeded, None, None, &p, 0, 10.0)
+            .unwrap();
+        s.finish(b, JobState::Failed, None, None, &p, 0, 20.0)
+            .unwrap();
+        assert_eq!(s.finished_before(15.0).unwrap(), vec![a]);
+        assert_eq!(s.job_ids_of("bob").unwrap(), vec![b]);
+        s.delete(a).unwrap();
+        assert!(s.get(a).unwrap().is_none());
+        assert_eq!(s.list(None, None, 10).unwrap().len(), 1);
+    }
+
     #[test]
     fn tokens_by_hash() {
         let s = Store::in_memory().unwrap();

@@ -42,7 +42,7 @@ pub fn tbm_mesh(s: &TbmScene) -> Result<TriMesh, EngineError> {
             radial * phi.sin(),
             rc - s.cutter_protrusion_m,
         );
-        mesh = mesh.merged(&disc.transformed(&turn, &at));
+        mesh.append(&disc.transformed(&turn, &at));
     }
     Ok(mesh)
 }

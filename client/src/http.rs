@@ -147,6 +147,12 @@ impl Api {
         self.get(path)?.text().map_err(transport)
     }
 
+    /// A DELETE (no total time limit: the server may wait for a job to stop).
+    pub fn delete(&self, path: &str) -> Result<()> {
+        let resp = self.long.delete(self.url(path)).send().map_err(transport)?;
+        Self::check(resp).map(|_| ())
+    }
+
     pub fn post_json<T: DeserializeOwned>(&self, path: &str, body: Vec<u8>) -> Result<T> {
         let resp = self
             .quick

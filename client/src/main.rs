@@ -75,6 +75,13 @@ enum Command {
     },
     /// Cancel a queued or running job.
     Cancel { id: u64 },
+    /// Delete a finished job and all its files on the server. A queued or
+    /// running job is refused unless --cancel (then it is cancelled first).
+    Delete {
+        id: u64,
+        #[arg(long)]
+        cancel: bool,
+    },
     /// Download the job's MCAP file, or its snapshots as VTK files.
     Download {
         id: u64,
@@ -188,6 +195,12 @@ fn run(cli: Cli) -> Result<()> {
                     j.state.as_str()
                 }
             );
+            Ok(())
+        }
+        Command::Delete { id, cancel } => {
+            let q = if cancel { "?cancel=true" } else { "" };
+            api.delete(&format!("/v1/jobs/{id}{q}"))?;
+            eprintln!("job {id}: deleted");
             Ok(())
         }
         Command::Download { id, output, vtk } => download(&api, id, output, vtk),

@@ -78,11 +78,17 @@ impl Server {
 
     /// `serve --data DATA --threads-per-job 1 ARGS...` (ARGS must give --bind).
     pub fn start_args(data: &Path, args: &[&str]) -> Server {
+        Server::start_env(data, args, &[])
+    }
+
+    /// [`Server::start_args`] with extra environment variables.
+    pub fn start_env(data: &Path, args: &[&str], env: &[(&str, &str)]) -> Server {
         let mut child = Command::new(server_bin())
             .args(["serve", "--data"])
             .arg(data)
             .args(["--threads-per-job", "1"])
             .args(args)
+            .envs(env.iter().copied())
             .env("RUST_LOG", "info")
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit())
@@ -137,6 +143,18 @@ impl Server {
             Some(t) => rb.bearer_auth(t),
             None => rb,
         }
+    }
+
+    /// Wait (at most `secs`) for the process to exit by itself; its exit status.
+    pub fn wait_exit(&mut self, secs: u64) -> Option<std::process::ExitStatus> {
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(secs) {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
     }
 
     /// SIGKILL: a crash, no checkpoint, no cleanup.

@@ -757,7 +757,7 @@ mod tests {
             limits: None,
         };
         assert!(matches!(
-            execute(&sc, &files, &cfg, false, &mut Counted(0)),
+            execute(sc, &files, &cfg, false, &mut Counted(0)),
             Outcome::Succeeded(_)
         ));
         let full = std::fs::read(files.mcap()).unwrap();
@@ -784,7 +784,7 @@ mod tests {
             );
         }
         let built = rockcut_engine::build(sc).unwrap();
-        let meta = RunMeta::of(&sc, &built);
+        let meta = RunMeta::of(sc, &built);
         for cut in [full.len() - 1, full.len() * 3 / 4] {
             let partial = dir.join("cut.mcap.partial");
             std::fs::write(&partial, &full[..cut]).unwrap();

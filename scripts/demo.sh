@@ -9,7 +9,7 @@ out=demo-out
 cargo build --release -p rockcut-server -p rockcut
 mkdir -p "$out"
 addr=127.0.0.1:${ROCKCUT_DEMO_PORT:-18080}
-./target/release/rockcut-server serve --bind "$addr" --data "$out/data" >"$out/server.log" 2>&1 &
+./target/release/rockcut-server serve --auth off --bind "$addr" --data "$out/data" >"$out/server.log" 2>&1 &
 server=$!
 trap 'kill $server 2>/dev/null || true' EXIT
 export ROCKCUT_SERVER="http://$addr"

@@ -30,7 +30,7 @@ s["scene"]["tools"][0]["velocity_m_s"] = [0.2, 0.0, 0.0]
 s["run"]["snapshot_interval_s"] = 0.0
 json.dump(s, open(sys.argv[1], "w"))
 PY
-"$BIN"/rockcut-server serve --bind 127.0.0.1:0 --data "$OUT/data" \
+"$BIN"/rockcut-server serve --auth off --bind 127.0.0.1:0 --data "$OUT/data" --max-streams-per-user 64 \
     --jobs 2 --threads-per-job 1 --max-jobs-per-user 4 >"$OUT/server.out" 2>"$OUT/server.log" &
 PID=$!
 trap 'kill $PID 2>/dev/null || true' EXIT

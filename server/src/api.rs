@@ -3,13 +3,18 @@
 //!
 //! Every route but `/healthz` passes [`authenticate`], which puts the
 //! [`Caller`] in the request; handlers of one job check it may see that job
-//! (403 otherwise), and the job list holds only the caller's jobs unless they
-//! are an admin.
-use crate::auth::{Auth, AuthError, Caller};
+//! (404 otherwise, as for a job that does not exist, so ids tell nothing), and
+//! the job list and `/metrics` hold only the caller's jobs unless they are an
+//! admin. Parsing a scenario and reading a force history run on blocking
+//! threads, a bounded number at a time, never on the two async threads.
+use crate::auth::{Auth, AuthError, AuthMode, Caller, Credential};
+use crate::dashboard::CookiePolicy;
 use crate::input::parse_scenario;
 use crate::jobs::{Jobs, JobsConfig, JobsError, LiveJob};
 use crate::limits::{Exceeded, Limits};
+use crate::net::HttpLimits;
 use crate::store::Store;
+use crate::stream::StreamCaps;
 use crate::{dashboard, openapi, snapshots, stream, vtk, ServeArgs};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
@@ -23,36 +28,78 @@ use rockcut_proto::job::forces_csv;
 use rockcut_proto::{ApiError, FieldError, ForceHistory, JobList, JobState};
 use serde::Deserialize;
 use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::Semaphore;
 
 #[derive(Clone)]
 pub struct AppState {
     pub jobs: Arc<Jobs>,
     pub auth: Arc<Auth>,
     pub limits: Arc<Limits>,
+    /// Open force streams, per user and in total.
+    pub streams: Arc<StreamCaps>,
+    /// Scenario parses and history reads under way (`--max-parallel-reads`).
+    pub reads: Arc<Semaphore>,
+    pub cookie: CookiePolicy,
 }
 
-/// Who calls: from the bearer token, or `local` with auth off. `/healthz` is open.
+impl AppState {
+    pub fn new(
+        jobs: Arc<Jobs>,
+        auth: Arc<Auth>,
+        limits: Limits,
+        http: &HttpLimits,
+        cookie: CookiePolicy,
+    ) -> AppState {
+        AppState {
+            jobs,
+            auth,
+            limits: Arc::new(limits),
+            streams: StreamCaps::new(
+                http.max_streams as usize,
+                http.max_streams_per_user as usize,
+            ),
+            reads: Arc::new(Semaphore::new(http.max_parallel_reads as usize)),
+            cookie,
+        }
+    }
+}
+
+/// How long a parse or history read may wait for its turn and then run
+/// before the request is answered 503 (the work itself, bounded by the body
+/// limit, still holds its slot until it ends, so at most
+/// `--max-parallel-reads` run at once whatever the clients do).
+const READ_BUDGET: Duration = Duration::from_secs(30);
+
+/// Who calls: from the bearer token (looked up in the store at every request,
+/// so a revoked token is refused at once), or `local` with auth off. `/healthz` is open.
 async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) -> Response {
     if req.uri().path() == "/healthz" {
         return next.run(req).await;
     }
-    let header = req
+    let from_header = req
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .map(str::to_owned)
-        .or_else(|| dashboard_token(&req));
+        .map(|h| Credential::Header(h.to_owned()));
+    let from_page = dashboard_credential(&req);
+    let credential = from_header
+        .or_else(|| from_page.clone())
+        .unwrap_or(Credential::None);
     let auth = st.auth.clone();
-    let caller = match auth.cached(header.as_deref()) {
-        Ok(Some(c)) => Ok(c),
-        Ok(None) => tokio::task::spawn_blocking(move || auth.caller(header.as_deref()))
+    let caller = if auth.enabled {
+        tokio::task::spawn_blocking(move || auth.caller_of(&credential))
             .await
-            .unwrap_or_else(|e| Err(AuthError::Store(e.to_string()))),
-        Err(e) => Err(e),
+            .unwrap_or_else(|e| Err(AuthError::Store(e.to_string())))
+    } else {
+        Ok(Caller::local())
     };
     match caller {
         Ok(c) => {
             req.extensions_mut().insert(c);
+            if let Some(p) = from_page {
+                req.extensions_mut().insert(p);
+            }
             next.run(req).await
         }
         Err(AuthError::Missing) => AppError::Unauthorized(
@@ -67,19 +114,19 @@ async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) 
 }
 
 /// A browser cannot send a header when it opens a page, so the dashboard
-/// (`GET /`, and only it) also takes its token from `?token=` or from the cookie
-/// that page sets ([`dashboard::TOKEN_COOKIE`]); the page sends the token as a
-/// header on every API call and removes it from the address bar.
-fn dashboard_token(req: &Request) -> Option<String> {
+/// (`GET /`, and only it) also takes its token from `?token=` or a session
+/// from its cookie ([`dashboard::SESSION_COOKIE`]); the page sends the token
+/// as a header on every API call and removes it from the address bar.
+fn dashboard_credential(req: &Request) -> Option<Credential> {
     if req.method() != axum::http::Method::GET || req.uri().path() != "/" {
         return None;
     }
     let from_query = req.uri().query().and_then(|q| {
         form_urlencoded::parse(q.as_bytes())
             .find(|(k, _)| k == "token")
-            .map(|(_, v)| v.into_owned())
+            .map(|(_, v)| Credential::Header(format!("Bearer {v}")))
     });
-    let token = from_query.or_else(|| {
+    from_query.or_else(|| {
         req.headers()
             .get_all(header::COOKIE)
             .iter()
@@ -87,10 +134,9 @@ fn dashboard_token(req: &Request) -> Option<String> {
             .flat_map(|v| v.split(';'))
             .find_map(|c| {
                 let (k, v) = c.trim().split_once('=')?;
-                (k == dashboard::TOKEN_COOKIE).then(|| v.to_string())
+                (k == dashboard::SESSION_COOKIE).then(|| Credential::Session(v.to_string()))
             })
-    })?;
-    Some(format!("Bearer {token}"))
+    })
 }
 
 /// Errors that axum itself produces (405, an undecodable path or query) come
@@ -159,12 +205,14 @@ pub enum AppError {
     Invalid(FieldError),
     /// No or an unknown token (401).
     Unauthorized(String),
-    /// Someone else's job (403).
-    Forbidden(String),
     /// Over a per-job limit (422, naming the limit and the field).
     Limit(Exceeded),
     /// Over a per-user limit (429).
     TooMany(String),
+    /// Too many open streams (429 `too_many_streams`).
+    TooManyStreams(String),
+    /// The server could not take this request in time (503).
+    Busy(String),
     BadRequest(String, Option<String>),
     Conflict(&'static str, String),
     TooLarge(String),
@@ -193,7 +241,6 @@ impl IntoResponse for AppError {
                     .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
                 return r;
             }
-            AppError::Forbidden(m) => (StatusCode::FORBIDDEN, ApiError::new("forbidden", m, None)),
             AppError::Limit(e) => (
                 StatusCode::UNPROCESSABLE_ENTITY,
                 ApiError::new("limit_exceeded", e.message, Some(e.field)),
@@ -201,6 +248,14 @@ impl IntoResponse for AppError {
             AppError::TooMany(m) => (
                 StatusCode::TOO_MANY_REQUESTS,
                 ApiError::new("too_many_jobs", m, None),
+            ),
+            AppError::TooManyStreams(m) => (
+                StatusCode::TOO_MANY_REQUESTS,
+                ApiError::new("too_many_streams", m, None),
+            ),
+            AppError::Busy(m) => (
+                StatusCode::SERVICE_UNAVAILABLE,
+                ApiError::new("busy", m, None),
             ),
             AppError::BadRequest(m, field) => (
                 StatusCode::BAD_REQUEST,
@@ -256,6 +311,34 @@ async fn blocking<T: Send + 'static>(
         .map_err(|e| AppError::Internal(e.to_string()))?
 }
 
+/// Run CPU-heavy work of a request (parsing, encoding a history) on a
+/// blocking thread, at most `--max-parallel-reads` at once, answering 503
+/// when it cannot be done within [`READ_BUDGET`].
+async fn bounded<T: Send + 'static>(
+    st: &AppState,
+    what: &str,
+    f: impl FnOnce() -> ApiResult<T> + Send + 'static,
+) -> ApiResult<T> {
+    let busy = || {
+        AppError::Busy(format!(
+            "{what}: the server is busy with other requests (--max-parallel-reads); retry later"
+        ))
+    };
+    let work = async {
+        let permit = st.reads.clone().acquire_owned().await.map_err(|_| busy())?;
+        tokio::task::spawn_blocking(move || {
+            let out = f();
+            drop(permit);
+            out
+        })
+        .await
+        .map_err(|e| AppError::Internal(e.to_string()))?
+    };
+    tokio::time::timeout(READ_BUDGET, work)
+        .await
+        .map_err(|_| busy())?
+}
+
 async fn healthz() -> Json<serde_json::Value> {
     Json(serde_json::json!({ "status": "ok", "version": env!("CARGO_PKG_VERSION") }))
 }
@@ -303,10 +386,13 @@ async fn submit(
             AppError::BadRequest(e.body_text(), None)
         }
     })?;
-    let scenario = parse_scenario(&body).map_err(AppError::Invalid)?;
-    st.limits
-        .check_scenario(&scenario)
-        .map_err(AppError::Limit)?;
+    let limits = st.limits.clone();
+    let scenario = bounded(&st, "parsing the scenario", move || {
+        let scenario = parse_scenario(&body).map_err(AppError::Invalid)?;
+        limits.check_scenario(&scenario).map_err(AppError::Limit)?;
+        Ok(scenario)
+    })
+    .await?;
     let jobs = st.jobs.clone();
     let max_active = st.limits.max_jobs_per_user;
     let job =
@@ -366,24 +452,33 @@ async fn cancel(
 }
 
 /// The job, if the caller may see it: in memory when it is (no store access,
-/// so status polls stay cheap), else loaded once from the store.
+/// so status polls stay cheap), else loaded once from the store — after the
+/// owner check, so a refused request loads nothing. Another user's job answers
+/// the same 404 as a job that does not exist.
 async fn live(st: &AppState, id: &str, caller: &Caller) -> ApiResult<Arc<LiveJob>> {
     let id = job_id(id)?;
+    let not_found = move || AppError::NotFound(format!("no job {id}"));
     let job = match st.jobs.cached(id) {
         Some(j) => j,
         None => {
             let jobs = st.jobs.clone();
+            let caller = caller.clone();
             blocking(move || {
-                jobs.live(id)?
-                    .ok_or_else(|| AppError::NotFound(format!("no job {id}")))
+                let row = jobs
+                    .store
+                    .get(id)
+                    .map_err(|e| AppError::Internal(e.to_string()))?;
+                match row {
+                    Some(r) if caller.may_access(r.owner.as_deref()) => {}
+                    _ => return Err(not_found()),
+                }
+                jobs.live(id)?.ok_or_else(not_found)
             })
             .await?
         }
     };
     if !caller.may_access(job.owner.as_deref()) {
-        return Err(AppError::Forbidden(format!(
-            "job {id} belongs to another user"
-        )));
+        return Err(not_found());
     }
     Ok(job)
 }
@@ -414,25 +509,38 @@ async fn forces(
             ))
         }
     };
-    let all = job.forces();
-    let mut first = match q.from {
-        Some(t) => all.partition_point(|s| s.time_s < t),
-        None => 0,
-    };
-    if let Some(n) = q.tail {
-        first = first.max(all.len().saturating_sub(n));
+    if q.from.is_some_and(|t| t.is_nan()) {
+        return Err(AppError::BadRequest(
+            "from must be a time in seconds".into(),
+            Some("from".into()),
+        ));
     }
-    let slice = &all[first..];
-    if csv {
-        let body = forces_csv(slice);
-        Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response())
-    } else {
-        Ok(Json(ForceHistory {
-            first: first as u64,
-            samples: slice.to_vec(),
-        })
-        .into_response())
-    }
+    bounded(&st, "reading the force history", move || {
+        let (first, samples) = {
+            let all = job.forces();
+            let mut first = match q.from {
+                Some(t) => all.partition_point(|s| s.time_s < t),
+                None => 0,
+            };
+            if let Some(n) = q.tail {
+                first = first.max(all.len().saturating_sub(n));
+            }
+            // Copy under the lock, encode after it: the worker appends meanwhile.
+            (first, all[first..].to_vec())
+        };
+        if csv {
+            let body = forces_csv(&samples);
+            Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response())
+        } else {
+            let body = serde_json::to_vec(&ForceHistory {
+                first: first as u64,
+                samples,
+            })
+            .map_err(|e| AppError::Internal(e.to_string()))?;
+            Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+        }
+    })
+    .await
 }
 
 #[derive(Deserialize)]
@@ -449,21 +557,40 @@ async fn forces_stream(
     headers: HeaderMap,
 ) -> ApiResult<Response> {
     let job = live(&st, &id, &caller).await?;
-    let last = match headers.get("last-event-id") {
-        Some(v) => Some(
-            v.to_str()
-                .ok()
-                .and_then(|s| s.trim().parse::<u64>().ok())
-                .ok_or_else(|| {
-                    AppError::BadRequest(
-                        "Last-Event-ID must be a sample index".into(),
-                        Some("Last-Event-ID".into()),
-                    )
-                })?,
+    let (field, last) = match headers.get("last-event-id") {
+        Some(v) => (
+            "Last-Event-ID",
+            Some(
+                v.to_str()
+                    .ok()
+                    .and_then(|s| s.trim().parse::<u64>().ok())
+                    .ok_or_else(|| {
+                        AppError::BadRequest(
+                            "Last-Event-ID must be a sample index".into(),
+                            Some("Last-Event-ID".into()),
+                        )
+                    })?,
+            ),
         ),
-        None => q.after,
+        None => ("after", q.after),
     };
-    Ok(stream::force_stream(job, last.map_or(0, |n| n + 1)).into_response())
+    let next = match last {
+        None => 0,
+        Some(n) => n.checked_add(1).ok_or_else(|| {
+            AppError::BadRequest(
+                format!(
+                    "{field}: {n} is no sample index (the largest is {})",
+                    u64::MAX - 1
+                ),
+                Some(field.into()),
+            )
+        })?,
+    };
+    let permit = st
+        .streams
+        .open(&caller.user)
+        .map_err(AppError::TooManyStreams)?;
+    Ok(stream::force_stream(job, next, permit).into_response())
 }
 
 async fn result(
@@ -556,13 +683,24 @@ async fn vtu(
         .into_response())
 }
 
-async fn metrics(State(st): State<AppState>) -> ApiResult<Response> {
+/// Prometheus text. An admin sees every job count; any other caller only the
+/// counts of their own jobs (the queue length and step rates are the server's).
+async fn metrics(
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+) -> ApiResult<Response> {
     let jobs = st.jobs.clone();
     let text = blocking(move || {
         use std::fmt::Write;
-        let counts = jobs.store.counts_by_state().map_err(|e| AppError::Internal(e.to_string()))?;
+        let counts = if caller.admin {
+            jobs.store.counts_by_state()
+        } else {
+            jobs.store.counts_by_state_of(&caller.user)
+        };
+        let counts = counts.map_err(|e| AppError::Internal(e.to_string()))?;
         let mut s = String::new();
-        let _ = writeln!(s, "# HELP rockcut_jobs Jobs by state.\n# TYPE rockcut_jobs gauge");
+        let scope = if caller.admin { "all users" } else { "the caller's" };
+        let _ = writeln!(s, "# HELP rockcut_jobs Jobs by state ({scope}).\n# TYPE rockcut_jobs gauge");
         for (state, n) in counts {
             let _ = writeln!(s, "rockcut_jobs{{state=\"{state}\"}} {n}");
         }
@@ -595,16 +733,17 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
             limits: Some(args.limits.clone()),
         },
     };
-    let auth_on = crate::auth::auth_enabled(args.auth, &args.bind);
+    let auth_on = args.auth == AuthMode::On;
     tracing::info!(
-        "auth {} (bind {}); limits: {:?}",
+        "auth {} (bind {}); limits: {:?}; {:?}",
         if auth_on {
             "on: every route but /healthz needs a bearer token"
         } else {
             "off: every request acts as the admin `local`"
         },
         args.bind,
-        args.limits
+        args.limits,
+        args.http
     );
     tracing::info!(
         "{workers} concurrent job(s), {} thread(s) each, data in {}",
@@ -613,11 +752,20 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
     );
     let store = Arc::new(store);
     let jobs = Jobs::start(store.clone(), args.data.clone(), cfg).map_err(|e| e.to_string())?;
-    let state = AppState {
-        jobs: jobs.clone(),
-        auth: Arc::new(Auth::new(auth_on, store)),
-        limits: Arc::new(args.limits.clone()),
+    // Token lookups get a connection of their own: a worker's write never delays them.
+    let auth_store =
+        Store::open(&args.data.join("rockcut.sqlite")).map_err(|e| format!("store: {e}"))?;
+    let cookie = CookiePolicy {
+        max_age_s: args.session_max_age_s,
+        secure: args.behind_tls,
     };
+    let state = AppState::new(
+        jobs.clone(),
+        Arc::new(Auth::new(auth_on, Arc::new(auth_store))),
+        args.limits.clone(),
+        &args.http,
+        cookie,
+    );
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
@@ -632,7 +780,7 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
         use std::io::Write;
         let _ = std::io::stdout().flush();
         tokio::select! {
-            r = axum::serve(listener, app(state)) => r.map_err(|e| e.to_string()),
+            _ = crate::net::serve(listener, app(state), args.http.clone()) => Ok(()),
             _ = shutdown_signal() => Ok(()),
         }
     });

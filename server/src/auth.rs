@@ -8,14 +8,19 @@
 //! does not help to find a preimage. Hence no constant-time comparison is
 //! needed (and none is done).
 //!
-//! With auth off every request acts as the admin user `local` (what a
-//! single-user server on loopback did before accounts existed).
-use crate::store::{Store, TokenOwner};
+//! Auth is on unless `serve --auth off` says otherwise, on any address: a
+//! reverse proxy in front of a loopback server would otherwise make everyone
+//! behind it the admin. With auth off every request acts as the admin user
+//! `local`. Every request looks its token up in the store (no cache), so a
+//! token revoked with `token revoke` is refused at the next request.
+//!
+//! The dashboard page cannot send a header when the browser opens it, so it
+//! gets a session: a random id in an HttpOnly cookie with a Max-Age, stored
+//! only as its SHA-256 and tied to the token it was opened with.
+use crate::store::Store;
 use base64::Engine as _;
 use sha2::{Digest, Sha256};
-use std::collections::HashMap;
-use std::net::SocketAddr;
-use std::sync::{Arc, RwLock};
+use std::sync::Arc;
 
 /// The user of jobs submitted without auth, and of jobs from before accounts.
 pub const LOCAL_USER: &str = "local";
@@ -41,21 +46,11 @@ impl Caller {
     }
 }
 
-/// `serve --auth`: on, off, or decided by the bind address.
+/// `serve --auth`: on (the default, whatever the bind address) or off.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum AuthMode {
     On,
     Off,
-}
-
-/// Auth is on when asked for, or by default whenever the server listens
-/// beyond loopback.
-pub fn auth_enabled(mode: Option<AuthMode>, bind: &SocketAddr) -> bool {
-    match mode {
-        Some(AuthMode::On) => true,
-        Some(AuthMode::Off) => false,
-        None => !bind.ip().is_loopback(),
-    }
 }
 
 /// Hex SHA-256 of a token.
@@ -69,9 +64,10 @@ pub fn token_hash(token: &str) -> String {
 }
 
 /// A fresh token: `rct_` + 32 random bytes in base64url.
-pub fn new_token() -> Result<String, String> {
+pub fn new_token() -> Result<String, AuthError> {
     let mut bytes = [0u8; 32];
-    getrandom::fill(&mut bytes).map_err(|e| format!("no randomness from the OS: {e}"))?;
+    getrandom::fill(&mut bytes)
+        .map_err(|e| AuthError::Store(format!("no randomness from the OS: {e}")))?;
     Ok(format!(
         "rct_{}",
         base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(bytes)
@@ -97,7 +93,7 @@ pub fn check_user_name(name: &str) -> Result<(), String> {
 /// `rockcut-server token create`: store the hash, return the token.
 pub fn create_token(store: &Store, user: &str, admin: bool) -> Result<String, String> {
     check_user_name(user)?;
-    let token = new_token()?;
+    let token = new_token().map_err(|e| format!("{e:?}"))?;
     store
         .add_token(user, admin, &token_hash(&token), crate::jobs::now_s())
         .map_err(|e| format!("store: {e}"))?;
@@ -119,14 +115,35 @@ pub enum TokenCommand {
         #[arg(long, env = "ROCKCUT_DATA", default_value = "./rockcut-data")]
         data: std::path::PathBuf,
     },
+    /// List the tokens: id (the first 12 hex digits of the hash), user, admin, created.
+    List {
+        #[arg(long, env = "ROCKCUT_DATA", default_value = "./rockcut-data")]
+        data: std::path::PathBuf,
+    },
+    /// Revoke tokens (and their dashboard sessions); a running server refuses
+    /// them from its next request on.
+    Revoke {
+        /// A token id from `token list` (a unique prefix of at least 8 hex
+        /// digits of its hash), or the token itself (`rct_...`).
+        #[arg(required_unless_present = "user", conflicts_with = "user")]
+        id: Option<String>,
+        /// Revoke every token of this user instead.
+        #[arg(long)]
+        user: Option<String>,
+        #[arg(long, env = "ROCKCUT_DATA", default_value = "./rockcut-data")]
+        data: std::path::PathBuf,
+    },
+}
+
+fn open_store(data: &std::path::Path) -> Result<Store, String> {
+    std::fs::create_dir_all(data).map_err(|e| format!("{}: {e}", data.display()))?;
+    Store::open(&data.join("rockcut.sqlite")).map_err(|e| format!("store {}: {e}", data.display()))
 }
 
 pub fn token_command(cmd: TokenCommand) -> Result<(), String> {
     match cmd {
         TokenCommand::Create { user, admin, data } => {
-            std::fs::create_dir_all(&data).map_err(|e| format!("{}: {e}", data.display()))?;
-            let store = Store::open(&data.join("rockcut.sqlite"))
-                .map_err(|e| format!("store {}: {e}", data.display()))?;
+            let store = open_store(&data)?;
             let token = create_token(&store, &user, admin)?;
             eprintln!(
                 "token for {user}{} (shown once; only its SHA-256 is stored in {}):",
@@ -136,7 +153,90 @@ pub fn token_command(cmd: TokenCommand) -> Result<(), String> {
             println!("{token}");
             Ok(())
         }
+        TokenCommand::List { data } => {
+            let store = open_store(&data)?;
+            println!("id           user  admin  created_unix_s");
+            for t in store.tokens().map_err(|e| format!("store: {e}"))? {
+                println!(
+                    "{}  {}  {}  {:.0}",
+                    &t.hash[..12.min(t.hash.len())],
+                    t.user,
+                    if t.admin { "yes" } else { "no" },
+                    t.created_s
+                );
+            }
+            Ok(())
+        }
+        TokenCommand::Revoke { id, user, data } => {
+            let store = open_store(&data)?;
+            let hashes = tokens_to_revoke(&store, id.as_deref(), user.as_deref())?;
+            for h in &hashes {
+                store.revoke_token(h).map_err(|e| format!("store: {e}"))?;
+                println!("revoked {}", &h[..12.min(h.len())]);
+            }
+            Ok(())
+        }
     }
+}
+
+/// The hashes `token revoke ID` or `--user NAME` means; an error unless it
+/// names at least one token (and, for an id prefix, exactly one).
+pub fn tokens_to_revoke(
+    store: &Store,
+    id: Option<&str>,
+    user: Option<&str>,
+) -> Result<Vec<String>, String> {
+    let all = store.tokens().map_err(|e| format!("store: {e}"))?;
+    let hashes: Vec<String> = match (id, user) {
+        (_, Some(u)) => all
+            .into_iter()
+            .filter(|t| t.user == u)
+            .map(|t| t.hash)
+            .collect(),
+        (Some(t), None) if t.starts_with("rct_") => {
+            let h = token_hash(t);
+            all.into_iter()
+                .filter(|r| r.hash == h)
+                .map(|r| r.hash)
+                .collect()
+        }
+        (Some(p), None) => {
+            let p = p.to_ascii_lowercase();
+            if p.len() < 8 || !p.bytes().all(|b| b.is_ascii_hexdigit()) {
+                return Err(format!(
+                    "token id {p:?}: give at least 8 hex digits of an id from `token list`, or the token"
+                ));
+            }
+            let m: Vec<String> = all
+                .into_iter()
+                .filter(|t| t.hash.starts_with(&p))
+                .map(|t| t.hash)
+                .collect();
+            if m.len() > 1 {
+                return Err(format!(
+                    "token id {p:?} matches {} tokens: give more digits",
+                    m.len()
+                ));
+            }
+            m
+        }
+        (None, None) => return Err("give a token id or --user".into()),
+    };
+    if hashes.is_empty() {
+        return Err("no such token (see `rockcut-server token list`)".into());
+    }
+    Ok(hashes)
+}
+
+/// How a request proves who it is.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Credential {
+    /// None given.
+    None,
+    /// The value of an `Authorization` header (or the dashboard's `?token=`).
+    Header(String),
+    /// The dashboard's session cookie.
+    Session(String),
 }
 
 /// Why a request is refused.
@@ -149,58 +249,63 @@ pub enum AuthError {
     Store(String),
 }
 
-/// The request authenticator: on or off, with a cache of known token hashes.
+/// The request authenticator: on or off; tokens and sessions are looked up
+/// in the store at every request (call off the async threads).
 pub struct Auth {
     pub enabled: bool,
     store: Arc<Store>,
-    known: RwLock<HashMap<String, TokenOwner>>,
 }
 
 impl Auth {
     pub fn new(enabled: bool, store: Arc<Store>) -> Auth {
-        Auth {
-            enabled,
-            store,
-            known: RwLock::new(HashMap::new()),
-        }
+        Auth { enabled, store }
     }
 
-    /// The caller of a request with this `Authorization` header value, when
-    /// that needs no store access: auth off, no token (an error), or a token
-    /// seen before. `Ok(None)`: ask [`Auth::caller`].
-    pub fn cached(&self, authorization: Option<&str>) -> Result<Option<Caller>, AuthError> {
-        if !self.enabled {
-            return Ok(Some(Caller::local()));
-        }
-        let hash = token_hash(bearer(authorization)?);
-        let known = self.known.read().unwrap_or_else(|p| p.into_inner());
-        Ok(known.get(&hash).map(|o| Caller {
-            user: o.user.clone(),
-            admin: o.admin,
-        }))
-    }
-
-    /// The caller of a request with this `Authorization` header value (may
-    /// query the store: call off the async threads).
+    /// The caller of a request with this `Authorization` header value.
+    #[cfg(test)]
     pub fn caller(&self, authorization: Option<&str>) -> Result<Caller, AuthError> {
-        if let Some(c) = self.cached(authorization)? {
-            return Ok(c);
+        match authorization {
+            Some(h) => self.caller_of(&Credential::Header(h.to_string())),
+            None => self.caller_of(&Credential::None),
         }
-        let hash = token_hash(bearer(authorization)?);
-        // Tokens created while the server runs are found here.
-        let o = self
-            .store
-            .token_owner(&hash)
+    }
+
+    /// The caller of a request with this credential.
+    pub fn caller_of(&self, credential: &Credential) -> Result<Caller, AuthError> {
+        if !self.enabled {
+            return Ok(Caller::local());
+        }
+        let owner = match credential {
+            Credential::None => return Err(AuthError::Missing),
+            Credential::Header(h) => self.store.token_owner(&token_hash(bearer(Some(h))?)),
+            Credential::Session(id) => self
+                .store
+                .session_owner(&token_hash(id), crate::jobs::now_s()),
+        };
+        let o = owner
             .map_err(|e| AuthError::Store(e.to_string()))?
             .ok_or(AuthError::Unknown)?;
-        self.known
-            .write()
-            .unwrap_or_else(|p| p.into_inner())
-            .insert(hash, o.clone());
         Ok(Caller {
             user: o.user,
             admin: o.admin,
         })
+    }
+
+    /// A new dashboard session for the token in this `Authorization` value,
+    /// valid for `max_age_s`: its id (only the id's hash is stored).
+    pub fn open_session(&self, authorization: &str, max_age_s: u64) -> Result<String, AuthError> {
+        let token = bearer(Some(authorization))?;
+        let id = new_token()?.replacen("rct_", "rcs_", 1);
+        let now = crate::jobs::now_s();
+        self.store
+            .add_session(
+                &token_hash(&id),
+                &token_hash(token),
+                now,
+                now + max_age_s as f64,
+            )
+            .map_err(|e| AuthError::Store(e.to_string()))?;
+        Ok(id)
     }
 }
 
@@ -248,15 +353,41 @@ mod tests {
         assert_eq!(off.caller(None).unwrap(), Caller::local());
     }
 
+    /// Regression (issue 13, finding 10): a revoked token was still accepted
+    /// from the in-memory cache until the server restarted.
     #[test]
-    fn auth_defaults_to_on_beyond_loopback() {
-        let lo: SocketAddr = "127.0.0.1:8080".parse().unwrap();
-        let lo6: SocketAddr = "[::1]:8080".parse().unwrap();
-        let any: SocketAddr = "0.0.0.0:8080".parse().unwrap();
-        assert!(!auth_enabled(None, &lo) && !auth_enabled(None, &lo6));
-        assert!(auth_enabled(None, &any));
-        assert!(auth_enabled(Some(AuthMode::On), &lo));
-        assert!(!auth_enabled(Some(AuthMode::Off), &any));
+    fn a_revoked_token_is_refused_at_the_next_request() {
+        let store = Arc::new(Store::in_memory().unwrap());
+        let t = create_token(&store, "ada", false).unwrap();
+        let keep = create_token(&store, "ada", false).unwrap();
+        let auth = Auth::new(true, store.clone());
+        let header = format!("Bearer {t}");
+        assert_eq!(auth.caller(Some(&header)).unwrap().user, "ada");
+        let session = auth.open_session(&header, 60).unwrap();
+        assert!(session.starts_with("rcs_"));
+        let by_cookie = Credential::Session(session.clone());
+        assert_eq!(auth.caller_of(&by_cookie).unwrap().user, "ada");
+        assert!(
+            store.session_owner(&session, 0.0).unwrap().is_none(),
+            "only the hash is stored"
+        );
+        let hashes = tokens_to_revoke(&store, Some(&t), None).unwrap();
+        assert_eq!(hashes.len(), 1);
+        let id = &hashes[0][..8];
+        assert_eq!(tokens_to_revoke(&store, Some(id), None).unwrap(), hashes);
+        assert!(
+            tokens_to_revoke(&store, Some("abc"), None).is_err(),
+            "too short"
+        );
+        store.revoke_token(&hashes[0]).unwrap();
+        assert_eq!(auth.caller(Some(&header)), Err(AuthError::Unknown));
+        assert_eq!(auth.caller_of(&by_cookie), Err(AuthError::Unknown));
+        assert!(auth.caller(Some(&format!("Bearer {keep}"))).is_ok());
+        assert_eq!(
+            tokens_to_revoke(&store, None, Some("ada")).unwrap().len(),
+            1
+        );
+        assert!(tokens_to_revoke(&store, None, Some("bob")).is_err());
     }
 
     #[test]

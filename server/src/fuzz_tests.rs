@@ -479,11 +479,16 @@ mod http {
                 },
             };
             let jobs = Jobs::start(store.clone(), dir, cfg).unwrap();
-            let router = app(AppState {
+            let router = app(AppState::new(
                 jobs,
-                auth: Arc::new(Auth::new(true, store)),
-                limits: Arc::new(limits),
-            });
+                Arc::new(Auth::new(true, store)),
+                limits,
+                &crate::net::HttpLimits::default(),
+                crate::dashboard::CookiePolicy {
+                    max_age_s: 60,
+                    secure: false,
+                },
+            ));
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
                 .enable_all()

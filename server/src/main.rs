@@ -4,7 +4,7 @@
 //! workers, cancel) · `store` (SQLite) · `execute` (one run into a directory) ·
 //! `snapshots` (MCAP, checkpoint encoding) · `vtk` · `input` (scenario parsing) ·
 //! `local_run` · `dashboard` · `openapi` · `bench` · `auth` (tokens, callers) ·
-//! `limits` (what one job may ask).
+//! `limits` (what one job may ask) · `net` (listener: connection caps, timeouts).
 use clap::{Parser, Subcommand};
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -23,6 +23,7 @@ mod jobs;
 mod limits;
 mod local_run;
 mod maps;
+mod net;
 mod openapi;
 mod snapshots;
 mod store;
@@ -63,11 +64,20 @@ pub struct ServeArgs {
     /// Also checkpoint every this many force intervals.
     #[arg(long, env = "ROCKCUT_CHECKPOINT_EVERY_SAMPLES")]
     pub checkpoint_every_samples: Option<u64>,
-    /// Require bearer tokens (default: on when binding beyond loopback).
-    #[arg(long, env = "ROCKCUT_AUTH", value_enum)]
-    pub auth: Option<auth::AuthMode>,
+    /// Require bearer tokens: on unless `--auth off` is given, whatever the bind address.
+    #[arg(long, env = "ROCKCUT_AUTH", value_enum, default_value = "on")]
+    pub auth: auth::AuthMode,
+    /// Lifetime of a dashboard session cookie, s.
+    #[arg(long, env = "ROCKCUT_SESSION_MAX_AGE_S", default_value_t = 43_200,
+          value_parser = clap::value_parser!(u64).range(1..=31_536_000))]
+    pub session_max_age_s: u64,
+    /// Clients reach the server over TLS (a proxy in front): cookies get `Secure`.
+    #[arg(long, env = "ROCKCUT_BEHIND_TLS")]
+    pub behind_tls: bool,
     #[command(flatten)]
     pub limits: limits::Limits,
+    #[command(flatten)]
+    pub http: net::HttpLimits,
 }
 
 #[derive(Subcommand)]

@@ -141,8 +141,9 @@ fn components() -> Map<String, Value> {
     out
 }
 
-/// 401 and 403 on every route that takes a token (403 only on one job's routes),
-/// and the bearer scheme, which `/healthz` alone does without.
+/// 401 on every route that takes a token (another user's job answers the 404
+/// of a job that does not exist), 429/503 where caps apply, and the bearer
+/// scheme, which `/healthz` alone does without.
 fn secure(doc: &mut Value) {
     let Some(paths) = doc.get_mut("paths").and_then(Value::as_object_mut) else {
         return;
@@ -166,15 +167,25 @@ fn secure(doc: &mut Value) {
                 );
             }
             r["401"] = error_response("No or an unknown API token (servers with auth on)");
-            if path.starts_with("/v1/jobs/{id}") {
-                r["403"] = error_response("The job belongs to another user");
+            if path.starts_with("/v1/jobs/{id}") && r.get("404").is_none() {
+                r["404"] = error_response("No such job, or it belongs to another user");
+            }
+            if path.ends_with("/forces/stream") {
+                r["429"] = error_response(
+                    "The user has --max-streams-per-user streams open, or the server --max-streams",
+                );
+            }
+            if path == "/v1/jobs" || path.ends_with("/forces") {
+                r["503"] = error_response(
+                    "Busy: the request could not be parsed or read within 30 s (--max-parallel-reads)",
+                );
             }
         }
     }
     doc["security"] = json!([{ "bearer": [] }]);
     doc["components"]["securitySchemes"] = json!({
         "bearer": { "type": "http", "scheme": "bearer",
-            "description": "An API token from `rockcut-server token create`. Needed when the server runs with auth on (the default off loopback)." }
+            "description": "An API token from `rockcut-server token create`. Needed unless the server runs with `--auth off` (auth is on by default)." }
     });
 }
 

@@ -46,6 +46,27 @@ pub struct TokenOwner {
     pub admin: bool,
 }
 
+/// One row of `tokens`, for `token list` (the hash is all that is known of it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TokenRow {
+    pub hash: String,
+    pub user: String,
+    pub admin: bool,
+    pub created_s: f64,
+}
+
+/// Dashboard sessions: the SHA-256 of a random session id, the token it was
+/// opened with (revoking that token ends it) and when it expires (Unix s).
+const SESSIONS_SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS sessions (
+    hash TEXT PRIMARY KEY,
+    token_hash TEXT NOT NULL,
+    created_s REAL NOT NULL,
+    expires_s REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS sessions_token ON sessions(token_hash);
+";
+
 pub struct Store {
     conn: Mutex<Connection>,
 }
@@ -99,6 +120,7 @@ const ADDED_COLUMNS: [(&str, &str); 3] = [
 /// Bring an existing database up to date (idempotent).
 fn migrate(c: &Connection) -> Result<()> {
     c.execute_batch(SCHEMA)?;
+    c.execute_batch(SESSIONS_SCHEMA)?;
     let have: Vec<String> = {
         let mut stmt = c.prepare("SELECT name FROM pragma_table_info('jobs')")?;
         let rows = stmt.query_map([], |r| r.get(0))?;
@@ -225,6 +247,89 @@ impl Store {
                 },
             )
             .optional()
+        })
+    }
+
+    /// Every token, oldest first.
+    pub fn tokens(&self) -> Result<Vec<TokenRow>> {
+        self.with(|c| {
+            let mut stmt = c.prepare(
+                "SELECT hash, user, admin, created_s FROM tokens ORDER BY created_s, hash",
+            )?;
+            let rows = stmt.query_map([], |r| {
+                Ok(TokenRow {
+                    hash: r.get(0)?,
+                    user: r.get(1)?,
+                    admin: r.get::<_, i64>(2)? != 0,
+                    created_s: r.get(3)?,
+                })
+            })?;
+            rows.collect()
+        })
+    }
+
+    /// Delete the token with this hash and every session opened with it;
+    /// whether there was one.
+    pub fn revoke_token(&self, hash: &str) -> Result<bool> {
+        self.with(|c| {
+            let tx = c.unchecked_transaction()?;
+            tx.execute("DELETE FROM sessions WHERE token_hash = ?1", [hash])?;
+            let n = tx.execute("DELETE FROM tokens WHERE hash = ?1", [hash])?;
+            tx.commit()?;
+            Ok(n > 0)
+        })
+    }
+
+    /// Record a dashboard session (by the hash of its id); drops expired ones.
+    pub fn add_session(
+        &self,
+        hash: &str,
+        token_hash: &str,
+        now_s: f64,
+        expires_s: f64,
+    ) -> Result<()> {
+        self.with(|c| {
+            c.execute("DELETE FROM sessions WHERE expires_s <= ?1", [now_s])?;
+            c.execute(
+                "INSERT INTO sessions (hash, token_hash, created_s, expires_s) VALUES (?1, ?2, ?3, ?4)",
+                params![hash, token_hash, now_s, expires_s],
+            )?;
+            Ok(())
+        })
+    }
+
+    /// The holder of an unexpired session whose token still exists.
+    pub fn session_owner(&self, hash: &str, now_s: f64) -> Result<Option<TokenOwner>> {
+        self.with(|c| {
+            c.query_row(
+                "SELECT t.user, t.admin FROM sessions s JOIN tokens t ON t.hash = s.token_hash WHERE s.hash = ?1 AND s.expires_s > ?2",
+                params![hash, now_s],
+                |r| {
+                    Ok(TokenOwner {
+                        user: r.get(0)?,
+                        admin: r.get::<_, i64>(1)? != 0,
+                    })
+                },
+            )
+            .optional()
+        })
+    }
+
+    /// Job counts by state of one owner (a pre-accounts job counts as `local`'s).
+    pub fn counts_by_state_of(&self, owner: &str) -> Result<Vec<(JobState, u64)>> {
+        self.with(|c| {
+            let mut stmt = c.prepare(
+                "SELECT state, COUNT(*) FROM jobs WHERE COALESCE(owner, 'local') = ?1 GROUP BY state",
+            )?;
+            let rows = stmt.query_map([owner], |r| Ok((r.get::<_, String>(0)?, r.get::<_, i64>(1)?)))?;
+            let mut out: Vec<(JobState, u64)> = JobState::ALL.iter().map(|s| (*s, 0)).collect();
+            for row in rows {
+                let (s, n) = row?;
+                if let Some(e) = out.iter_mut().find(|e| e.0.as_str() == s) {
+                    e.1 = n as u64;
+                }
+            }
+            Ok(out)
         })
     }
 
@@ -463,6 +568,25 @@ mod tests {
             s.add_token("bob", false, "h1", 3.0).is_err(),
             "hashes are unique"
         );
+    }
+
+    #[test]
+    fn revoking_a_token_ends_its_sessions() {
+        let s = Store::in_memory().unwrap();
+        s.add_token("ada", false, "h1", 1.0).unwrap();
+        s.add_token("bob", true, "h2", 2.0).unwrap();
+        s.add_session("s1", "h1", 10.0, 20.0).unwrap();
+        s.add_session("s2", "h2", 10.0, 20.0).unwrap();
+        assert_eq!(s.session_owner("s1", 15.0).unwrap().unwrap().user, "ada");
+        assert!(s.session_owner("s1", 20.0).unwrap().is_none(), "expired");
+        let users: Vec<String> = s.tokens().unwrap().into_iter().map(|t| t.user).collect();
+        assert_eq!(users, ["ada", "bob"]);
+        assert!(s.revoke_token("h1").unwrap());
+        assert!(!s.revoke_token("h1").unwrap(), "already gone");
+        assert!(s.token_owner("h1").unwrap().is_none());
+        assert!(s.session_owner("s1", 15.0).unwrap().is_none());
+        assert!(s.session_owner("s2", 15.0).unwrap().unwrap().admin);
+        assert_eq!(s.tokens().unwrap().len(), 1);
     }
 
     /// A database written before accounts existed opens, gains the new columns,

@@ -3,18 +3,89 @@
 //! client reconnecting with `Last-Event-ID: n` (or `?after=n`) gets samples from
 //! n + 1 on, so nothing is missed or repeated. One `end` event closes the stream
 //! once the job is final.
+//!
+//! Streams are counted ([`StreamCaps`]): per user and in total, a stream over
+//! the cap is refused (429) before it opens; its permit goes when the client
+//! disconnects or the stream ends.
 use crate::jobs::LiveJob;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::stream::{self, Stream};
 use rockcut_proto::{ForceBatch, StreamEnd};
+use std::collections::HashMap;
 use std::convert::Infallible;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// Largest batch per event.
 const BATCH: usize = 500;
 
+/// Open streams per user, bounded per user and in total.
+pub struct StreamCaps {
+    total: usize,
+    per_user: usize,
+    open: Mutex<HashMap<String, usize>>,
+}
+
+/// One open stream of a user; dropping it closes its slot.
+pub struct StreamPermit {
+    caps: Arc<StreamCaps>,
+    user: String,
+}
+
+impl StreamCaps {
+    pub fn new(total: usize, per_user: usize) -> Arc<StreamCaps> {
+        Arc::new(StreamCaps {
+            total,
+            per_user,
+            open: Mutex::new(HashMap::new()),
+        })
+    }
+
+    /// A slot for one more stream of `user`, or why not (for a 429).
+    pub fn open(self: &Arc<Self>, user: &str) -> Result<StreamPermit, String> {
+        let mut open = self.open.lock().unwrap_or_else(|p| p.into_inner());
+        let all: usize = open.values().sum();
+        let mine = open.get(user).copied().unwrap_or(0);
+        if mine >= self.per_user {
+            return Err(format!(
+                "max_streams_per_user: {user} has {mine} force stream(s) open, this server's limit is {} (--max-streams-per-user); close one",
+                self.per_user
+            ));
+        }
+        if all >= self.total {
+            return Err(format!(
+                "max_streams: {all} force streams are open, this server's limit is {} (--max-streams); retry later",
+                self.total
+            ));
+        }
+        *open.entry(user.to_string()).or_default() += 1;
+        Ok(StreamPermit {
+            caps: self.clone(),
+            user: user.to_string(),
+        })
+    }
+
+    /// Streams open now, all users together.
+    #[cfg(test)]
+    pub fn open_count(&self) -> usize {
+        self.open.lock().unwrap().values().sum()
+    }
+}
+
+impl Drop for StreamPermit {
+    fn drop(&mut self) {
+        let mut open = self.caps.open.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(n) = open.get_mut(&self.user) {
+            *n -= 1;
+            if *n == 0 {
+                open.remove(&self.user);
+            }
+        }
+    }
+}
+
 struct Cursor {
+    _permit: StreamPermit,
     job: Arc<LiveJob>,
     rx: tokio::sync::watch::Receiver<u64>,
     next: u64,
@@ -25,9 +96,11 @@ struct Cursor {
 pub fn force_stream(
     job: Arc<LiveJob>,
     next: u64,
+    permit: StreamPermit,
 ) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
     let rx = job.changed.subscribe();
     let cursor = Cursor {
+        _permit: permit,
         job,
         rx,
         next,
@@ -80,4 +153,25 @@ pub fn force_stream(
         }
     });
     Sse::new(events).keep_alive(KeepAlive::new().interval(Duration::from_secs(15)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn caps_count_per_user_and_in_total_and_free_on_drop() {
+        let caps = StreamCaps::new(3, 2);
+        let a1 = caps.open("ada").unwrap();
+        let _a2 = caps.open("ada").unwrap();
+        let e = caps.open("ada").err().unwrap();
+        assert!(e.starts_with("max_streams_per_user"), "{e}");
+        let _b1 = caps.open("bob").unwrap();
+        let e = caps.open("cy").err().unwrap();
+        assert!(e.starts_with("max_streams:"), "{e}");
+        drop(a1);
+        assert_eq!(caps.open_count(), 2);
+        let _c1 = caps.open("cy").unwrap();
+        assert_eq!(caps.open_count(), 3);
+    }
 }

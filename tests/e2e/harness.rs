@@ -70,8 +70,13 @@ pub struct Server {
 }
 
 impl Server {
+    /// A loopback server; auth is off unless `extra` gives `--auth` (the
+    /// server's default is on).
     pub fn start(data: &Path, extra: &[&str]) -> Server {
         let mut args = vec!["--bind", "127.0.0.1:0"];
+        if !extra.contains(&"--auth") {
+            args.extend_from_slice(&["--auth", "off"]);
+        }
         args.extend_from_slice(extra);
         Server::start_args(data, &args)
     }

@@ -45,7 +45,7 @@ fn error_of(r: reqwest::blocking::Response) -> (u16, Value) {
 
 /// Tokens are printed once and stored hashed; with auth on every route but
 /// /healthz needs one; users see and cancel only their own jobs; admins all;
-/// auth is on by default off loopback; the client reads ROCKCUT_TOKEN or its config file.
+/// auth is on by default; the client reads ROCKCUT_TOKEN or its config file.
 #[test]
 fn auth_tokens_owners_and_admins() {
     let _g = serial();
@@ -122,11 +122,12 @@ fn auth_tokens_owners_and_admins() {
         format!("/v1/jobs/{a1}/snapshots.mcap"),
         format!("/v1/jobs/{a1}/snapshots/0.vtu"),
     ] {
+        // The same answer as for a job that does not exist: ids tell nothing.
         let (st, e) = error_of(s.get(&p));
-        assert_eq!((st, e["code"].as_str()), (403, Some("forbidden")), "{p}");
+        assert_eq!((st, e["code"].as_str()), (404, Some("not_found")), "{p}");
     }
     let (st, _) = error_of(s.post(&format!("/v1/jobs/{a1}/cancel"), ""));
-    assert_eq!(st, 403, "bob cannot cancel ada's job");
+    assert_eq!(st, 404, "bob cannot cancel ada's job");
     s.token = Some(ada.clone());
     assert_eq!(s.state(a1), "running", "the refused cancel changed nothing");
     s.token = Some(bob.clone());

@@ -102,8 +102,10 @@ impl GenericScene {
         for (k, t) in self.tools.iter().enumerate() {
             t.validate(&format!("{p}.tools[{k}]"))?;
         }
+        // One pass with a set (was a pairwise scan: O(n²) on a list of tools).
+        let mut seen = std::collections::HashSet::with_capacity(self.tools.len());
         for (a, ta) in self.tools.iter().enumerate() {
-            if self.tools[..a].iter().any(|tb| tb.name == ta.name) {
+            if !seen.insert(ta.name.as_str()) {
                 return Err(FieldError::new(
                     format!("{p}.tools[{a}].name"),
                     format!("duplicate tool name {:?}", ta.name),

@@ -14,13 +14,21 @@ pub fn serial() -> MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// The server under test: this build's, or `ROCKCUT_E2E_SERVER_BIN` (to check
+/// that a regression test fails on another build, e.g. main's).
 pub fn server_bin() -> PathBuf {
+    std::env::var_os("ROCKCUT_E2E_SERVER_BIN")
+        .map(PathBuf::from)
+        .unwrap_or_else(built_server_bin)
+}
+
+fn built_server_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_rockcut-server"))
 }
 
-/// The client binary, next to the server binary in the target directory.
+/// The client binary, next to this build's server binary in the target directory.
 pub fn client_bin() -> PathBuf {
-    let p = server_bin().with_file_name(format!("rockcut{}", std::env::consts::EXE_SUFFIX));
+    let p = built_server_bin().with_file_name(format!("rockcut{}", std::env::consts::EXE_SUFFIX));
     assert!(
         p.exists(),
         "client binary {} not built: run `cargo test --workspace` (or `cargo build -p rockcut --profile test`)",
@@ -38,7 +46,7 @@ pub fn repo() -> PathBuf {
 
 /// A fresh scratch directory under the target directory.
 pub fn scratch(name: &str) -> PathBuf {
-    let d = server_bin()
+    let d = built_server_bin()
         .parent()
         .unwrap()
         .join("e2e-scratch")

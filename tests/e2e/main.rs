@@ -4,6 +4,7 @@
 //! (tests/setup.sh); without them those checks are skipped, unless
 //! `ROCKCUT_E2E_STRICT=1`, which makes them fail.
 mod harness;
+mod http_safety;
 mod safety;
 
 use harness::*;

@@ -19,9 +19,11 @@ USER rockcut
 ENV ROCKCUT_BIND=0.0.0.0:8080 \
     ROCKCUT_DATA=/var/lib/rockcut \
     ROCKCUT_JOBS=1 \
-    ROCKCUT_CHECKPOINT_INTERVAL_S=30
+    ROCKCUT_CHECKPOINT_INTERVAL_S=30 \
+    ROCKCUT_AUTH=on
 VOLUME /var/lib/rockcut
 EXPOSE 8080
-HEALTHCHECK --interval=30s --timeout=5s CMD ["rockcut", "--server", "http://127.0.0.1:8080", "list", "--state", "running"]
+# GET /healthz on ROCKCUT_BIND (open without a token; the image has no curl).
+HEALTHCHECK --interval=30s --timeout=5s CMD ["rockcut-server", "healthcheck"]
 # tini forwards SIGTERM: the server checkpoints running jobs before it exits.
 ENTRYPOINT ["tini", "--", "rockcut-server", "serve"]

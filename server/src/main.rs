@@ -84,7 +84,17 @@ pub struct ServeArgs {
 enum Command {
     /// Serve the HTTP API, the dashboard and the job queue.
     Serve(ServeArgs),
-    /// API tokens of a server's data directory.
+    /// Exit 0 when the server on this address answers `GET /healthz` with 200
+    /// (the container HEALTHCHECK; needs no token and no curl).
+    Healthcheck {
+        /// The server's bind address (0.0.0.0 is reached over loopback).
+        #[arg(long, env = "ROCKCUT_BIND", default_value = "127.0.0.1:8080")]
+        bind: SocketAddr,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 3)]
+        timeout_s: u64,
+    },
+    /// API tokens of a server's data directory: create, list, revoke.
     Token {
         #[command(subcommand)]
         command: auth::TokenCommand,
@@ -166,6 +176,9 @@ fn try_main(cli: Cli) -> Result<(), String> {
             api::serve(args)
         }
         Command::Token { command } => auth::token_command(command),
+        Command::Healthcheck { bind, timeout_s } => {
+            net::healthcheck(bind, std::time::Duration::from_secs(timeout_s.max(1)))
+        }
         Command::Run {
             scenario,
             out,

@@ -218,3 +218,73 @@ impl AsyncWrite for Watched {
         Pin::new(&mut self.inner).poll_shutdown(cx)
     }
 }
+
+/// `rockcut-server healthcheck`: `GET /healthz` on the server's own address
+/// (an unspecified bind address such as 0.0.0.0 is reached over loopback).
+/// Needs no token and no curl (the container image has neither).
+pub fn healthcheck(bind: std::net::SocketAddr, timeout: Duration) -> Result<(), String> {
+    use std::io::{Read, Write};
+    let mut addr = bind;
+    if addr.ip().is_unspecified() {
+        addr.set_ip(match addr {
+            std::net::SocketAddr::V4(_) => std::net::Ipv4Addr::LOCALHOST.into(),
+            std::net::SocketAddr::V6(_) => std::net::Ipv6Addr::LOCALHOST.into(),
+        });
+    }
+    let io = |e: io::Error| format!("{addr}: {e}");
+    let mut tcp = std::net::TcpStream::connect_timeout(&addr, timeout).map_err(io)?;
+    tcp.set_read_timeout(Some(timeout)).map_err(io)?;
+    tcp.set_write_timeout(Some(timeout)).map_err(io)?;
+    tcp.write_all(b"GET /healthz HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n")
+        .map_err(io)?;
+    let mut head = [0u8; 64];
+    let n = tcp.read(&mut head).map_err(io)?;
+    let line = String::from_utf8_lossy(&head[..n]);
+    let status = line.lines().next().unwrap_or_default().to_string();
+    if status.starts_with("HTTP/1.1 200") {
+        Ok(())
+    } else {
+        Err(format!("{addr}/healthz answered {status:?}"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::{Read, Write};
+
+    /// A one-shot server that answers `status`; its address.
+    fn canned(status: &'static str) -> std::net::SocketAddr {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = l.local_addr().unwrap();
+        std::thread::spawn(move || {
+            let (mut s, _) = l.accept().unwrap();
+            let mut buf = [0u8; 1024];
+            let n = s.read(&mut buf).unwrap();
+            assert!(buf[..n].starts_with(b"GET /healthz HTTP/1.1\r\n"));
+            let _ =
+                s.write_all(format!("HTTP/1.1 {status}\r\ncontent-length: 0\r\n\r\n").as_bytes());
+        });
+        addr
+    }
+
+    #[test]
+    fn healthcheck_needs_a_200_from_healthz() {
+        let t = Duration::from_secs(5);
+        assert_eq!(healthcheck(canned("200 OK"), t), Ok(()));
+        let e = healthcheck(canned("503 Service Unavailable"), t).unwrap_err();
+        assert!(e.contains("503"), "{e}");
+        let mut any = canned("200 OK");
+        any.set_ip(std::net::Ipv4Addr::UNSPECIFIED.into());
+        assert_eq!(
+            healthcheck(any, t),
+            Ok(()),
+            "0.0.0.0 is reached over loopback"
+        );
+        let closed = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap();
+        assert!(healthcheck(closed, t).is_err(), "nothing listening");
+    }
+}

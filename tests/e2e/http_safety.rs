@@ -459,12 +459,17 @@ fn healthz_answers_while_big_scenarios_are_parsed() {
     let prober = {
         let (url, done) = (url.clone(), done.clone());
         std::thread::spawn(move || {
-            let c = http();
+            let c = reqwest::blocking::Client::builder()
+                .timeout(Duration::from_secs(10))
+                .build()
+                .unwrap();
             let mut times = Vec::new();
             while !done.load(std::sync::atomic::Ordering::Relaxed) {
                 let t = Instant::now();
-                let r = c.get(format!("{url}/healthz")).send().unwrap();
-                assert_eq!(r.status(), 200);
+                // A request that gets no answer within 10 s counts as taking 10 s.
+                if let Ok(r) = c.get(format!("{url}/healthz")).send() {
+                    assert_eq!(r.status(), 200);
+                }
                 times.push(t.elapsed());
                 std::thread::sleep(Duration::from_millis(20));
             }
@@ -487,7 +492,12 @@ fn healthz_answers_while_big_scenarios_are_parsed() {
         p99,
         max
     );
-    assert!(codes.iter().all(|c| *c < 500 || *c == 503), "{codes:?}");
+    assert!(
+        codes
+            .iter()
+            .all(|c| (400..500).contains(c) || *c == 201 || *c == 503),
+        "every post answered, none with a server error: {codes:?}"
+    );
     assert!(max < Duration::from_secs(1), "a /healthz took {max:?}");
 }
 

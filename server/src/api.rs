@@ -24,8 +24,8 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use rockcut_proto::job::forces_csv;
-use rockcut_proto::{ApiError, FieldError, ForceHistory, JobList, JobState};
+use rockcut_proto::job::{forces_csv_row, FORCES_CSV_HEADER};
+use rockcut_proto::{ApiError, FieldError, JobList, JobState};
 use serde::Deserialize;
 use std::sync::Arc;
 use std::time::Duration;
@@ -515,32 +515,109 @@ async fn forces(
             Some("from".into()),
         ));
     }
-    bounded(&st, "reading the force history", move || {
-        let (first, samples) = {
-            let all = job.forces();
-            let mut first = match q.from {
-                Some(t) => all.partition_point(|s| s.time_s < t),
-                None => 0,
-            };
-            if let Some(n) = q.tail {
-                first = first.max(all.len().saturating_sub(n));
-            }
-            // Copy under the lock, encode after it: the worker appends meanwhile.
-            (first, all[first..].to_vec())
-        };
-        if csv {
-            let body = forces_csv(&samples);
-            Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], body).into_response())
-        } else {
-            let body = serde_json::to_vec(&ForceHistory {
-                first: first as u64,
-                samples,
-            })
-            .map_err(|e| AppError::Internal(e.to_string()))?;
-            Ok(([(header::CONTENT_TYPE, "application/json")], body).into_response())
+    let (from, tail, j) = (q.from, q.tail, job.clone());
+    let (first, end) = bounded(&st, "reading the force history", move || {
+        let h = j.forces();
+        let end = h.len();
+        let mut first = match from {
+            Some(t) => h
+                .first_at(t)
+                .map_err(|e| AppError::Internal(e.to_string()))?,
+            None => 0,
         }
+        .min(end);
+        if let Some(n) = tail {
+            first = first.max(end.saturating_sub(n as u64));
+        }
+        Ok((first, end))
     })
-    .await
+    .await?;
+    let kind = if csv {
+        "text/csv; charset=utf-8"
+    } else {
+        "application/json"
+    };
+    let body = history_body(st.clone(), job, first..end, csv);
+    Ok(([(header::CONTENT_TYPE, kind)], body).into_response())
+}
+
+/// Samples `range` of a job's history as CSV or as a [`ForceHistory`] JSON
+/// document, read from its file in chunks on blocking threads (each chunk
+/// one `--max-parallel-reads` slot), so a long history is never whole in memory.
+fn history_body(st: AppState, job: Arc<LiveJob>, range: std::ops::Range<u64>, csv: bool) -> Body {
+    const CHUNK: usize = 4096;
+    struct Cursor {
+        st: AppState,
+        job: Arc<LiveJob>,
+        range: std::ops::Range<u64>,
+        next: u64,
+        csv: bool,
+        started: bool,
+        done: bool,
+    }
+    let cursor = Cursor {
+        st,
+        job,
+        next: range.start,
+        range,
+        csv,
+        started: false,
+        done: false,
+    };
+    let chunks = futures_util::stream::unfold(cursor, |mut c| async move {
+        if c.done {
+            return None;
+        }
+        let mut out = Vec::new();
+        if !c.started {
+            c.started = true;
+            match c.csv {
+                true => out.extend_from_slice(FORCES_CSV_HEADER.as_bytes()),
+                false => out.extend(format!("{{\"first\":{},\"samples\":[", c.range.start).bytes()),
+            }
+        }
+        if c.next < c.range.end {
+            let (job, next) = (c.job.clone(), c.next);
+            let want = CHUNK.min((c.range.end - next) as usize);
+            let rows = bounded(&c.st, "reading the force history", move || {
+                job.forces()
+                    .read(next, want)
+                    .map_err(|e| AppError::Internal(e.to_string()))
+            })
+            .await;
+            let rows = match rows {
+                Ok(r) if !r.is_empty() => r,
+                Ok(_) | Err(_) => {
+                    tracing::error!(
+                        "job {}: force history ends before sample {}",
+                        c.job.id,
+                        c.range.end
+                    );
+                    c.done = true;
+                    return Some((Err(std::io::Error::other("force history unreadable")), c));
+                }
+            };
+            for (k, s) in rows.iter().enumerate() {
+                if c.csv {
+                    out.extend_from_slice(forces_csv_row(s).as_bytes());
+                } else {
+                    if next + k as u64 > c.range.start {
+                        out.push(b',');
+                    }
+                    let _ = serde_json::to_writer(&mut out, s);
+                }
+            }
+            c.next += rows.len() as u64;
+        }
+        if c.next >= c.range.end {
+            if !c.csv {
+                out.extend_from_slice(b"]}");
+            }
+            c.done = true;
+        }
+        Some((Ok(Bytes::from(out)), c))
+    });
+    Body::from_stream(chunks)
 }
 
 #[derive(Deserialize)]

@@ -7,16 +7,15 @@
 //! clean shutdown checkpoints every running job first. A worker only starts a job
 //! that is `queued` (checked under the job's lock), so none runs twice.
 use crate::execute::{execute, ExecConfig, Hooks, Outcome};
+use crate::history::History;
 use crate::snapshots::RunFiles;
 use crate::store::{JobRow, Store};
-use rockcut_proto::job::parse_forces_csv_row;
 use rockcut_proto::{ForceSample, Job, JobLinks, JobProgress, JobState, Scenario};
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
-use std::io::BufRead;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{Arc, Condvar, Mutex, RwLock};
+use std::sync::{Arc, Condvar, Mutex};
 use std::time::Instant;
 use tokio::sync::watch;
 
@@ -59,7 +58,8 @@ pub struct Status {
     last_rate_point: Option<(u64, Instant)>,
 }
 
-/// A job in memory: its status, its force history, and a change signal for streams.
+/// A job in memory: its status, its force history (on disk, with a bounded
+/// tail in memory: see `history`), and a change signal for streams.
 pub struct LiveJob {
     pub id: u64,
     pub name: String,
@@ -70,7 +70,7 @@ pub struct LiveJob {
     pub owner: Option<String>,
     pub status: Mutex<Status>,
     pub cancel: AtomicBool,
-    pub forces: RwLock<Vec<ForceSample>>,
+    pub forces: History,
     /// Bumped at every new sample batch and state change.
     pub changed: watch::Sender<u64>,
 }
@@ -87,12 +87,9 @@ impl LiveJob {
         self.status.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    pub fn forces(&self) -> std::sync::RwLockReadGuard<'_, Vec<ForceSample>> {
-        self.forces.read().unwrap_or_else(|p| p.into_inner())
-    }
-
-    fn forces_mut(&self) -> std::sync::RwLockWriteGuard<'_, Vec<ForceSample>> {
-        self.forces.write().unwrap_or_else(|p| p.into_inner())
+    /// The force history (reads may go to the file: call off the async threads).
+    pub fn forces(&self) -> &History {
+        &self.forces
     }
 
     fn bump(&self) {
@@ -237,35 +234,14 @@ impl Jobs {
         } else {
             row.forces_count
         };
-        let forces = self.load_forces(row.id, limit);
+        // Only counted and indexed: the samples stay in the file.
+        let forces = History::open(self.job_dir(row.id).forces_csv(), limit);
         let mut map = self.live.lock().unwrap();
         Ok(Some(
             map.entry(id)
                 .or_insert_with(|| Arc::new(live_of(row, forces)))
                 .clone(),
         ))
-    }
-
-    /// The force history on disk: all of it for a finished job, up to the last
-    /// checkpoint for one that will resume.
-    fn load_forces(&self, id: u64, limit: u64) -> Vec<ForceSample> {
-        let Ok(f) = std::fs::File::open(self.job_dir(id).forces_csv()) else {
-            return Vec::new();
-        };
-        let mut out = Vec::new();
-        for line in std::io::BufReader::new(f).lines().skip(1) {
-            if out.len() as u64 >= limit {
-                break;
-            }
-            match line
-                .map_err(|e| e.to_string())
-                .and_then(|l| parse_forces_csv_row(&l))
-            {
-                Ok(s) => out.push(s),
-                Err(_) => break,
-            }
-        }
-        out
     }
 
     /// Jobs newest first; only `owner`'s when given.
@@ -294,7 +270,7 @@ impl Jobs {
                 JobState::Queued => {
                     st.state = JobState::Cancelled;
                     st.finished_s = Some(now_s());
-                    let n = job.forces().len() as u64;
+                    let n = job.forces().len();
                     self.store.finish(
                         id,
                         JobState::Cancelled,
@@ -434,7 +410,7 @@ impl Jobs {
         result: Option<String>,
     ) -> Result<(), JobsError> {
         let mut st = job.lock();
-        let n = job.forces().len() as u64;
+        let n = job.forces().len();
         if let Some(s) = result
             .as_deref()
             .and_then(|r| serde_json::from_str::<rockcut_proto::RunSummary>(r).ok())
@@ -490,11 +466,8 @@ impl Hooks for JobHooks<'_> {
 
     fn started(&mut self, total_steps: u64, resumed_from: Option<u64>) {
         let keep = resumed_from.unwrap_or(0);
-        if (self.job.forces().len() as u64) < keep {
-            // The checkpoint is newer than the store's record of it: read the log back.
-            *self.job.forces_mut() = self.jobs.load_forces(self.job.id, keep);
-        }
-        self.job.forces_mut().truncate(keep as usize);
+        // The file holds exactly the checkpoint's samples now (or none).
+        self.job.forces().reset_to(keep);
         if let Err(e) = self.jobs.store.restart_at(self.job.id, keep) {
             tracing::error!("job {}: {e}", self.job.id);
         }
@@ -510,11 +483,7 @@ impl Hooks for JobHooks<'_> {
     }
 
     fn forces(&mut self, first: u64, samples: &[ForceSample]) {
-        {
-            let mut f = self.job.forces_mut();
-            debug_assert_eq!(f.len() as u64, first);
-            f.extend_from_slice(samples);
-        }
+        self.job.forces().append(first, samples);
         self.job.bump();
     }
 
@@ -535,11 +504,16 @@ impl Hooks for JobHooks<'_> {
     }
 
     fn checkpointed(&mut self, forces_count: u64, p: &JobProgress) {
-        let time = self
-            .job
-            .forces()
-            .get(forces_count.saturating_sub(1) as usize)
-            .map_or(0.0, |s| s.time_s);
+        let time = match forces_count.checked_sub(1) {
+            Some(last) => self
+                .job
+                .forces()
+                .read(last, 1)
+                .ok()
+                .and_then(|s| s.first().map(|s| s.time_s))
+                .unwrap_or(0.0),
+            None => 0.0,
+        };
         let bytes =
             std::fs::metadata(self.jobs.job_dir(self.job.id).forces_csv()).map_or(0, |m| m.len());
         if let Err(e) = self
@@ -560,7 +534,7 @@ impl Hooks for JobHooks<'_> {
     }
 }
 
-fn live_of(row: JobRow, forces: Vec<ForceSample>) -> LiveJob {
+fn live_of(row: JobRow, forces: History) -> LiveJob {
     let (changed, _) = watch::channel(0);
     LiveJob {
         id: row.id,
@@ -582,7 +556,7 @@ fn live_of(row: JobRow, forces: Vec<ForceSample>) -> LiveJob {
             last_rate_point: None,
         }),
         cancel: AtomicBool::new(false),
-        forces: RwLock::new(forces),
+        forces,
         changed,
     }
 }

@@ -18,6 +18,7 @@ mod execute;
 mod fem_snapshot;
 #[cfg(test)]
 mod fuzz_tests;
+mod history;
 mod input;
 mod jobs;
 mod limits;

@@ -114,15 +114,27 @@ pub fn force_stream(
             c.rx.mark_unchanged();
             // State first, then the samples: a final state implies all samples are in.
             let status = c.job.status();
-            let batch = {
-                let f = c.job.forces();
-                let start = (c.next as usize).min(f.len());
-                let end = (start + BATCH).min(f.len());
-                (start < end).then(|| ForceBatch {
-                    first: start as u64,
-                    samples: f[start..end].to_vec(),
-                })
+            // Old samples come from the file: read them on a blocking thread.
+            let (job, next) = (c.job.clone(), c.next);
+            let read = tokio::task::spawn_blocking(move || job.forces().read(next, BATCH)).await;
+            let samples = match read {
+                Ok(Ok(s)) => s,
+                Ok(Err(e)) => {
+                    tracing::error!("job {}: force history: {e}", c.job.id);
+                    c.ended = true;
+                    return Some((
+                        Ok(Event::default()
+                            .event("error")
+                            .data("force history unreadable")),
+                        c,
+                    ));
+                }
+                Err(_) => return None,
             };
+            let batch = (!samples.is_empty()).then(|| ForceBatch {
+                first: next,
+                samples,
+            });
             if let Some(b) = batch {
                 let last = b.first + b.samples.len() as u64 - 1;
                 c.next = last + 1;
@@ -139,7 +151,7 @@ pub fn force_stream(
                 c.ended = true;
                 let end = StreamEnd {
                     state: status.state,
-                    samples: c.job.forces().len() as u64,
+                    samples: c.job.forces().len(),
                     error: status.error,
                 };
                 let ev = Event::default()

@@ -152,6 +152,10 @@ impl Server {
         }
     }
 
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
     /// SIGKILL: a crash, no checkpoint, no cleanup.
     pub fn kill(&mut self) {
         let _ = self.child.kill();

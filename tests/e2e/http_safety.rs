@@ -577,3 +577,87 @@ fn extreme_query_values_are_refused_not_crashed() {
     }
     assert_eq!(s.get("/healthz").status(), 200, "alive after {n} requests");
 }
+
+/// `VmRSS` and `VmHWM` (peak) of a process, MB.
+fn rss_mb(pid: u32) -> (f64, f64) {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let kb = |key: &str| -> f64 {
+        text.lines()
+            .find(|l| l.starts_with(key))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (kb("VmRSS:") / 1024.0, kb("VmHWM:") / 1024.0)
+}
+
+/// Finding 6 (figure, not a timed test; ignored by default, ~1 min and
+/// ~100 MB of disk): 16 finished jobs with 10^6 force samples each are read
+/// whole (CSV and JSON), by time, by tail and by stream; the server's peak RSS
+/// is printed and must stay under 300 MB (every history was kept in memory
+/// before: ~16 × 10^6 × ~100 B).
+/// `cargo test -p rockcut-server --test e2e rss_with_16_long_histories -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn rss_with_16_long_histories() {
+    use rockcut_proto::job::{forces_csv_row, FORCES_CSV_HEADER};
+    let _g = serial();
+    let dir = scratch("http-rss");
+    let data = dir.join("data");
+    let mut s = Server::start(&data, &["--jobs", "2"]);
+    let ids: Vec<u64> = (0..16).map(|_| s.submit(&scenario(0.0003))).collect();
+    for id in &ids {
+        s.wait_final(*id, 300);
+    }
+    s.terminate(60);
+    // One history of 10^6 samples, hard-linked into every job's directory.
+    const N: u64 = 1_000_000;
+    let mut text = String::from(FORCES_CSV_HEADER);
+    for k in 0..N {
+        text.push_str(&forces_csv_row(&rockcut_proto::ForceSample {
+            time_s: k as f64 * 1e-6,
+            tool: "pick".into(),
+            force_n: [k as f64, 0.5, -1.0 / (k + 1) as f64],
+            torque_nm: [0.0, 1e-3, 2.0],
+        }));
+    }
+    let master = dir.join("forces-1e6.csv");
+    std::fs::write(&master, &text).unwrap();
+    drop(text);
+    for id in &ids {
+        let p = data.join("jobs").join(id.to_string()).join("forces.csv");
+        std::fs::remove_file(&p).unwrap();
+        std::fs::hard_link(&master, &p).unwrap();
+    }
+    let s = Server::start(&data, &["--jobs", "2"]);
+    let (rss0, _) = rss_mb(s.pid());
+    let t = Instant::now();
+    let mut bytes = 0u64;
+    for id in &ids {
+        let base = format!("/v1/jobs/{id}/forces");
+        let tail: Value = s.json(&format!("{base}?tail=3"));
+        assert_eq!(tail["first"], N - 3);
+        let from: Value = s.json(&format!("{base}?from=0.5&tail=1000000"));
+        assert_eq!(from["first"], 500_000);
+        let mut r = s.get(&format!("{base}?format=csv"));
+        bytes += std::io::copy(&mut r, &mut std::io::sink()).unwrap();
+        let events = read_events(s.get(&format!("{base}/stream?after=999990")), 5);
+        assert_eq!(events.last().unwrap().0, "end");
+    }
+    // Two whole JSON histories at once.
+    std::thread::scope(|sc| {
+        for id in &ids[..2] {
+            let s = &s;
+            sc.spawn(move || {
+                let v: Value = s.json(&format!("/v1/jobs/{id}/forces"));
+                assert_eq!(v["samples"].as_array().unwrap().len() as u64, N);
+            });
+        }
+    });
+    let (rss, peak) = rss_mb(s.pid());
+    eprintln!(
+        "16 jobs x {N} samples: {bytes} CSV bytes served in {:?}; server RSS {rss0:.0} MB at start, {rss:.0} MB after, peak {peak:.0} MB",
+        t.elapsed()
+    );
+    assert!(peak < 300.0, "peak RSS {peak:.0} MB");
+}

@@ -517,8 +517,10 @@ mod http {
     const KEYS: [&str; 8] = [
         "state", "limit", "format", "from", "tail", "after", "priority", "x",
     ];
-    const VALUES: [&str; 14] = [
+    const VALUES: [&str; 16] = [
         "",
+        "18446744073709551615",
+        "-inf",
         "-1",
         "0",
         "1",
@@ -604,6 +606,7 @@ mod http {
                 "x",
                 "-1",
                 "99999999999999999999",
+                "18446744073709551615",
             ])),
             body,
         )
@@ -615,6 +618,78 @@ mod http {
                 last_event_id: lei.map(str::to_string),
                 body,
             })
+    }
+
+    /// Finding 6/14 of issue 13: a request for another user's job loaded that
+    /// job (its whole force history) before refusing it with a 403 that told
+    /// the job exists. Now the stored owner is checked first: 404, nothing loaded.
+    #[test]
+    fn another_users_job_is_refused_before_it_is_loaded() {
+        let dir = std::env::temp_dir().join(format!("rockcut-owner-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("jobs")).unwrap();
+        let store = Arc::new(Store::open(&dir.join("rockcut.sqlite")).unwrap());
+        let ada = create_token(&store, "ada", false).unwrap();
+        let bob = create_token(&store, "bob", false).unwrap();
+        let id = store.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        store
+            .finish(
+                id,
+                rockcut_proto::JobState::Failed,
+                Some("x"),
+                None,
+                &Default::default(),
+                0,
+                2.0,
+            )
+            .unwrap();
+        let cfg = JobsConfig {
+            workers: 1,
+            exec: crate::execute::ExecConfig {
+                threads: 1,
+                checkpoint_every_s: None,
+                checkpoint_every_intervals: None,
+                limits: None,
+            },
+        };
+        let jobs = Jobs::start(store.clone(), dir.clone(), cfg).unwrap();
+        let router = app(AppState::new(
+            jobs.clone(),
+            Arc::new(Auth::new(true, store)),
+            Limits::default(),
+            &crate::net::HttpLimits::default(),
+            crate::dashboard::CookiePolicy {
+                max_age_s: 60,
+                secure: false,
+            },
+        ));
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let status = |token: &str, path: String| {
+            let req = Request::builder()
+                .uri(path)
+                .header("authorization", format!("Bearer {token}"))
+                .body(Body::empty())
+                .unwrap();
+            rt.block_on(router.clone().oneshot(req))
+                .unwrap()
+                .status()
+                .as_u16()
+        };
+        for p in ["", "/forces", "/forces/stream", "/result"] {
+            assert_eq!(status(&bob, format!("/v1/jobs/{id}{p}")), 404, "{p}");
+            assert_eq!(status(&bob, format!("/v1/jobs/999{p}")), 404, "{p}");
+        }
+        assert!(
+            jobs.cached(id).is_none(),
+            "the refused requests loaded nothing"
+        );
+        assert_eq!(status(&ada, format!("/v1/jobs/{id}")), 200);
+        assert!(jobs.cached(id).is_some());
+        jobs.shutdown();
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     proptest! {

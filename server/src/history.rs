@@ -225,7 +225,7 @@ impl History {
             }
             let row = parse_forces_csv_row(line.trim_end_matches(['\n', '\r']));
             let Ok(row) = row else { break };
-            if n % STRIDE == 0 && n / STRIDE == index.len() as u64 {
+            if n.is_multiple_of(STRIDE) && n / STRIDE == index.len() as u64 {
                 index.push((offset, row.time_s));
             }
             offset += len;
@@ -243,7 +243,12 @@ mod tests {
     fn sample(k: u64) -> ForceSample {
         ForceSample {
             time_s: k as f64 * 1e-4 + 1.0 / 3.0,
-            tool: if k % 2 == 0 { "pick" } else { "a,\"b\"" }.into(),
+            tool: if k.is_multiple_of(2) {
+                "pick"
+            } else {
+                "a,\"b\""
+            }
+            .into(),
             force_n: [k as f64, -(k as f64) / 7.0, 1e-300],
             torque_nm: [0.1, f64::MIN_POSITIVE, k as f64 * 3.0],
         }

@@ -131,7 +131,7 @@ pub fn force_stream(
                 }
                 Err(_) => return None,
             };
-            let batch = (!samples.is_empty()).then(|| ForceBatch {
+            let batch = (!samples.is_empty()).then_some(ForceBatch {
                 first: next,
                 samples,
             });

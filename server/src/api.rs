@@ -82,7 +82,11 @@ async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) 
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
         .map(|h| Credential::Header(h.to_owned()));
-    let from_page = dashboard_credential(&req);
+    // The page's own credential counts only when no header is sent.
+    let from_page = match from_header {
+        None => dashboard_credential(&req),
+        Some(_) => None,
+    };
     let credential = from_header
         .or_else(|| from_page.clone())
         .unwrap_or(Credential::None);

@@ -5,7 +5,7 @@
 //! `snapshots` (MCAP, checkpoint encoding) · `vtk` · `input` (scenario parsing) ·
 //! `local_run` · `dashboard` · `openapi` · `bench` · `auth` (tokens, callers) ·
 //! `limits` (what one job may ask) · `queue` (fair share, priorities) ·
-//! `datalock` (one server per data directory).
+//! `datalock` (one server per data directory) · `net` (listener: connection caps, timeouts).
 use clap::{Parser, Subcommand};
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -20,11 +20,13 @@ mod execute;
 mod fem_snapshot;
 #[cfg(test)]
 mod fuzz_tests;
+mod history;
 mod input;
 mod jobs;
 mod limits;
 mod local_run;
 mod maps;
+mod net;
 mod openapi;
 mod queue;
 mod snapshots;
@@ -66,9 +68,16 @@ pub struct ServeArgs {
     /// Also checkpoint every this many force intervals.
     #[arg(long, env = "ROCKCUT_CHECKPOINT_EVERY_SAMPLES")]
     pub checkpoint_every_samples: Option<u64>,
-    /// Require bearer tokens (default: on when binding beyond loopback).
-    #[arg(long, env = "ROCKCUT_AUTH", value_enum)]
-    pub auth: Option<auth::AuthMode>,
+    /// Require bearer tokens: on unless `--auth off` is given, whatever the bind address.
+    #[arg(long, env = "ROCKCUT_AUTH", value_enum, default_value = "on")]
+    pub auth: auth::AuthMode,
+    /// Lifetime of a dashboard session cookie, s.
+    #[arg(long, env = "ROCKCUT_SESSION_MAX_AGE_S", default_value_t = 43_200,
+          value_parser = clap::value_parser!(u64).range(1..=31_536_000))]
+    pub session_max_age_s: u64,
+    /// Clients reach the server over TLS (a proxy in front): cookies get `Secure`.
+    #[arg(long, env = "ROCKCUT_BEHIND_TLS")]
+    pub behind_tls: bool,
     /// Delete finished jobs (their rows and files) this many days after they ended.
     #[arg(long, env = "ROCKCUT_RETAIN_DAYS")]
     pub retain_days: Option<f64>,
@@ -79,13 +88,25 @@ pub struct ServeArgs {
     pub max_job_crashes: u32,
     #[command(flatten)]
     pub limits: limits::Limits,
+    #[command(flatten)]
+    pub http: net::HttpLimits,
 }
 
 #[derive(Subcommand)]
 enum Command {
     /// Serve the HTTP API, the dashboard and the job queue.
     Serve(ServeArgs),
-    /// API tokens of a server's data directory.
+    /// Exit 0 when the server on this address answers `GET /healthz` with 200
+    /// (the container HEALTHCHECK; needs no token and no curl).
+    Healthcheck {
+        /// The server's bind address (0.0.0.0 is reached over loopback).
+        #[arg(long, env = "ROCKCUT_BIND", default_value = "127.0.0.1:8080")]
+        bind: SocketAddr,
+        /// Give up after this many seconds.
+        #[arg(long, default_value_t = 3)]
+        timeout_s: u64,
+    },
+    /// API tokens of a server's data directory: create, list, revoke.
     Token {
         #[command(subcommand)]
         command: auth::TokenCommand,
@@ -167,6 +188,9 @@ fn try_main(cli: Cli) -> Result<(), String> {
             api::serve(args)
         }
         Command::Token { command } => auth::token_command(command),
+        Command::Healthcheck { bind, timeout_s } => {
+            net::healthcheck(bind, std::time::Duration::from_secs(timeout_s.max(1)))
+        }
         Command::Run {
             scenario,
             out,

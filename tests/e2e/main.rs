@@ -5,6 +5,7 @@
 //! `ROCKCUT_E2E_STRICT=1`, which makes them fail.
 mod harness;
 mod lifecycle;
+mod http_safety;
 mod safety;
 
 use harness::*;

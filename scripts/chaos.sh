@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Crash anywhere: 3 jobs of small scenes in flight on a 2-worker server, 20
-# `kill -9` of the server at random moments (every 4th restart instead has the
-# server abort itself after finishing step 1, 2 or 3 of a job, through
-# ROCKCUT_CRASH_AT_FINISH_STEP, since a random kill rarely lands there), a
-# restart after each; then every job must end `succeeded` exactly once, with
+# `kill -9` of the server at random moments, a restart after each. A random
+# kill rarely lands in the short windows, so every 4th restart instead has the
+# server abort itself after finishing step 1, 2 or 3 of a job
+# (ROCKCUT_CRASH_AT_FINISH_STEP), and every 4th + 2 in the middle of its K-th
+# checkpoint, K random in 1..6 (ROCKCUT_CRASH_AT_CHECKPOINT); then every job must end `succeeded` exactly once, with
 # forces.csv byte-identical to an uninterrupted `rockcut-server run` and its
 # MCAP holding as many snapshots. Loopback only, bounded (a few minutes).
 #
@@ -70,6 +71,11 @@ for i in $(seq "$KILLS"); do
     # It aborts itself when a job finishes; else (no job left to finish) kill it.
     for _ in $(seq 60); do kill -0 "$PID" 2>/dev/null || break; sleep 0.1; done
     if kill -0 "$PID" 2>/dev/null; then what="no-finish"; else what="finishing-$step"; fi
+  elif (( i % 4 == 2 )); then
+    kill -9 "$PID" 2>/dev/null || true; wait "$PID" 2>/dev/null || true
+    start "ROCKCUT_CRASH_AT_CHECKPOINT=$(( RANDOM % 6 + 1 ))"
+    for _ in $(seq 60); do kill -0 "$PID" 2>/dev/null || break; sleep 0.1; done
+    if kill -0 "$PID" 2>/dev/null; then what="no-checkpoint"; else what="checkpointing"; fi
   else
     sleep "0.$(( RANDOM % 9 + 1 ))$(( RANDOM % 10 ))"
     what="$(phase)"

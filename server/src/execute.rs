@@ -69,6 +69,9 @@ pub trait Hooks {
     fn finishing(&mut self, _step: u32) -> Result<(), Error> {
         Ok(())
     }
+    /// A checkpoint is in the MCAP but not yet in `checkpoint.bin` (a crash
+    /// point the chaos script injects).
+    fn checkpoint_half_written(&mut self) {}
 }
 
 #[derive(Debug)]
@@ -151,6 +154,7 @@ impl Recorder<'_> {
         let mcap = self.files.mcap_partial();
         at(&mcap, self.mcap.checkpoint(sim.time_s, sim.step, &bytes))?;
         at(&mcap, self.mcap.sync())?;
+        self.hooks.checkpoint_half_written();
         at(
             &self.files.checkpoint(),
             write_atomic(&self.files.checkpoint(), &bytes),

@@ -725,6 +725,13 @@ impl Hooks for JobHooks<'_> {
 
     /// `ROCKCUT_CRASH_AT_FINISH_STEP=K` aborts the process after finishing step
     /// K (a crash injected for the e2e tests and `scripts/chaos.sh`).
+    fn checkpoint_half_written(&mut self) {
+        if crash_at_checkpoint() {
+            tracing::warn!("job {}: ROCKCUT_CRASH_AT_CHECKPOINT: aborting", self.job.id);
+            std::process::abort();
+        }
+    }
+
     fn finishing(&mut self, step: u32) -> Result<(), crate::snapshots::Error> {
         if crash_at_finish_step() == Some(step) {
             tracing::warn!(
@@ -735,6 +742,19 @@ impl Hooks for JobHooks<'_> {
         }
         Ok(())
     }
+}
+
+/// `ROCKCUT_CRASH_AT_CHECKPOINT=K`: abort at the K-th checkpoint this process
+/// takes, between its MCAP message and `checkpoint.bin` (for `scripts/chaos.sh`).
+fn crash_at_checkpoint() -> bool {
+    static AT: std::sync::OnceLock<Option<u64>> = std::sync::OnceLock::new();
+    static TAKEN: AtomicU64 = AtomicU64::new(0);
+    let at = *AT.get_or_init(|| {
+        std::env::var("ROCKCUT_CRASH_AT_CHECKPOINT")
+            .ok()
+            .and_then(|v| v.parse().ok())
+    });
+    at.is_some_and(|k| TAKEN.fetch_add(1, Ordering::SeqCst) + 1 == k)
 }
 
 fn crash_at_finish_step() -> Option<u32> {

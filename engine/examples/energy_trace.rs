@@ -94,7 +94,7 @@ fn dump_tool_contacts(sim: &rockcut_engine::Simulation) {
             sim.step,
             tool.name,
             tool.candidates.len(),
-            sim.rebuilds
+            sim.neighbours.rebuilds
         );
         let inv = tool.rotation.inverse();
         for &(i, t) in &tool.candidates {

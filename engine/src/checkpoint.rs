@@ -88,9 +88,9 @@ impl Simulation {
             removed: self.removed,
             removed_volume_m3: self.removed_volume_m3,
             probe: self.probe.clone(),
-            particle_travel: self.particle_travel,
-            tool_travel: self.tool_travel,
-            needs_rebuild: self.needs_rebuild,
+            particle_travel: self.neighbours.particle_travel,
+            tool_travel: self.neighbours.tool_travel,
+            needs_rebuild: self.neighbours.needs_rebuild,
             fem_u: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.u.clone()),
             fem_v: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.v.clone()),
             coupling_lambda: self
@@ -189,9 +189,9 @@ impl Simulation {
         self.removed = c.removed;
         self.removed_volume_m3 = c.removed_volume_m3;
         self.probe = c.probe;
-        self.particle_travel = c.particle_travel;
-        self.tool_travel = c.tool_travel;
-        self.needs_rebuild = c.needs_rebuild;
+        self.neighbours.particle_travel = c.particle_travel;
+        self.neighbours.tool_travel = c.tool_travel;
+        self.neighbours.needs_rebuild = c.needs_rebuild;
         if let Some(h) = &mut self.hybrid {
             h.fem.u = c.fem_u;
             h.fem.v = c.fem_v;

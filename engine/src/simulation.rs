@@ -5,14 +5,15 @@
 //! no bonds, no contacts, no tools means none of those stages run or allocate.
 use crate::bonds::Bonds;
 use crate::contacts::Contacts;
-use crate::energy::EnergyLedger;
+use crate::energy::{EnergyLedger, StageEnergy, StageFlows};
 use crate::error::EngineError;
 use crate::integrate::{integrate, IntegrateSums, Integration};
-use crate::neighbors::{verlet_pairs, CellGrid};
-use crate::particles::{Motion, Particles, Vec3};
+use crate::particles::{Particles, Vec3};
 use crate::recorder::ForceRecorder;
+pub use crate::removal::Removal;
+use crate::removal::{self, Store};
+use crate::stages::{self, timed, NeighbourState};
 use crate::tools::Tool;
-use std::time::Instant;
 
 /// Integration and monitoring parameters, validated once when the scene is built.
 #[derive(Clone, Debug, PartialEq)]
@@ -47,14 +48,6 @@ pub struct Damper {
     pub c_tangential: f64,
 }
 
-/// Energy booked by one particle removal, J: its kinetic energy, and the strain
-/// energy its contacts and bonds held.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Removal {
-    pub kinetic_j: f64,
-    pub held_j: f64,
-}
-
 /// Wall time spent in each stage, s.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StageTimers {
@@ -80,7 +73,6 @@ pub struct Simulation {
     pub energy: EnergyLedger,
     pub recorder: ForceRecorder,
     pub timers: StageTimers,
-    pub rebuilds: u64,
     pub removed: usize,
     /// Volume of the particles removed by absorbing tools, m³.
     pub removed_volume_m3: f64,
@@ -92,16 +84,9 @@ pub struct Simulation {
     pub probe: Option<crate::scenes::lab::LabProbe>,
     /// The FE subdomain and its coupling (hybrid scenes); None builds and runs none of it.
     pub hybrid: Option<Box<crate::coupling::Hybrid>>,
-    /// Bound on how far any particle (tool surface) moved since the last rebuild, m.
-    pub(crate) particle_travel: f64,
-    pub(crate) tool_travel: f64,
-    pub needs_rebuild: bool,
-    grid: CellGrid,
+    /// The Verlet lists' grid, travel since their build and rebuild count.
+    pub neighbours: NeighbourState,
     chunk_sums: Vec<IntegrateSums>,
-}
-
-fn secs(t: Instant) -> f64 {
-    t.elapsed().as_secs_f64()
 }
 
 impl Simulation {
@@ -124,208 +109,173 @@ impl Simulation {
             energy: EnergyLedger::default(),
             recorder: ForceRecorder::new(n_tools),
             timers: StageTimers::default(),
-            rebuilds: 0,
             removed: 0,
             removed_volume_m3: 0.0,
             dampers: Vec::new(),
             scene_outputs: Default::default(),
             probe: None,
             hybrid: None,
-            particle_travel: 0.0,
-            tool_travel: 0.0,
-            needs_rebuild: true,
-            grid: CellGrid::default(),
+            neighbours: NeighbourState {
+                needs_rebuild: true,
+                ..Default::default()
+            },
             chunk_sums: Vec::new(),
         }
     }
 
-    fn needs_neighbours(&self) -> bool {
-        self.contacts.is_some() || !self.tools.is_empty()
-    }
-
-    /// Rebuild the Verlet list and the tool candidates.
-    fn rebuild_neighbours(&mut self) {
-        let skin = self.settings.skin;
-        let reach = 2.0 * self.particles.max_radius() + skin;
-        self.grid = CellGrid::build(&self.particles, reach);
-        if let Some(c) = &mut self.contacts {
-            let pairs = verlet_pairs(&self.particles, &self.grid, skin);
-            c.rebuild(&pairs, self.bonds.as_ref());
-        }
-        for t in &mut self.tools {
-            t.rebuild(&self.particles, &self.grid, skin);
-        }
-        self.particle_travel = 0.0;
-        self.tool_travel = 0.0;
-        self.needs_rebuild = false;
-        self.rebuilds += 1;
-    }
-
-    /// Advance one time step.
+    /// Advance one time step: the stages in their fixed order, each timed, their
+    /// energy booked once in [`Self::monitors`].
     pub fn step(&mut self) -> Result<(), EngineError> {
-        let dt = self.settings.dt;
-        let check = self.step % self.settings.energy_interval == 0;
-        let flows_before = self.energy.flows();
-        for t in &self.tools {
-            if let Some(ring) = &t.ring {
-                ring.place(
-                    &mut self.particles,
-                    &t.position,
-                    &t.rotation,
-                    &t.velocity,
-                    &t.angular_velocity,
-                );
-            }
-        }
+        let mut timers = std::mem::take(&mut self.timers);
+        let result = self.run_stages(&mut timers);
+        self.timers = timers;
+        result
+    }
 
-        if self.needs_neighbours() {
-            let t = Instant::now();
-            let skin = self.settings.skin;
-            if self.needs_rebuild
-                || 2.0 * self.particle_travel > skin
-                || self.particle_travel + self.tool_travel > skin
-            {
-                self.rebuild_neighbours();
-            }
-            self.timers.neighbours_s += secs(t);
-        }
-
+    fn run_stages(&mut self, timers: &mut StageTimers) -> Result<(), EngineError> {
+        let (dt, check) = (
+            self.settings.dt,
+            self.step % self.settings.energy_interval == 0,
+        );
         // Shear increments use the velocity that moved the particles to x(t); at
         // the very first step nothing has moved yet, so there is no increment.
         let dt_slip = if self.step == 0 { 0.0 } else { dt };
-        let mut bond_strain = 0.0;
+        let mut e = StageEnergy::default();
+        stages::place_ring_spheres(&mut self.particles, &self.tools);
+        if self.contacts.is_some() || !self.tools.is_empty() {
+            timed(&mut timers.neighbours_s, || self.refresh_neighbours());
+        }
         if let Some(b) = &mut self.bonds {
-            let t = Instant::now();
-            let (breaks, strain) = b.compute(&self.particles, dt_slip, check);
-            bond_strain = strain;
-            if breaks > 0 {
-                let first = b.events.len();
-                let pairs = b.collect_breaks(&self.particles, self.time_s, dt_slip);
-                self.energy.break_released_j +=
-                    b.events[first..].iter().map(|e| e.released_j).sum::<f64>();
-                if let Some(c) = &mut self.contacts {
-                    // A bond that breaks while its spheres overlap hands them to the
-                    // contact law, which starts with strain of its own: not a loss.
-                    for &(i, j) in &pairs {
-                        let p = &self.particles;
-                        let (i, j) = (i as usize, j as usize);
-                        let reach = p.radius[i] + p.radius[j];
-                        let overlap = reach - (p.pos[j] - p.pos[i]).norm();
-                        if overlap > 0.0 {
-                            let r_eff = p.radius[i] * p.radius[j] / reach;
-                            self.energy.break_released_j -=
-                                c.law.stored_energy(overlap, r_eff, &Vec3::zeros());
-                        }
-                    }
-                    c.add_pairs(&pairs);
-                }
-            }
-            self.timers.bonds_s += secs(t);
+            let (c, p) = (self.contacts.as_mut(), &self.particles);
+            e += timed(&mut timers.bonds_s, || {
+                stages::bond_forces(b, c, p, self.time_s, dt_slip, check)
+            });
         }
-
-        let mut contact_strain = 0.0;
         if let Some(c) = &mut self.contacts {
-            let t = Instant::now();
-            let s = c.compute(&self.particles, dt_slip);
-            contact_strain = s.strain_j;
-            self.energy.friction_j += s.friction_j;
-            self.energy.damping_j += s.damping_j;
-            self.timers.contacts_s += secs(t);
+            e += timed(&mut timers.contacts_s, || {
+                stages::contact_forces(c, &self.particles, dt_slip)
+            });
         }
-
-        let external = !self.tools.is_empty() || !self.dampers.is_empty() || self.hybrid.is_some();
+        let external = self.has_external_loads();
         if external {
-            self.particles.force.fill(Vec3::zeros());
-            self.particles.torque.fill(Vec3::zeros());
-            for d in &self.dampers {
-                let i = d.particle as usize;
-                let v = self.particles.vel[i];
-                let vn = d.normal * d.normal.dot(&v);
-                let f = -vn * d.c_normal - (v - vn) * d.c_tangential;
-                self.particles.force[i] += f;
-                self.energy.damping_j -= f.dot(&v) * dt;
-            }
+            stages::clear_external_loads(&mut self.particles);
+            e += stages::boundary_dampers(&mut self.particles, &self.dampers, dt);
         }
         if let Some(h) = &mut self.hybrid {
-            let t = Instant::now();
-            h.apply_constraint_forces(&mut self.particles, check);
-            self.timers.fem_s += secs(t);
+            timed(&mut timers.fem_s, || {
+                stages::coupling_forces(h, &mut self.particles, check)
+            });
         }
         if !self.tools.is_empty() {
-            let t = Instant::now();
-            let mut worn_out = Vec::new();
-            for tool in &mut self.tools {
-                let s = tool.compute(&mut self.particles, dt_slip);
-                self.energy.tool_work_j += s.work_j;
-                self.energy.friction_j += s.friction_j;
-                self.energy.damping_j += s.damping_j;
-                contact_strain += s.strain_j;
-                if let (Some(ring), Some(c)) = (&mut tool.ring, &self.contacts) {
-                    // The spheres' work on the rock is booked as boundary work by
-                    // the integrator (they are prescribed particles).
-                    let loads = ring.loads_and_wear(&self.particles, c, &tool.position, dt_slip);
-                    tool.force = loads.force;
-                    tool.torque = loads.torque;
-                    ring.removed += loads.worn_out.len();
-                    worn_out.extend(loads.worn_out);
-                }
-            }
-            for i in worn_out {
-                contact_strain -= self.remove_particle(i as usize).held_j;
-            }
-            // The strain a removed particle held is booked as removed; take it out
-            // of this step's measurement so that it is not counted twice.
-            contact_strain -= self.remove_absorbed();
-            self.timers.tools_s += secs(t);
+            e += timed(&mut timers.tools_s, || self.tools_and_removals(dt_slip));
         }
+        let sums = timed(&mut timers.integrate_s, || self.integrate(external, check));
+        let fe = self.hybrid.as_mut().map(|h| {
+            timed(&mut timers.fem_s, || {
+                stages::fe_step(h, &mut self.particles, dt, check)
+            })
+        });
+        timed(&mut timers.monitors_s, || {
+            self.monitors(&sums, fe, e, check)
+        })
+    }
 
-        let t = Instant::now();
-        let sums = integrate(
-            &mut self.particles,
-            &Integration {
-                bonds: self.bonds.as_ref(),
-                contacts: self.contacts.as_ref(),
-                dt,
-                gravity: self.settings.gravity,
-                local_damping: self.settings.local_damping,
-                domain: self.settings.domain,
-                external,
-                measure_kinetic: check,
-            },
-            &mut self.chunk_sums,
+    /// Rebuild the Verlet list and the tool candidates if they may be stale.
+    fn refresh_neighbours(&mut self) {
+        stages::refresh_neighbours(
+            &mut self.neighbours,
+            &self.particles,
+            self.bonds.as_ref(),
+            self.contacts.as_mut(),
+            &mut self.tools,
+            self.settings.skin,
         );
-        self.timers.integrate_s += secs(t);
+    }
 
-        // The FE side moves from u(t) with the forces at t; a Lagrange coupling
-        // then corrects both sides' velocities at t + dt/2.
-        let mut fem_stored = 0.0;
+    /// Tools, dampers and the FE tie put loads into `Particles::force`/`torque`.
+    fn has_external_loads(&self) -> bool {
+        !self.tools.is_empty() || !self.dampers.is_empty() || self.hybrid.is_some()
+    }
+
+    /// The particle store and its interaction lists, for a removal.
+    fn store(&mut self) -> Store<'_> {
+        Store {
+            particles: &mut self.particles,
+            bonds: self.bonds.as_mut(),
+            contacts: self.contacts.as_mut(),
+            tools: &mut self.tools,
+            removed: &mut self.removed,
+            removed_volume_m3: &mut self.removed_volume_m3,
+            time_s: self.time_s,
+        }
+    }
+
+    /// Tool forces, then the removal rules that follow from them (worn-out ring
+    /// spheres, bond-free particles touching an absorbing tool).
+    fn tools_and_removals(&mut self, dt_slip: f64) -> StageEnergy {
+        let contacts = self.contacts.as_ref();
+        let t = stages::tool_forces(&mut self.particles, &mut self.tools, contacts, dt_slip);
+        let mut e = t.energy;
+        e += removal::remove_worn_out(&mut self.store(), &t.worn_out);
+        e += removal::remove_absorbed(&mut self.store());
+        e
+    }
+
+    fn integrate(&mut self, external: bool, measure_kinetic: bool) -> IntegrateSums {
+        let cfg = Integration {
+            bonds: self.bonds.as_ref(),
+            contacts: self.contacts.as_ref(),
+            dt: self.settings.dt,
+            gravity: self.settings.gravity,
+            local_damping: self.settings.local_damping,
+            domain: self.settings.domain,
+            external,
+            measure_kinetic,
+        };
+        integrate(&mut self.particles, &cfg, &mut self.chunk_sums)
+    }
+
+    /// Stage 9, monitors: non-finite and runaway velocities stop the run; tools
+    /// advance; escaped particles are removed; the step's energy is booked and,
+    /// at check steps, the balance closed.
+    fn monitors(
+        &mut self,
+        sums: &IntegrateSums,
+        fe: Option<stages::FeStage>,
+        mut e: StageEnergy,
+        check: bool,
+    ) -> Result<(), EngineError> {
+        let dt = self.settings.dt;
         let mut coupling_travel = 0.0;
-        if let Some(h) = &mut self.hybrid {
-            let t = Instant::now();
-            let s = h.step_fem(&mut self.particles, dt, check);
-            self.energy.damping_j += s.fem.damping_j;
-            self.energy.boundary_work_j += s.fem.boundary_work_j;
-            fem_stored =
-                s.fem.kinetic_j + s.fem.strain_j + s.coupling_strain_j + s.kinetic_correction_j;
-            coupling_travel = s.max_dv * dt;
-            if check {
-                self.energy.fem_kinetic_j = s.fem.kinetic_j;
-                self.energy.fem_strain_j = s.fem.strain_j;
-                self.energy.coupling_strain_j = s.coupling_strain_j;
-            }
-            self.timers.fem_s += secs(t);
-            if let Some(a) = s.fem.first_bad {
+        if let Some(fe) = &fe {
+            e += fe.energy;
+            coupling_travel = fe.coupling_travel_m;
+            if let Some(a) = fe.first_bad {
                 return Err(self.unstable(0, format!("non-finite velocity at FE node {a}")));
             }
         }
-
-        let t = Instant::now();
-        self.energy.damping_j += sums.damping_j;
-        for tool in &self.tools {
-            self.energy.damping_j += tool.dashpot_correction(&self.particles, dt);
+        e += stages::integration_energy(sums);
+        e += stages::tool_dashpot_corrections(&self.particles, &self.tools, dt);
+        let max_speed = self.check_velocities(sums)?;
+        self.neighbours.particle_travel += max_speed * dt + coupling_travel;
+        self.neighbours.tool_travel += stages::advance_tools(&mut self.tools, dt);
+        if sums.escaped > 0 {
+            // Removed after this step's measurement: its kinetic energy too was counted.
+            let domain = self.settings.domain;
+            e += removal::remove_escaped(&mut self.store(), domain);
         }
-        self.energy.gravity_work_j += sums.gravity_j;
-        self.energy.boundary_work_j += sums.boundary_j;
+        self.recorder.accumulate(&self.tools);
+        self.energy.book(&e.flows);
+        if check {
+            self.close_books(&e, fe.as_ref())?;
+        }
+        self.time_s += dt;
+        self.step += 1;
+        Ok(())
+    }
+
+    /// NaN/∞ and runaway speed stop the run naming the particle; returns the largest speed, m/s.
+    fn check_velocities(&self, sums: &IntegrateSums) -> Result<f64, EngineError> {
         if let Some(i) = sums.first_bad {
             return Err(self.unstable(i, "non-finite velocity (NaN or infinity)".into()));
         }
@@ -340,44 +290,31 @@ impl Simulation {
                 ),
             ));
         }
-        self.particle_travel += max_speed * dt + coupling_travel;
-        let tool_motion = self
-            .tools
-            .iter()
-            .map(|t| t.max_step_motion(dt))
-            .fold(0.0, f64::max);
-        self.tool_travel += tool_motion;
-        for tool in &mut self.tools {
-            tool.advance(dt);
+        Ok(max_speed)
+    }
+
+    /// Close the energy balance at a check step; an imbalance above the limit stops the run.
+    fn close_books(
+        &mut self,
+        e: &StageEnergy,
+        fe: Option<&stages::FeStage>,
+    ) -> Result<(), EngineError> {
+        if let Some(fe) = fe {
+            self.energy.fem_kinetic_j = fe.fem_kinetic_j;
+            self.energy.fem_strain_j = fe.fem_strain_j;
+            self.energy.coupling_strain_j = fe.coupling_strain_j;
         }
-        if sums.escaped > 0 {
-            // Removed after this step's measurement: its kinetic energy too was counted.
-            contact_strain -= self.remove_escaped();
+        let error = self.energy.check(&e.stored, &e.flows).error;
+        if error > self.settings.energy_error_limit {
+            let i = self.fastest_particle();
+            return Err(self.unstable(
+                i,
+                format!(
+                    "energy balance error {error:.3e} exceeds the limit {:.3e} (runaway energy; fastest particle named)",
+                    self.settings.energy_error_limit
+                ),
+            ));
         }
-        self.recorder.accumulate(&self.tools);
-        if check {
-            let report = self.energy.check(
-                sums.kinetic_j,
-                bond_strain,
-                contact_strain,
-                fem_stored,
-                flows_before,
-            );
-            let error = report.error;
-            if error > self.settings.energy_error_limit {
-                let i = self.fastest_particle();
-                return Err(self.unstable(
-                    i,
-                    format!(
-                        "energy balance error {error:.3e} exceeds the limit {:.3e} (runaway energy; fastest particle named)",
-                        self.settings.energy_error_limit
-                    ),
-                ));
-            }
-        }
-        self.time_s += dt;
-        self.step += 1;
-        self.timers.monitors_s += secs(t);
         Ok(())
     }
 
@@ -404,30 +341,6 @@ impl Simulation {
         best.0
     }
 
-    /// The seed's TBM rule: a particle touching an absorbing tool with no intact bond is removed.
-    /// Returns the contact strain energy the removed particles held, J.
-    fn remove_absorbed(&mut self) -> f64 {
-        let mut doomed = Vec::new();
-        for t in &self.tools {
-            for &i in &t.touching {
-                let i = i as usize;
-                let free = self.bonds.as_ref().is_none_or(|b| b.intact_on(i) == 0);
-                if free && self.particles.motion[i] == Motion::Free {
-                    doomed.push(i);
-                }
-            }
-        }
-        doomed.sort_unstable();
-        doomed.dedup();
-        let mut held = 0.0;
-        for i in doomed {
-            self.removed_volume_m3 +=
-                4.0 / 3.0 * std::f64::consts::PI * self.particles.radius[i].powi(3);
-            held += self.remove_particle(i).held_j;
-        }
-        held
-    }
-
     /// Let every wearing tool's surface recede by the wear booked so far. The
     /// contact strain the receding surface lets go of is booked as worn.
     pub fn apply_wear(&mut self) {
@@ -440,67 +353,20 @@ impl Simulation {
                 w.recede(&mut t.mesh);
             }
             t.mesh_changed();
-            self.energy.worn_j += before - t.stored_energy(&self.particles);
+            let worn_j = before - t.stored_energy(&self.particles);
+            self.energy.book(&StageFlows {
+                worn_j,
+                ..Default::default()
+            });
         }
     }
 
-    /// Remove free particles whose centre left the domain (their kinetic energy is booked).
-    /// Returns the energy booked for them (kinetic and held), J.
-    fn remove_escaped(&mut self) -> f64 {
-        let Some((lo, hi)) = self.settings.domain else {
-            return 0.0;
-        };
-        let mut held = 0.0;
-        for i in 0..self.particles.len() {
-            let x = self.particles.pos[i];
-            let inside = (0..3).all(|k| x[k] >= lo[k] && x[k] <= hi[k]);
-            if inside || self.particles.motion[i] != Motion::Free {
-                continue;
-            }
-            let booked = self.remove_particle(i);
-            held += booked.kinetic_j + booked.held_j;
-        }
-        held
-    }
-
-    /// Take particle i out of the simulation: its bonds break, its kinetic energy
-    /// and the strain energy of its contacts are booked as removed, what its bonds
-    /// held as released. Returns what was booked, so that a step that measured
-    /// it already can leave it out.
+    /// Take particle i out of the simulation (see [`removal::remove_particle`]),
+    /// booking its energy. Returns what was booked.
     pub fn remove_particle(&mut self, i: usize) -> Removal {
-        let p = &mut self.particles;
-        // Prescribed particles (boundaries, tool spheres) carry no kinetic energy in the books.
-        let kinetic_j = if p.motion[i] == Motion::Free {
-            0.5 * p.mass[i] * p.vel[i].norm_squared()
-                + 0.5 * p.moment_of_inertia(i) * p.omega[i].norm_squared()
-        } else {
-            0.0
-        };
-        self.energy.removed_j += kinetic_j;
-        let mut held = 0.0;
-        if let Some(c) = &mut self.contacts {
-            held += c.release_particle(i, p);
-        }
-        for t in &mut self.tools {
-            held += t.release_particle(i as u32);
-        }
-        self.energy.removed_j += held;
-        if let Some(b) = &mut self.bonds {
-            let row: Vec<u32> = b.adjacency.row(i).to_vec();
-            for e in row {
-                let before = b.events.len();
-                b.force_break((e >> 1) as usize, p, self.time_s);
-                let released = b.events[before..].iter().map(|e| e.released_j).sum::<f64>();
-                self.energy.break_released_j += released;
-                held += released;
-            }
-        }
-        p.remove(i);
-        self.removed += 1;
-        Removal {
-            kinetic_j,
-            held_j: held,
-        }
+        let r = removal::remove_particle(&mut self.store(), i);
+        self.energy.book(&r.flows);
+        r
     }
 
     /// Number of particles (all, removed included).

@@ -15,7 +15,7 @@ fn a_bonded_scene_without_contacts_or_tools_builds_no_neighbour_search() {
     }
     assert!(sim.contacts.is_none() && sim.tools.is_empty());
     assert_eq!(
-        sim.rebuilds, 0,
+        sim.neighbours.rebuilds, 0,
         "no contacts, no tools: the grid must never be built"
     );
     assert_eq!(sim.timers.tools_s, 0.0);
@@ -32,7 +32,7 @@ fn a_granular_scene_without_bonds_allocates_no_bond_store() {
     let mut sim = rockcut_engine::build(&s).unwrap().sim;
     sim.step().unwrap();
     assert!(sim.bonds.is_none());
-    assert_eq!(sim.rebuilds, 1);
+    assert_eq!(sim.neighbours.rebuilds, 1);
 }
 
 #[test]

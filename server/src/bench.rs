@@ -145,7 +145,7 @@ pub fn run(args: &BenchArgs) -> Result<serde_json::Value, String> {
         // One warm-up step builds the neighbour lists; it is not timed.
         sim.step().map_err(|e| e.to_string())?;
         sim.timers = Default::default();
-        let rebuilds0 = sim.rebuilds;
+        let rebuilds0 = sim.neighbours.rebuilds;
         let t = Instant::now();
         for _ in 0..args.steps {
             sim.step().map_err(|e| e.to_string())?;
@@ -168,7 +168,7 @@ pub fn run(args: &BenchArgs) -> Result<serde_json::Value, String> {
             "critical_step_s": built.info.critical_step_s,
             "solid_fraction": built.info.solid_fraction,
             "mean_coordination": built.info.mean_coordination,
-            "neighbour_rebuilds": sim.rebuilds - rebuilds0,
+            "neighbour_rebuilds": sim.neighbours.rebuilds - rebuilds0,
             "build_s": build_s,
             "energy_error": sim.energy.last.error,
             "stage_s": stage_seconds(&sim.timers),

@@ -316,7 +316,7 @@ pub(crate) fn linear_with(
                 limit_fraction: ring.wear_limit_fraction,
                 removed: 0,
             });
-            sim.needs_rebuild = true;
+            sim.neighbours.needs_rebuild = true;
         }
         (None, Some(w)) => {
             let tool = &mut sim.tools[0];

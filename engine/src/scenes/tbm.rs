@@ -101,7 +101,7 @@ pub fn build(s: &TbmScene, scenario: &Scenario) -> Result<BuiltScene, EngineErro
         axes: ["axial".into(), "x".into(), "y".into()],
         basis: [Vec3::z(), Vec3::x(), Vec3::y()],
     });
-    sim.needs_rebuild = true;
+    sim.neighbours.needs_rebuild = true;
     sim.scene_outputs
         .insert("time_scaling".into(), s.time_scaling);
     sim.scene_outputs.insert(

@@ -32,7 +32,7 @@ fn main() {
             dump_tool_contacts(sim);
         }
         sim.step().expect("step");
-        if sim.step % built.plan.force_every == 0 {
+        if sim.step % built.plan.wear_every == 0 {
             sim.apply_wear();
         }
         let r = &sim.energy.last;

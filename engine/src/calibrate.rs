@@ -236,6 +236,8 @@ fn scenario(scene: Scene) -> Scenario {
             snapshot_interval_s: 0.0,
             energy_interval_steps: 100,
             energy_error_limit: 0.5,
+            wear_interval_s: None,
+            lab_sample_interval_s: None,
         },
     }
 }
@@ -307,7 +309,7 @@ impl Lab<'_> {
         built: &mut crate::scene::BuiltScene,
         t0: Instant,
     ) -> Result<LabTestResult, EngineError> {
-        built.plan.force_every = (built.plan.total_steps / 500).max(1);
+        built.plan.probe_every = (built.plan.total_steps / 500).max(1);
         if let Some(p) = &mut built.sim.probe {
             p.drop_fraction = DROP;
         }

@@ -7,13 +7,25 @@ use rockcut_proto::{ForceSample, NaturalLoads, RunSpec, RunSummary, ToolSummary}
 use std::time::Instant;
 
 /// Step counts derived from a [`RunSpec`] and the time step (counts, not times,
-/// so a resumed run samples at exactly the same steps).
+/// so a resumed run samples at exactly the same steps). Output (`force_every`,
+/// `snapshot_every`) only feeds the observer; every action that changes the
+/// state has its own count, so output settings never change the physics.
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct RunPlan {
     pub total_steps: u64,
     pub force_every: u64,
     /// 0: a snapshot only at the start and the end.
     pub snapshot_every: u64,
+    /// Worn tool surfaces recede every this many steps.
+    #[serde(default = "one")]
+    pub wear_every: u64,
+    /// A lab probe samples (and tests its stop criterion) every this many steps.
+    #[serde(default = "one")]
+    pub probe_every: u64,
+}
+
+fn one() -> u64 {
+    1
 }
 
 impl RunPlan {
@@ -27,6 +39,8 @@ impl RunPlan {
             } else {
                 0
             },
+            wear_every: steps(run.wear_interval()),
+            probe_every: steps(run.lab_sample_interval()),
         }
     }
 }
@@ -38,47 +52,97 @@ pub enum RunEnd {
     Stopped,
 }
 
+/// Longest wall time between two [`Observer::should_stop`] calls, s (half the
+/// 0.5 s the server promises, so a slow step does not break the promise).
+pub const STOP_CHECK_WALL_S: f64 = 0.25;
+/// Steps between two looks at the clock (an `Instant::now` is ~25 ns; a step ≥ 1 µs).
+const CLOCK_EVERY_STEPS: u64 = 16;
+
+/// When to ask the observer whether to stop: on wall time, whatever the output settings.
+pub struct StopClock {
+    last: Instant,
+    wall_s: f64,
+}
+
+impl StopClock {
+    pub fn new(wall_s: f64) -> StopClock {
+        StopClock {
+            last: Instant::now(),
+            wall_s,
+        }
+    }
+
+    /// True (and restart the clock) once `wall_s` passed; looks at the clock every few steps.
+    pub fn due(&mut self, step: u64) -> bool {
+        if step % CLOCK_EVERY_STEPS != 0 || self.last.elapsed().as_secs_f64() < self.wall_s {
+            return false;
+        }
+        self.last = Instant::now();
+        true
+    }
+}
+
 impl Simulation {
-    /// Step until `plan.total_steps`, or until the observer asks to stop.
+    /// Step until `plan.total_steps`, or until the observer asks to stop (asked
+    /// after every force sample and at least every [`STOP_CHECK_WALL_S`] of wall time).
     pub fn run(&mut self, plan: &RunPlan, obs: &mut dyn Observer) -> Result<RunEnd, EngineError> {
         if self.step == 0 {
             obs.snapshot(self);
         }
+        let mut clock = StopClock::new(STOP_CHECK_WALL_S);
         while self.step < plan.total_steps {
             self.step()?;
             let last = self.step == plan.total_steps;
-            let mut probe_done = false;
-            if self.step % plan.force_every == 0 || last {
-                let samples = self.force_samples();
-                obs.forces(&samples);
-                self.apply_wear();
-                if let Some(mut probe) = self.probe.take() {
-                    probe.sample(self);
-                    probe_done = probe.finished();
-                    self.probe = Some(probe);
-                }
-            }
-            let last = last || probe_done;
-            if (plan.snapshot_every > 0 && self.step % plan.snapshot_every == 0) || last {
-                obs.snapshot(self);
-            }
-            if self.step % self.settings.energy_interval == 0 || last {
-                obs.progress(&Progress {
-                    step: self.step,
-                    total_steps: plan.total_steps,
-                    time_s: self.time_s,
-                    energy_error: self.energy.last.error,
-                    bonds_broken: self.bonds_broken(),
-                });
-            }
+            let probe_done = self.scheduled_actions(plan, last);
+            let sampled = self.report(plan, obs, last || probe_done);
             if probe_done {
                 break;
             }
-            if !last && self.step % plan.force_every == 0 && obs.should_stop(self) {
+            if !last && (sampled || clock.due(self.step)) && obs.should_stop(self) {
                 return Ok(RunEnd::Stopped);
             }
         }
         Ok(RunEnd::Finished)
+    }
+
+    /// The state-changing actions on their own intervals: wear recession and the
+    /// lab probe. Returns whether the probe finished (the test is over).
+    fn scheduled_actions(&mut self, plan: &RunPlan, last: bool) -> bool {
+        if self.step % plan.wear_every == 0 || last {
+            self.apply_wear();
+        }
+        let mut probe_done = false;
+        if self.step % plan.probe_every == 0 || last {
+            if let Some(mut probe) = self.probe.take() {
+                probe.sample(self);
+                probe_done = probe.finished();
+                self.probe = Some(probe);
+            }
+        }
+        probe_done
+    }
+
+    /// Output to the observer: force samples, snapshots, progress. Returns whether
+    /// a force sample was sent.
+    fn report(&mut self, plan: &RunPlan, obs: &mut dyn Observer, last: bool) -> bool {
+        let sampled = self.step % plan.force_every == 0 || last;
+        if sampled {
+            let samples = self.force_samples();
+            obs.forces(&samples);
+        }
+        if (plan.snapshot_every > 0 && self.step % plan.snapshot_every == 0) || last {
+            obs.snapshot(self);
+        }
+        if self.step % self.settings.energy_interval == 0 || last {
+            obs.progress(&Progress {
+                step: self.step,
+                total_steps: plan.total_steps,
+                time_s: self.time_s,
+                energy_error: self.energy.last.error,
+                bonds_broken: self.bonds_broken(),
+            });
+        }
+        sampled
     }
 
     fn force_samples(&mut self) -> Vec<ForceSample> {

@@ -117,6 +117,8 @@ fn lac_du_bonnet_reaches_e_and_ucs_within_5_percent_and_is_cached() {
             snapshot_interval_s: 0.0,
             energy_interval_steps: 100,
             energy_error_limit: 0.5,
+            wear_interval_s: None,
+            lab_sample_interval_s: None,
         },
     };
     let t = Instant::now();

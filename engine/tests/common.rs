@@ -51,6 +51,8 @@ pub fn bonded_block(n: usize, strength_pa: f64, v0: f64) -> Scenario {
             snapshot_interval_s: 0.0,
             energy_interval_steps: 100,
             energy_error_limit: 0.5,
+            wear_interval_s: None,
+            lab_sample_interval_s: None,
         },
     }
 }

@@ -45,6 +45,8 @@ fn run_spec(duration_s: f64) -> RunSpec {
         snapshot_interval_s: 0.0,
         energy_interval_steps: 100,
         energy_error_limit: 0.5,
+        wear_interval_s: None,
+        lab_sample_interval_s: None,
     }
 }
 

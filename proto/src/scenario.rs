@@ -313,6 +313,34 @@ pub struct RunSpec {
     /// A run whose relative energy imbalance exceeds this stops as unstable.
     #[serde(default = "default_energy_limit")]
     pub energy_error_limit: f64,
+    /// Interval at which worn tool surfaces recede by the wear booked so far, s
+    /// (scenes with `wear` on a meshed cutter); default [`DEFAULT_WEAR_INTERVAL_S`].
+    /// Independent of `force_interval_s`: output settings never change the physics.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wear_interval_s: Option<f64>,
+    /// Interval at which a lab test (UCS, Brazilian) samples its load curve and
+    /// tests its stop criterion, s; default `duration_s` / [`DEFAULT_LAB_SAMPLES`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lab_sample_interval_s: Option<f64>,
+}
+
+/// Default of [`RunSpec::wear_interval_s`], s (the shipped scenarios' force interval,
+/// at which wear receded before it had an interval of its own).
+pub const DEFAULT_WEAR_INTERVAL_S: f64 = 2e-5;
+/// Default number of lab-probe samples over a run's duration.
+pub const DEFAULT_LAB_SAMPLES: f64 = 1000.0;
+
+impl RunSpec {
+    /// [`Self::wear_interval_s`] or its default, s.
+    pub fn wear_interval(&self) -> f64 {
+        self.wear_interval_s.unwrap_or(DEFAULT_WEAR_INTERVAL_S)
+    }
+
+    /// [`Self::lab_sample_interval_s`] or its default, s.
+    pub fn lab_sample_interval(&self) -> f64 {
+        self.lab_sample_interval_s
+            .unwrap_or(self.duration_s / DEFAULT_LAB_SAMPLES)
+    }
 }
 
 fn one() -> f64 {

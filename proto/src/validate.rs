@@ -252,6 +252,12 @@ impl RunSpec {
             positive(&format!("{p}.time_step.fixed_s"), dt)?;
         }
         positive(&format!("{p}.force_interval_s"), self.force_interval_s)?;
+        if let Some(t) = self.wear_interval_s {
+            positive(&format!("{p}.wear_interval_s"), t)?;
+        }
+        if let Some(t) = self.lab_sample_interval_s {
+            positive(&format!("{p}.lab_sample_interval_s"), t)?;
+        }
         in_range(
             &format!("{p}.snapshot_interval_s"),
             self.snapshot_interval_s,
@@ -635,5 +641,41 @@ impl BrazilianScene {
         positive(&format!("{p}.platen_speed_m_s"), self.platen_speed_m_s)?;
         positive(&format!("{p}.max_displacement_m"), self.max_displacement_m)?;
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::*;
+
+    fn run() -> RunSpec {
+        RunSpec {
+            duration_s: 1e-3,
+            time_step: TimeStepSpec::default(),
+            force_interval_s: 1e-5,
+            snapshot_interval_s: 0.0,
+            energy_interval_steps: 100,
+            energy_error_limit: 0.5,
+            wear_interval_s: None,
+            lab_sample_interval_s: None,
+        }
+    }
+
+    #[test]
+    fn action_intervals_must_be_positive_and_name_their_field() {
+        assert!(run().validate("run").is_ok());
+        let mut r = run();
+        r.wear_interval_s = Some(0.0);
+        assert_eq!(r.validate("run").unwrap_err().field, "run.wear_interval_s");
+        let mut r = run();
+        r.lab_sample_interval_s = Some(f64::NAN);
+        let e = r.validate("run").unwrap_err();
+        assert_eq!(e.field, "run.lab_sample_interval_s");
+    }
+
+    #[test]
+    fn action_intervals_default_to_the_former_behaviour() {
+        assert_eq!(run().wear_interval(), DEFAULT_WEAR_INTERVAL_S);
+        assert_eq!(run().lab_sample_interval(), 1e-3 / DEFAULT_LAB_SAMPLES);
     }
 }

@@ -403,7 +403,7 @@ pub fn build_brazilian(
 }
 
 /// Step a built lab scene until its probe finishes or its plan ends, sampling
-/// the probe every `plan.force_every` steps (as the run loop does); returns the
+/// the probe every `plan.probe_every` steps (as the run loop does); returns the
 /// probe's result.
 pub fn run_lab(built: &mut BuiltScene) -> Result<LabTestResult, EngineError> {
     let plan = built.plan.clone();
@@ -417,7 +417,7 @@ pub fn run_lab(built: &mut BuiltScene) -> Result<LabTestResult, EngineError> {
     let out = (|| {
         while sim.step < plan.total_steps && !probe.finished() {
             sim.step()?;
-            if sim.step % plan.force_every == 0 || sim.step == plan.total_steps {
+            if sim.step % plan.probe_every == 0 || sim.step == plan.total_steps {
                 sim.recorder.take_interval();
                 probe.sample(sim);
             }

@@ -27,9 +27,10 @@
 //! Results are cached process-wide by (density, radii, target); calibrations run
 //! one at a time, so a concurrent request for the same input waits and reuses it.
 use crate::error::EngineError;
-use crate::packing::{pack, Packing, PackingSpec};
+use crate::packing::{pack_cancellable, Packing, PackingSpec};
 use crate::scene::region_of;
-use crate::scenes::lab::{build_brazilian, build_ucs, run_lab};
+use crate::scene::{never, Cancel};
+use crate::scenes::lab::{build_brazilian, build_ucs, run_lab_cancellable};
 use rockcut_proto::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -119,7 +120,16 @@ pub fn calibrated(
     rock: &RockMaterial,
     target: &MacroProperties,
 ) -> Result<(BondSpec, ContactSpec), EngineError> {
-    let r = calibrate_report(rock, target)?;
+    calibrated_cancellable(rock, target, &never)
+}
+
+/// [`calibrated`], abandoned with [`EngineError::Cancelled`] once `cancel` answers true.
+pub fn calibrated_cancellable(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+    cancel: Cancel,
+) -> Result<(BondSpec, ContactSpec), EngineError> {
+    let r = calibrate_report_cancellable(rock, target, cancel)?;
     Ok((r.bond, r.contact))
 }
 
@@ -127,6 +137,16 @@ pub fn calibrated(
 pub fn calibrate_report(
     rock: &RockMaterial,
     target: &MacroProperties,
+) -> Result<CalibrationReport, EngineError> {
+    calibrate_report_cancellable(rock, target, &never)
+}
+
+/// [`calibrate_report`], abandoned once `cancel` answers true (a cancelled
+/// calibration is not cached).
+pub fn calibrate_report_cancellable(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+    cancel: Cancel,
 ) -> Result<CalibrationReport, EngineError> {
     let key = cache_key(rock, target);
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
@@ -144,7 +164,7 @@ pub fn calibrate_report(
     if let Some(r) = lookup() {
         return Ok(r);
     }
-    let report = run_calibration(rock, target)?;
+    let report = run_calibration(rock, target, cancel)?;
     cache
         .lock()
         .unwrap_or_else(|e| e.into_inner())
@@ -199,6 +219,7 @@ struct Lab<'a> {
     ucs_packing: Packing,
     disc_packing: Packing,
     log: Vec<CalibrationStep>,
+    cancel: Cancel<'a>,
 }
 
 fn bond(e_b: f64, alpha: f64, s: f64) -> BondSpec {
@@ -276,7 +297,7 @@ impl Lab<'_> {
         };
         let mut sc = scenario(Scene::Ucs(s.clone()));
         sc.run.duration_s = 1.1 * max_strain * self.h / (2.0 * v);
-        let mut built = build_ucs(&s, &sc, Some(self.ucs_packing.clone()))?;
+        let mut built = build_ucs(&s, &sc, Some(self.ucs_packing.clone()), self.cancel)?;
         self.finish(stage, b, &mut built, t0)
     }
 
@@ -298,7 +319,7 @@ impl Lab<'_> {
         };
         let mut sc = scenario(Scene::Brazilian(s.clone()));
         sc.run.duration_s = 1.1 * max_displacement / (2.0 * v);
-        let mut built = build_brazilian(&s, &sc, Some(self.disc_packing.clone()))?;
+        let mut built = build_brazilian(&s, &sc, Some(self.disc_packing.clone()), self.cancel)?;
         self.finish("brazilian", b, &mut built, t0)
     }
 
@@ -313,7 +334,7 @@ impl Lab<'_> {
         if let Some(p) = &mut built.sim.probe {
             p.drop_fraction = DROP;
         }
-        let res = run_lab(built)?;
+        let res = run_lab_cancellable(built, self.cancel)?;
         self.log.push(CalibrationStep {
             stage: stage.into(),
             bond: b.clone(),
@@ -355,6 +376,7 @@ fn log_secant(points: &[(f64, f64)], target: f64) -> f64 {
 fn run_calibration(
     rock: &RockMaterial,
     t: &MacroProperties,
+    cancel: Cancel,
 ) -> Result<CalibrationReport, EngineError> {
     check_inputs(rock, t)?;
     let t_start = Instant::now();
@@ -362,15 +384,16 @@ fn run_calibration(
     let r = SPECIMEN_RADII * r_mean;
     let h = 2.0 * r;
     let packing = |region: RegionSpec| {
-        pack(&PackingSpec {
-            region: region_of(&region),
-            r_min: rock.radius_min_m,
-            r_max: rock.radius_max_m,
-            seed: CALIBRATION_SEED,
-        })
-        .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
-            EngineError::invalid(format!("scene.rock.{field}"), reason)
-        })
+        pack_cancellable(
+            &PackingSpec {
+                region: region_of(&region),
+                r_min: rock.radius_min_m,
+                r_max: rock.radius_max_m,
+                seed: CALIBRATION_SEED,
+            },
+            cancel,
+        )
+        .map_err(|e| e.at("scene.rock."))
     };
     let ucs_packing = packing(RegionSpec::Cylinder {
         base_m: [0.0; 3],
@@ -392,6 +415,7 @@ fn run_calibration(
         ucs_packing,
         disc_packing,
         log: Vec::new(),
+        cancel,
     };
     let e_t = t.young_modulus_pa;
 

@@ -15,6 +15,9 @@ pub enum EngineError {
         particle: usize,
         cause: String,
     },
+    /// The driver cancelled the build (its cancel check answered true).
+    #[error("cancelled while building the scene")]
+    Cancelled,
     /// A checkpoint that does not belong to this scene.
     #[error("checkpoint: {0}")]
     Checkpoint(String),

@@ -41,5 +41,5 @@ pub mod wear;
 pub use error::EngineError;
 pub use observer::{NullObserver, Observer, Progress};
 pub use run::{RunEnd, RunPlan};
-pub use scene::{build, build_with_packing, BuiltScene, SceneInfo};
+pub use scene::{build, build_cancellable, build_with_packing, BuiltScene, Cancel, SceneInfo};
 pub use simulation::{Settings, Simulation};

@@ -131,6 +131,8 @@ pub struct Packing {
 pub enum PackingError {
     #[error("{field}: {reason}")]
     Invalid { field: &'static str, reason: String },
+    #[error("cancelled")]
+    Cancelled,
 }
 
 /// The region in a local frame, `world = origin + x e0 + y e1 + z e2`.
@@ -276,6 +278,15 @@ fn validate(spec: &PackingSpec) -> Result<(V3, [V3; 3], Shape, f64, usize), Pack
 /// Spheres may touch. Expect a solid fraction of ~0.61 for 5,000 spheres of ratio
 /// 1.5 in a cube, ~0.62 for 40,000; walls cost density, bulk is ~0.64.
 pub fn pack(spec: &PackingSpec) -> Result<Packing, PackingError> {
+    pack_cancellable(spec, &crate::scene::never)
+}
+
+/// [`pack`], abandoned with [`PackingError::Cancelled`] once `cancel` answers true
+/// (asked every relaxation iteration).
+pub fn pack_cancellable(
+    spec: &PackingSpec,
+    cancel: crate::scene::Cancel,
+) -> Result<Packing, PackingError> {
     let (origin, e, shape, margin, n) = validate(spec)?;
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let (r_min, dr) = (spec.r_min, spec.r_max - spec.r_min);
@@ -288,7 +299,7 @@ pub fn pack(spec: &PackingSpec) -> Result<Packing, PackingError> {
     let order = Grid::new(&x, 2.0 * spec.r_max, 2).items;
     let mut x: Vec<V3> = order.iter().map(|&i| x[i as usize]).collect();
     let mut r: Vec<f64> = order.iter().map(|&i| r[i as usize]).collect();
-    relax(&shape, &mut x, &mut r, r_min);
+    relax(&shape, &mut x, &mut r, r_min, cancel)?;
 
     // Hard walls, then one common factor removes every overlap (1e-9: touching stays safe).
     x.iter_mut()
@@ -366,7 +377,13 @@ fn pos(q: &Xr) -> V3 {
 /// a common factor tracking the mean overlap until the largest is below `TOL`.
 /// Waiting for the stall at the initial over-compression is what makes the
 /// packing dense: the slow rearrangements there raise the jamming fraction.
-fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
+fn relax(
+    shape: &Shape,
+    x: &mut [V3],
+    r: &mut [f64],
+    r_min: f64,
+    cancel: crate::scene::Cancel,
+) -> Result<(), PackingError> {
     let n = x.len();
     let skin = SKIN * r.iter().sum::<f64>() / n as f64;
     let mut p: Vec<Xr> = x
@@ -382,6 +399,9 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
     let (mut dt, mut alpha, mut n_pos) = (0.1f64, FIRE_ALPHA, 0usize);
     let (mut best, mut stall, mut jammed) = (f64::INFINITY, 0usize, false);
     for _ in 0..MAX_ITERS {
+        if cancel() {
+            return Err(PackingError::Cancelled);
+        }
         let st = forces(shape, &p, &v, &start, &list, &mut f);
         if st.max_ov < TOL * r_min {
             break;
@@ -444,6 +464,19 @@ fn relax(shape: &Shape, x: &mut [V3], r: &mut [f64], r_min: f64) {
     }
     for ((xi, ri), q) in x.iter_mut().zip(r.iter_mut()).zip(&p) {
         (*xi, *ri) = (pos(q), q[3]);
+    }
+    Ok(())
+}
+
+impl PackingError {
+    /// As an engine error, the field under `prefix` (e.g. `scene.rock.`).
+    pub fn at(self, prefix: &str) -> crate::error::EngineError {
+        match self {
+            PackingError::Invalid { field, reason } => {
+                crate::error::EngineError::invalid(format!("{prefix}{field}"), reason)
+            }
+            PackingError::Cancelled => crate::error::EngineError::Cancelled,
+        }
     }
 }
 
@@ -867,6 +900,7 @@ mod tests {
             match pack(&spec) {
                 Err(PackingError::Invalid { field: f, .. }) => assert_eq!(f, field, "{spec:?}"),
                 Ok(p) => panic!("{spec:?} accepted with {} spheres", p.radii.len()),
+                Err(PackingError::Cancelled) => unreachable!("nobody cancels"),
             }
         }
         // The smallest regions that fit one r_max sphere are accepted.

@@ -6,7 +6,7 @@ use crate::contact_law::{damping_for_restitution, ContactLaw};
 use crate::contacts::Contacts;
 use crate::error::EngineError;
 use crate::mesh::TriMesh;
-use crate::packing::{pack, pairs_within_gap, Packing, PackingSpec, Region};
+use crate::packing::{pack_cancellable, pairs_within_gap, Packing, PackingSpec, Region};
 use crate::particles::{Particles, Vec3};
 use crate::run::RunPlan;
 use crate::simulation::{Settings, Simulation};
@@ -190,7 +190,21 @@ pub fn tool_of(
 
 /// Build the scene of a scenario (it is validated here).
 pub fn build(scenario: &Scenario) -> Result<BuiltScene, EngineError> {
-    build_with_packing(scenario, None)
+    build_cancellable(scenario, &never)
+}
+
+/// A check the builder asks now and then (every packing iteration, every few
+/// calibration steps); `true` abandons the build with [`EngineError::Cancelled`].
+pub type Cancel<'a> = &'a dyn Fn() -> bool;
+
+/// The check of a build nobody cancels.
+pub fn never() -> bool {
+    false
+}
+
+/// [`build`], abandoned once `cancel` answers true.
+pub fn build_cancellable(scenario: &Scenario, cancel: Cancel) -> Result<BuiltScene, EngineError> {
+    dispatch(scenario, None, cancel)
 }
 
 /// Build with a given packing (centres m, radii m) instead of generating one:
@@ -199,14 +213,22 @@ pub fn build_with_packing(
     scenario: &Scenario,
     given: Option<Packing>,
 ) -> Result<BuiltScene, EngineError> {
+    dispatch(scenario, given, &never)
+}
+
+fn dispatch(
+    scenario: &Scenario,
+    given: Option<Packing>,
+    cancel: Cancel,
+) -> Result<BuiltScene, EngineError> {
     scenario.validate()?;
     match &scenario.scene {
-        Scene::Generic(g) => build_generic(g, scenario, given),
-        Scene::LinearCutting(s) => crate::scenes::cutting::linear(s, scenario),
-        Scene::PickCutting(s) => crate::scenes::cutting::pick(s, scenario),
-        Scene::Tbm(s) => crate::scenes::tbm::build(s, scenario),
-        Scene::Ucs(s) => crate::scenes::lab::ucs(s, scenario),
-        Scene::Brazilian(s) => crate::scenes::lab::brazilian(s, scenario),
+        Scene::Generic(g) => build_generic(g, scenario, given, cancel),
+        Scene::LinearCutting(s) => crate::scenes::cutting::linear(s, scenario, cancel),
+        Scene::PickCutting(s) => crate::scenes::cutting::pick(s, scenario, cancel),
+        Scene::Tbm(s) => crate::scenes::tbm::build(s, scenario, cancel),
+        Scene::Ucs(s) => crate::scenes::lab::ucs(s, scenario, cancel),
+        Scene::Brazilian(s) => crate::scenes::lab::brazilian(s, scenario, cancel),
     }
 }
 
@@ -214,20 +236,22 @@ pub fn build_generic(
     g: &GenericScene,
     scenario: &Scenario,
     given: Option<Packing>,
+    cancel: Cancel,
 ) -> Result<BuiltScene, EngineError> {
     let rock = &g.rock;
     let region = region_of(&rock.region);
     let packing = match given {
         Some(p) => p,
-        None => pack(&PackingSpec {
-            region: region.clone(),
-            r_min: rock.radius_min_m,
-            r_max: rock.radius_max_m,
-            seed: scenario.seed,
-        })
-        .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
-            EngineError::invalid(format!("scene.rock.{field}"), reason)
-        })?,
+        None => pack_cancellable(
+            &PackingSpec {
+                region: region.clone(),
+                r_min: rock.radius_min_m,
+                r_max: rock.radius_max_m,
+                seed: scenario.seed,
+            },
+            cancel,
+        )
+        .map_err(|e| e.at("scene.rock."))?,
     };
     if packing.centers.is_empty() {
         return Err(EngineError::invalid(

@@ -61,7 +61,8 @@ pub trait Hooks {
 #[derive(Debug)]
 pub enum Outcome {
     Succeeded(RunSummary),
-    Cancelled(RunSummary),
+    /// Cancelled while running (the summary so far) or while building (None).
+    Cancelled(Option<RunSummary>),
     /// Stopped for shutdown with a checkpoint on disk; run it again with `resume`.
     Interrupted,
     Failed(String),
@@ -261,6 +262,16 @@ pub fn execute(
     })
 }
 
+/// A build abandoned for a cancel (nothing to report) or a shutdown (nothing to
+/// checkpoint: the next attempt starts over).
+fn stopped_while_building(hooks: &dyn Hooks) -> Outcome {
+    if hooks.cancel_requested() {
+        Outcome::Cancelled(None)
+    } else {
+        Outcome::Interrupted
+    }
+}
+
 fn finished_on_disk(files: &RunFiles) -> Option<RunSummary> {
     if files.checkpoint().exists() || !files.mcap().exists() {
         return None;
@@ -282,8 +293,10 @@ fn run_in_pool(
         }
     }
     let t0 = Instant::now();
-    let mut built = match rockcut_engine::build(scenario) {
+    let stop_build = || hooks.cancel_requested() || hooks.shutdown_requested();
+    let mut built = match rockcut_engine::build_cancellable(scenario, &stop_build) {
         Ok(b) => b,
+        Err(rockcut_engine::EngineError::Cancelled) => return Ok(stopped_while_building(&*hooks)),
         Err(e) => return Ok(Outcome::Failed(format!("cannot build the scene: {e}"))),
     };
     if let Some(limits) = &cfg.limits {
@@ -407,7 +420,7 @@ fn run_in_pool(
                 write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?),
             )?;
             if end == RunEnd::Stopped && stop == Some(Stop::Cancel) {
-                Outcome::Cancelled(summary)
+                Outcome::Cancelled(Some(summary))
             } else {
                 Outcome::Succeeded(summary)
             }

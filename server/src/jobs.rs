@@ -410,7 +410,7 @@ impl Jobs {
                 &job,
                 JobState::Cancelled,
                 None,
-                Some(serde_json::to_string(&s).unwrap_or_default()),
+                s.map(|s| serde_json::to_string(&s).unwrap_or_default()),
             )?,
             Outcome::Failed(e) => self.finish(&job, JobState::Failed, Some(e), None)?,
             Outcome::Interrupted => {

@@ -25,6 +25,8 @@ mod local_run;
 mod maps;
 mod openapi;
 mod snapshots;
+#[cfg(test)]
+mod stop_tests;
 mod store;
 mod stream;
 mod study;

@@ -6,9 +6,10 @@
 //! until the tool has travelled `cutting_length_m` (`run.duration_s` is replaced).
 use super::rock_spec;
 use crate::error::EngineError;
-use crate::packing::{pack, Packing, PackingSpec, Region};
+use crate::packing::{pack_cancellable, Packing, PackingSpec, Region};
 use crate::particles::{Motion, Vec3};
 use crate::ring::ParticleRing;
+use crate::scene::Cancel;
 use crate::scene::{build_generic, BuiltScene};
 use crate::simulation::{Damper, Simulation};
 use crate::tools::NaturalFrame;
@@ -30,21 +31,23 @@ fn graded_packing(
     rock: &RockSpec,
     g: &GradedSpec,
     seed: u64,
+    cancel: Cancel,
 ) -> Result<Packing, EngineError> {
     let split = b[2] - g.fine_depth_m;
     let layer = |z0: f64, z1: f64, f: f64, seed: u64| {
-        pack(&PackingSpec {
-            region: Region::Box {
-                min: Vec3::new(0.0, 0.0, z0),
-                max: Vec3::new(b[0], b[1], z1),
+        pack_cancellable(
+            &PackingSpec {
+                region: Region::Box {
+                    min: Vec3::new(0.0, 0.0, z0),
+                    max: Vec3::new(b[0], b[1], z1),
+                },
+                r_min: rock.radius_min_m * f,
+                r_max: rock.radius_max_m * f,
+                seed,
             },
-            r_min: rock.radius_min_m * f,
-            r_max: rock.radius_max_m * f,
-            seed,
-        })
-        .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
-            EngineError::invalid(format!("scene.graded ({field})"), reason)
-        })
+            cancel,
+        )
+        .map_err(|e| e.at("scene.graded: "))
     };
     let fine = layer(split, b[2], 1.0, seed)?;
     let coarse = layer(0.0, split, g.coarse_factor, seed + 1)?;
@@ -71,11 +74,12 @@ fn block_packing(
     graded: &Option<GradedSpec>,
     seed: u64,
     given: Option<Packing>,
+    cancel: Cancel,
 ) -> Result<Option<Packing>, EngineError> {
     let Some(g) = graded else { return Ok(given) };
     let packing = match given {
         Some(p) => p,
-        None => graded_packing(b, rock, g, seed)?,
+        None => graded_packing(b, rock, g, seed, cancel)?,
     };
     rock.radius_max_m *= g.coarse_factor;
     Ok(Some(packing))
@@ -212,10 +216,14 @@ fn ring_centres(s: &LinearCuttingScene, a: f64, depth: f64) -> Vec<Vec3> {
     out
 }
 
-pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+pub fn linear(
+    s: &LinearCuttingScene,
+    scenario: &Scenario,
+    cancel: Cancel,
+) -> Result<BuiltScene, EngineError> {
     match s.model {
-        RockDiscretisation::Dem => Ok(linear_with(s, scenario, None)?.0),
-        RockDiscretisation::Hybrid => super::hybrid::linear(s, scenario),
+        RockDiscretisation::Dem => Ok(linear_with(s, scenario, None, cancel)?.0),
+        RockDiscretisation::Hybrid => super::hybrid::linear(s, scenario, cancel),
     }
 }
 
@@ -225,9 +233,10 @@ pub(crate) fn linear_with(
     s: &LinearCuttingScene,
     scenario: &Scenario,
     given: Option<Packing>,
+    cancel: Cancel,
 ) -> Result<(BuiltScene, f64), EngineError> {
     let b = s.block_m;
-    let rock = rock_spec(&s.rock, block(&b))?;
+    let rock = rock_spec(&s.rock, block(&b), cancel)?;
     let (r, p) = (s.cutter.radius_m, s.penetration_m);
     // Two grooves side by side when a spacing is given, centred in the block.
     let spacing = s.spacing_m.unwrap_or(0.0);
@@ -258,7 +267,7 @@ pub(crate) fn linear_with(
     };
     let travel = (s.cutting_length_m + (x0.abs())) / s.speed_m_s;
     let mut rock = rock;
-    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed, given)?;
+    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed, given, cancel)?;
     let (g, sc) = scene_with_tool(
         rock.clone(),
         tool,
@@ -267,7 +276,7 @@ pub(crate) fn linear_with(
         scenario,
         travel,
     );
-    let mut built = build_generic(&g, &sc, packing)?;
+    let mut built = build_generic(&g, &sc, packing, cancel)?;
     let sim = &mut built.sim;
     if s.absorbing_sides {
         absorbing_sides(sim, &b, &rock);
@@ -351,10 +360,14 @@ pub(crate) fn linear_with(
     Ok((built, travel))
 }
 
-pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+pub fn pick(
+    s: &PickCuttingScene,
+    scenario: &Scenario,
+    cancel: Cancel,
+) -> Result<BuiltScene, EngineError> {
     match s.model {
-        RockDiscretisation::Dem => Ok(pick_with(s, scenario, None)?.0),
-        RockDiscretisation::Hybrid => super::hybrid::pick(s, scenario),
+        RockDiscretisation::Dem => Ok(pick_with(s, scenario, None, cancel)?.0),
+        RockDiscretisation::Hybrid => super::hybrid::pick(s, scenario, cancel),
     }
 }
 
@@ -364,9 +377,10 @@ pub(crate) fn pick_with(
     s: &PickCuttingScene,
     scenario: &Scenario,
     given: Option<Packing>,
+    cancel: Cancel,
 ) -> Result<(BuiltScene, f64), EngineError> {
     let b = s.block_m;
-    let rock = rock_spec(&s.rock, block(&b))?;
+    let rock = rock_spec(&s.rock, block(&b), cancel)?;
     let (a, half) = (s.attack_angle_rad, 0.5 * s.tip_angle_rad);
     let d = s.depth_of_cut_m;
     // The cone's front generatrix leans forward when the attack angle is below half the tip angle.
@@ -388,9 +402,9 @@ pub(crate) fn pick_with(
     };
     let travel = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
     let mut rock = rock;
-    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed, given)?;
+    let packing = block_packing(&b, &mut rock, &s.graded, scenario.seed, given, cancel)?;
     let (g, sc) = scene_with_tool(rock, tool, false, &s.damping, scenario, travel);
-    let mut built = build_generic(&g, &sc, packing)?;
+    let mut built = build_generic(&g, &sc, packing, cancel)?;
     built.sim.tools[0].frame = Some(cutting_frame("cutting"));
     built.sim.scene_outputs.insert("depth_of_cut_m".into(), d);
     built

@@ -15,10 +15,10 @@ use super::rock_spec;
 use crate::coupling::{apply_weights, Hybrid, Method, Overlap};
 use crate::error::EngineError;
 use crate::fem::{mesh, Elastic, FemModel, TetMesh};
-use crate::packing::{pack, Packing, PackingSpec};
+use crate::packing::{pack_cancellable, Packing, PackingSpec};
 use crate::particles::Vec3;
 use crate::run::RunPlan;
-use crate::scene::{region_of, BuiltScene};
+use crate::scene::{region_of, BuiltScene, Cancel};
 use crate::timestep::critical_step;
 use rockcut_proto::*;
 
@@ -137,10 +137,14 @@ fn core(h: &HybridSpec, b: &[f64; 3], y_tool: f64, path_end_x: f64) -> (Vec3, Ve
 
 /// E and ν of the bonded rock as a continuum: the calibration's measured values
 /// (macro rock), or the contact spec's (micro rock, an approximation).
-fn continuum(rock: &RockMaterial, spec: &RockSpec) -> Result<(f64, f64), EngineError> {
+fn continuum(
+    rock: &RockMaterial,
+    spec: &RockSpec,
+    cancel: Cancel,
+) -> Result<(f64, f64), EngineError> {
     Ok(match &rock.model {
         RockModel::Macro(m) => {
-            let r = crate::calibrate::calibrate_report(rock, m)?;
+            let r = crate::calibrate::calibrate_report_cancellable(rock, m, cancel)?;
             (r.young_modulus_pa, r.poisson_ratio)
         }
         RockModel::Micro { .. } => {
@@ -154,6 +158,8 @@ fn continuum(rock: &RockMaterial, spec: &RockSpec) -> Result<(f64, f64), EngineE
 }
 
 struct Plan<'a> {
+    /// The build's cancel check (calibration, packing).
+    cancel: Cancel<'a>,
     h: &'a HybridSpec,
     rock: &'a RockMaterial,
     b: [f64; 3],
@@ -171,15 +177,16 @@ fn dem_packing(
     overlap: &Overlap,
     seed: u64,
 ) -> Result<Packing, EngineError> {
-    let mut packing = pack(&PackingSpec {
-        region: region_of(&spec.region),
-        r_min: spec.radius_min_m,
-        r_max: spec.radius_max_m,
-        seed,
-    })
-    .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
-        EngineError::invalid(format!("scene.rock.{field}"), reason)
-    })?;
+    let mut packing = pack_cancellable(
+        &PackingSpec {
+            region: region_of(&spec.region),
+            r_min: spec.radius_min_m,
+            r_max: spec.radius_max_m,
+            seed,
+        },
+        p.cancel,
+    )
+    .map_err(|e| e.at("scene.rock."))?;
     let keep: Vec<bool> = packing
         .centers
         .iter()
@@ -248,7 +255,7 @@ fn attach(
     grid: &Grid,
     scenario: &Scenario,
 ) -> Result<(), EngineError> {
-    let (e, nu) = continuum(p.rock, spec)?;
+    let (e, nu) = continuum(p.rock, spec, p.cancel)?;
     let material = Elastic {
         young_modulus_pa: e,
         poisson_ratio: nu,
@@ -334,7 +341,7 @@ fn build_hybrid(
     scenario: &Scenario,
     dem: impl FnOnce(Packing) -> Result<(BuiltScene, f64), EngineError>,
 ) -> Result<BuiltScene, EngineError> {
-    let spec = rock_spec(p.rock, block(&p.b))?;
+    let spec = rock_spec(p.rock, block(&p.b), p.cancel)?;
     let (core_min, core_max) = core(p.h, &p.b, p.y_tool, p.path_end_x);
     let grid = Grid::new(&p.b, p.h.element_size_m, &(core_min, core_max));
     let overlap = Overlap {
@@ -348,7 +355,11 @@ fn build_hybrid(
     Ok(built)
 }
 
-pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+pub fn pick(
+    s: &PickCuttingScene,
+    scenario: &Scenario,
+    cancel: Cancel,
+) -> Result<BuiltScene, EngineError> {
     let h = s
         .hybrid
         .as_ref()
@@ -364,13 +375,18 @@ pub fn pick(s: &PickCuttingScene, scenario: &Scenario) -> Result<BuiltScene, Eng
             + s.depth_of_cut_m * (0.5 * s.tip_angle_rad - s.attack_angle_rad).max(0.0).tan(),
         fixed: vec![mesh::Z_MIN, mesh::X_MAX, mesh::Y_MIN, mesh::Y_MAX],
         absorbing: vec![],
+        cancel,
     };
     build_hybrid(plan, scenario, |packing| {
-        pick_with(s, scenario, Some(packing))
+        pick_with(s, scenario, Some(packing), cancel)
     })
 }
 
-pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+pub fn linear(
+    s: &LinearCuttingScene,
+    scenario: &Scenario,
+    cancel: Cancel,
+) -> Result<BuiltScene, EngineError> {
     let h = s
         .hybrid
         .as_ref()
@@ -393,8 +409,9 @@ pub fn linear(s: &LinearCuttingScene, scenario: &Scenario) -> Result<BuiltScene,
                 .sqrt(),
         fixed,
         absorbing,
+        cancel,
     };
     build_hybrid(plan, scenario, |packing| {
-        linear_with(s, scenario, Some(packing))
+        linear_with(s, scenario, Some(packing), cancel)
     })
 }

@@ -31,6 +31,7 @@ use crate::error::EngineError;
 use crate::packing::Packing;
 use crate::particles::{Motion, Vec3};
 use crate::scene::BuiltScene;
+use crate::scene::Cancel;
 use crate::simulation::Simulation;
 use rockcut_proto::*;
 use serde::{Deserialize, Serialize};
@@ -291,8 +292,12 @@ fn seat_platens(sim: &mut Simulation, half_thickness: f64) -> (f64, f64) {
     (hi - lo + 2.0 * half_thickness, hi - lo)
 }
 
-pub fn ucs(s: &UcsScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
-    build_ucs(s, scenario, None)
+/// Steps between two cancel checks of a lab run (a step of a ~1,600-sphere
+/// specimen takes ~0.1 ms: a check every few ms).
+pub const CANCEL_CHECK_STEPS: u64 = 32;
+
+pub fn ucs(s: &UcsScene, scenario: &Scenario, cancel: Cancel) -> Result<BuiltScene, EngineError> {
+    build_ucs(s, scenario, None, cancel)
 }
 
 /// [`ucs`] on a given packing (the calibration reuses one packing for all its runs).
@@ -300,6 +305,7 @@ pub fn build_ucs(
     s: &UcsScene,
     scenario: &Scenario,
     given: Option<Packing>,
+    cancel: Cancel,
 ) -> Result<BuiltScene, EngineError> {
     let (r, h) = (s.specimen_radius_m, s.specimen_height_m);
     check_size("scene.specimen_radius_m", r, &s.rock, "specimen radius")?;
@@ -310,7 +316,7 @@ pub fn build_ucs(
         radius_m: r,
         length_m: h,
     };
-    let rock = crate::scenes::rock_spec(&s.rock, region)?;
+    let rock = crate::scenes::rock_spec(&s.rock, region, cancel)?;
     let modulus = rock.bond.as_ref().map_or(0.0, |b| b.modulus_pa);
     let v = s.strain_rate_per_s * h / 2.0;
     let ratio = v / (modulus / rock.density_kg_m3).sqrt();
@@ -322,7 +328,7 @@ pub fn build_ucs(
         platen("bottom_platen", half, -ht, [0.0, 0.0], v, modulus),
     ];
     let g = generic(rock.clone(), tools, &s.damping);
-    let mut built = crate::scene::build_generic(&g, scenario, given)?;
+    let mut built = crate::scene::build_generic(&g, scenario, given, cancel)?;
     built.info.kind = "ucs".into();
     let sim = &mut built.sim;
     let (gap0, h0) = seat_platens(sim, ht);
@@ -356,8 +362,12 @@ pub fn build_ucs(
     Ok(built)
 }
 
-pub fn brazilian(s: &BrazilianScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
-    build_brazilian(s, scenario, None)
+pub fn brazilian(
+    s: &BrazilianScene,
+    scenario: &Scenario,
+    cancel: Cancel,
+) -> Result<BuiltScene, EngineError> {
+    build_brazilian(s, scenario, None, cancel)
 }
 
 /// [`brazilian`] on a given packing.
@@ -365,6 +375,7 @@ pub fn build_brazilian(
     s: &BrazilianScene,
     scenario: &Scenario,
     given: Option<Packing>,
+    cancel: Cancel,
 ) -> Result<BuiltScene, EngineError> {
     let (r, t) = (s.disc_radius_m, s.thickness_m);
     check_size("scene.disc_radius_m", r, &s.rock, "disc radius")?;
@@ -375,7 +386,7 @@ pub fn build_brazilian(
         radius_m: r,
         length_m: t,
     };
-    let rock = crate::scenes::rock_spec(&s.rock, region)?;
+    let rock = crate::scenes::rock_spec(&s.rock, region, cancel)?;
     let modulus = rock.bond.as_ref().map_or(0.0, |b| b.modulus_pa);
     let v = s.platen_speed_m_s;
     let ratio = v / (modulus / rock.density_kg_m3).sqrt();
@@ -387,7 +398,7 @@ pub fn build_brazilian(
         platen("bottom_platen", half, -r - ht, [0.0, 0.5 * t], v, modulus),
     ];
     let g = generic(rock, tools, &s.damping);
-    let mut built = crate::scene::build_generic(&g, scenario, given)?;
+    let mut built = crate::scene::build_generic(&g, scenario, given, cancel)?;
     built.info.kind = "brazilian".into();
     let sim = &mut built.sim;
     let (gap0, _) = seat_platens(sim, ht);
@@ -406,6 +417,15 @@ pub fn build_brazilian(
 /// the probe every `plan.probe_every` steps (as the run loop does); returns the
 /// probe's result.
 pub fn run_lab(built: &mut BuiltScene) -> Result<LabTestResult, EngineError> {
+    run_lab_cancellable(built, &crate::scene::never)
+}
+
+/// [`run_lab`], abandoned with [`EngineError::Cancelled`] once `cancel` answers
+/// true (asked every [`CANCEL_CHECK_STEPS`] steps).
+pub fn run_lab_cancellable(
+    built: &mut BuiltScene,
+    cancel: Cancel,
+) -> Result<LabTestResult, EngineError> {
     let plan = built.plan.clone();
     let sim = &mut built.sim;
     let Some(mut probe) = sim.probe.take() else {
@@ -417,6 +437,9 @@ pub fn run_lab(built: &mut BuiltScene) -> Result<LabTestResult, EngineError> {
     let out = (|| {
         while sim.step < plan.total_steps && !probe.finished() {
             sim.step()?;
+            if sim.step % CANCEL_CHECK_STEPS == 0 && cancel() {
+                return Err(EngineError::Cancelled);
+            }
             if sim.step % plan.probe_every == 0 || sim.step == plan.total_steps {
                 sim.recorder.take_interval();
                 probe.sample(sim);

@@ -12,10 +12,14 @@ use rockcut_proto::*;
 
 /// The rock spec of a region from a named scene's material: micro-parameters
 /// as given, or calibrated from macro properties.
-pub fn rock_spec(rock: &RockMaterial, region: RegionSpec) -> Result<RockSpec, EngineError> {
+pub fn rock_spec(
+    rock: &RockMaterial,
+    region: RegionSpec,
+    cancel: crate::scene::Cancel,
+) -> Result<RockSpec, EngineError> {
     let (bond, contact) = match &rock.model {
         RockModel::Micro { bond, contact } => (bond.clone(), contact.clone()),
-        RockModel::Macro(m) => crate::calibrate::calibrated(rock, m)?,
+        RockModel::Macro(m) => crate::calibrate::calibrated_cancellable(rock, m, cancel)?,
     };
     Ok(RockSpec {
         region,

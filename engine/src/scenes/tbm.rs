@@ -47,7 +47,11 @@ pub fn tbm_mesh(s: &TbmScene) -> Result<TriMesh, EngineError> {
     Ok(mesh)
 }
 
-pub fn build(s: &TbmScene, scenario: &Scenario) -> Result<BuiltScene, EngineError> {
+pub fn build(
+    s: &TbmScene,
+    scenario: &Scenario,
+    cancel: crate::scene::Cancel,
+) -> Result<BuiltScene, EngineError> {
     let (rr, l) = (s.rock_radius_m, s.rock_length_m);
     let region = RegionSpec::Cylinder {
         base_m: [0.0, 0.0, -l],
@@ -55,7 +59,7 @@ pub fn build(s: &TbmScene, scenario: &Scenario) -> Result<BuiltScene, EngineErro
         radius_m: rr,
         length_m: l,
     };
-    let rock = rock_spec(&s.rock, region)?;
+    let rock = rock_spec(&s.rock, region, cancel)?;
     let advance = s.advance_rate_m_h / 3600.0 * s.time_scaling;
     let omega = s.rotation_rpm * 2.0 * std::f64::consts::PI / 60.0 * s.time_scaling;
     // A placeholder shape: the real mesh (face + cutters) replaces it after building.
@@ -83,7 +87,7 @@ pub fn build(s: &TbmScene, scenario: &Scenario) -> Result<BuiltScene, EngineErro
     };
     let mut sc = scenario.clone();
     sc.run.duration_s = s.advance_m / advance;
-    let mut built = build_generic(&g, &sc, None)?;
+    let mut built = build_generic(&g, &sc, None, cancel)?;
     let sim = &mut built.sim;
     let rmax = rock.radius_max_m;
     for i in 0..sim.particles.len() {

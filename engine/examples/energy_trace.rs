@@ -32,7 +32,7 @@ fn main() {
             dump_tool_contacts(sim);
         }
         sim.step().expect("step");
-        if sim.step % built.plan.wear_every == 0 {
+        if sim.step.is_multiple_of(built.plan.wear_every) {
             sim.apply_wear();
         }
         let r = &sim.energy.last;
@@ -51,7 +51,7 @@ fn main() {
             d(r.bond_break_released_j, prev.bond_break_released_j), d(r.removed_j, prev.removed_j));
         prev = r.clone();
         jumps.push((jump, sim.step, detail));
-        if sim.step % 5000 == 0 {
+        if sim.step.is_multiple_of(5000) {
             eprintln!(
                 "step {} imbalance {imbalance:.4e} J, tool work {:.4e} J",
                 sim.step, r.tool_work_j

@@ -74,7 +74,9 @@ impl StopClock {
 
     /// True (and restart the clock) once `wall_s` passed; looks at the clock every few steps.
     pub fn due(&mut self, step: u64) -> bool {
-        if step % CLOCK_EVERY_STEPS != 0 || self.last.elapsed().as_secs_f64() < self.wall_s {
+        if !step.is_multiple_of(CLOCK_EVERY_STEPS)
+            || self.last.elapsed().as_secs_f64() < self.wall_s
+        {
             return false;
         }
         self.last = Instant::now();
@@ -108,11 +110,11 @@ impl Simulation {
     /// The state-changing actions on their own intervals: wear recession and the
     /// lab probe. Returns whether the probe finished (the test is over).
     fn scheduled_actions(&mut self, plan: &RunPlan, last: bool) -> bool {
-        if self.step % plan.wear_every == 0 || last {
+        if self.step.is_multiple_of(plan.wear_every) || last {
             self.apply_wear();
         }
         let mut probe_done = false;
-        if self.step % plan.probe_every == 0 || last {
+        if self.step.is_multiple_of(plan.probe_every) || last {
             if let Some(mut probe) = self.probe.take() {
                 probe.sample(self);
                 probe_done = probe.finished();
@@ -125,15 +127,15 @@ impl Simulation {
     /// Output to the observer: force samples, snapshots, progress. Returns whether
     /// a force sample was sent.
     fn report(&mut self, plan: &RunPlan, obs: &mut dyn Observer, last: bool) -> bool {
-        let sampled = self.step % plan.force_every == 0 || last;
+        let sampled = self.step.is_multiple_of(plan.force_every) || last;
         if sampled {
             let samples = self.force_samples();
             obs.forces(&samples);
         }
-        if (plan.snapshot_every > 0 && self.step % plan.snapshot_every == 0) || last {
+        if (plan.snapshot_every > 0 && self.step.is_multiple_of(plan.snapshot_every)) || last {
             obs.snapshot(self);
         }
-        if self.step % self.settings.energy_interval == 0 || last {
+        if self.step.is_multiple_of(self.settings.energy_interval) || last {
             obs.progress(&Progress {
                 step: self.step,
                 total_steps: plan.total_steps,

@@ -135,7 +135,7 @@ impl Simulation {
     fn run_stages(&mut self, timers: &mut StageTimers) -> Result<(), EngineError> {
         let (dt, check) = (
             self.settings.dt,
-            self.step % self.settings.energy_interval == 0,
+            self.step.is_multiple_of(self.settings.energy_interval),
         );
         // Shear increments use the velocity that moved the particles to x(t); at
         // the very first step nothing has moved yet, so there is no increment.

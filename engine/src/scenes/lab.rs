@@ -437,10 +437,10 @@ pub fn run_lab_cancellable(
     let out = (|| {
         while sim.step < plan.total_steps && !probe.finished() {
             sim.step()?;
-            if sim.step % CANCEL_CHECK_STEPS == 0 && cancel() {
+            if sim.step.is_multiple_of(CANCEL_CHECK_STEPS) && cancel() {
                 return Err(EngineError::Cancelled);
             }
-            if sim.step % plan.probe_every == 0 || sim.step == plan.total_steps {
+            if sim.step.is_multiple_of(plan.probe_every) || sim.step == plan.total_steps {
                 sim.recorder.take_interval();
                 probe.sample(sim);
             }

@@ -6,9 +6,14 @@
 //! Map: `particles` (SoA store) · `bonds` (cohesive law, static array) ·
 //! `contact_law` + `contacts` (frictional contacts) · `neighbors` (cell grid,
 //! Verlet lists) · `adjacency` (race-free gathering) · `tools` + `mesh` +
-//! `geometry` (rigid triangle tools) · `ring` (a tool surface of wearing spheres) · `integrate` (central differences) ·
-//! `timestep` · `energy` · `recorder` · `simulation` (the step pipeline) ·
-//! `run` (run loop, summary) · `checkpoint` · `packing` · `scene` (Scenario → Simulation).
+//! `geometry` (rigid triangle tools) · `ring` (a tool surface of wearing spheres) ·
+//! `wear` (Archard wear, receding surfaces) · `integrate` (central differences) ·
+//! `timestep` · `energy` (ledger, stage flows) · `recorder` · `simulation` (the
+//! step) · `stages` (the step's stages) · `removal` (removal rules) · `run` (run
+//! loop, action intervals, summary) · `observer` · `checkpoint` · `packing` ·
+//! `scene` (Scenario → Simulation, cancellable build) · `scenes` (named scenes:
+//! cutting, TBM, lab tests, hybrid) · `calibrate` (micro-parameters from macro
+//! properties) · `fem` (tetrahedral FE model) · `coupling` (DEM–FE overlap tie).
 pub mod adjacency;
 pub mod bonds;
 pub mod calibrate;

@@ -24,8 +24,9 @@
 //! - The other strength is measured with the final parameters; everything
 //!   reported is measured on the final parameters, nothing is extrapolated.
 //!
-//! Results are cached process-wide by (density, radii, target); calibrations run
-//! one at a time, so a concurrent request for the same input waits and reuses it.
+//! [`calibrate`] runs one calibration and keeps nothing. [`calibrate_report`]
+//! caches results process-wide by (density, radii, target); a concurrent request
+//! for the same input waits and reuses it, different inputs run side by side.
 use crate::error::EngineError;
 use crate::packing::{pack_cancellable, Packing, PackingSpec};
 use crate::scene::region_of;
@@ -34,7 +35,7 @@ use crate::scenes::lab::{build_brazilian, build_ucs, run_lab_cancellable};
 use rockcut_proto::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Condvar, Mutex, OnceLock};
 use std::time::Instant;
 
 /// Seed of the calibration specimens' packings.
@@ -103,9 +104,20 @@ pub struct CalibrationReport {
 
 type Cache = Mutex<HashMap<String, CalibrationReport>>;
 static CACHE: OnceLock<Cache> = OnceLock::new();
-/// Held while a calibration runs, so that concurrent requests for the same input
-/// wait for the first one instead of redoing it.
-static RUNNING: Mutex<()> = Mutex::new(());
+/// The inputs being calibrated now: a request for one of them waits for it
+/// instead of redoing it; different inputs calibrate side by side.
+static RUNNING: Mutex<Vec<String>> = Mutex::new(Vec::new());
+static DONE: Condvar = Condvar::new();
+
+/// Takes `key` off [`RUNNING`] when its calibration ends, however it ends.
+struct Running<'a>(&'a str);
+impl Drop for Running<'_> {
+    fn drop(&mut self) {
+        let mut running = RUNNING.lock().unwrap_or_else(|e| e.into_inner());
+        running.retain(|k| k != self.0);
+        DONE.notify_all();
+    }
+}
 
 fn cache_key(rock: &RockMaterial, target: &MacroProperties) -> String {
     // Debug of f64 is the shortest round-trip form: equal keys ⇔ equal inputs.
@@ -148,6 +160,16 @@ pub fn calibrate_report_cancellable(
     target: &MacroProperties,
     cancel: Cancel,
 ) -> Result<CalibrationReport, EngineError> {
+    calibrate_report_with(rock, target, cancel, &mut |_| {})
+}
+
+/// [`calibrate_report_cancellable`], reporting each virtual test as it ends.
+pub fn calibrate_report_with(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+    cancel: Cancel,
+    progress: &mut dyn FnMut(&CalibrationStep),
+) -> Result<CalibrationReport, EngineError> {
     let key = cache_key(rock, target);
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
     let lookup = || {
@@ -160,15 +182,21 @@ pub fn calibrate_report_cancellable(
     if let Some(r) = lookup() {
         return Ok(r);
     }
-    let _running = RUNNING.lock().unwrap_or_else(|e| e.into_inner());
+    let mut running = RUNNING.lock().unwrap_or_else(|e| e.into_inner());
+    while running.contains(&key) {
+        running = DONE.wait(running).unwrap_or_else(|e| e.into_inner());
+    }
     if let Some(r) = lookup() {
         return Ok(r);
     }
-    let report = run_calibration(rock, target, cancel)?;
+    running.push(key.clone());
+    drop(running);
+    let _running = Running(&key);
+    let report = calibrate(rock, target, cancel, progress)?;
     cache
         .lock()
         .unwrap_or_else(|e| e.into_inner())
-        .insert(key, report.clone());
+        .insert(key.clone(), report.clone());
     Ok(report)
 }
 
@@ -220,6 +248,7 @@ struct Lab<'a> {
     disc_packing: Packing,
     log: Vec<CalibrationStep>,
     cancel: Cancel<'a>,
+    progress: &'a mut dyn FnMut(&CalibrationStep),
 }
 
 fn bond(e_b: f64, alpha: f64, s: f64) -> BondSpec {
@@ -345,6 +374,7 @@ impl Lab<'_> {
             steps: built.sim.step,
             wall_time_s: t0.elapsed().as_secs_f64(),
         });
+        (self.progress)(self.log.last().expect("just pushed"));
         Ok(res)
     }
 }
@@ -373,10 +403,13 @@ fn log_secant(points: &[(f64, f64)], target: f64) -> f64 {
     x1 * ((target / y1).ln() / slope).exp()
 }
 
-fn run_calibration(
+/// One calibration, uncached: micro-parameters for `rock` matched to `t` by
+/// virtual tests (see the module doc), each reported to `progress` as it ends.
+pub fn calibrate(
     rock: &RockMaterial,
     t: &MacroProperties,
     cancel: Cancel,
+    progress: &mut dyn FnMut(&CalibrationStep),
 ) -> Result<CalibrationReport, EngineError> {
     check_inputs(rock, t)?;
     let t_start = Instant::now();
@@ -416,6 +449,7 @@ fn run_calibration(
         disc_packing,
         log: Vec::new(),
         cancel,
+        progress,
     };
     let e_t = t.young_modulus_pa;
 

@@ -209,13 +209,4 @@ impl Contacts {
             .filter(|s| s.force != Vec3::zeros())
             .count()
     }
-
-    /// Number of touching contacts on each particle.
-    pub fn touching_on(&self, i: usize) -> usize {
-        self.adjacency
-            .row(i)
-            .iter()
-            .filter(|&&e| self.slots[(e >> 1) as usize].force != Vec3::zeros())
-            .count()
-    }
 }

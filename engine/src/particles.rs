@@ -16,14 +16,6 @@ pub enum Motion {
     Removed,
 }
 
-/// Sphere material. Indexed by `Particles::material`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Material {
-    pub density_kg_m3: f64,
-    pub young_modulus_pa: f64,
-    pub poisson_ratio: f64,
-}
-
 /// Structure of arrays. Prescribed and removed particles carry `inv_mass = 0` and
 /// `inv_inertia = 0`, so the integrator needs no branch to hold them.
 #[derive(Clone, Debug, Default)]
@@ -91,29 +83,7 @@ impl Particles {
         self.radius.iter().cloned().fold(0.0, f64::max)
     }
 
-    pub fn min_radius(&self) -> f64 {
-        self.radius.iter().cloned().fold(f64::INFINITY, f64::min)
-    }
-
     pub fn moment_of_inertia(&self, i: usize) -> f64 {
         0.4 * self.mass[i] * self.radius[i] * self.radius[i]
-    }
-
-    /// Reorder all arrays by `order` (new index k holds old particle order[k]).
-    pub fn permute(&mut self, order: &[u32]) {
-        fn apply<T: Clone>(v: &mut Vec<T>, order: &[u32]) {
-            *v = order.iter().map(|&o| v[o as usize].clone()).collect();
-        }
-        apply(&mut self.pos, order);
-        apply(&mut self.vel, order);
-        apply(&mut self.omega, order);
-        apply(&mut self.force, order);
-        apply(&mut self.torque, order);
-        apply(&mut self.radius, order);
-        apply(&mut self.mass, order);
-        apply(&mut self.inv_mass, order);
-        apply(&mut self.inv_inertia, order);
-        apply(&mut self.material, order);
-        apply(&mut self.motion, order);
     }
 }

@@ -461,13 +461,4 @@ impl Tool {
             Err(_) => 0.0,
         }
     }
-
-    /// World coordinates of the mesh vertices at the current pose.
-    pub fn world_vertices(&self) -> Vec<Vec3> {
-        self.mesh
-            .vertices
-            .iter()
-            .map(|v| self.rotation * v + self.position)
-            .collect()
-    }
 }

@@ -169,7 +169,8 @@ fn hybrid_pick_keeps_the_rock_near_the_tool_and_balances_energy() {
 #[test]
 #[ignore]
 fn bench_scenarios() {
-    let files = std::env::var("HYBRID_BENCH").unwrap_or_default();
+    let files =
+        std::env::var("HYBRID_BENCH").expect("HYBRID_BENCH=a.json,b.json names the scenarios");
     let steps: u64 = std::env::var("HYBRID_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -222,16 +223,14 @@ fn bench_scenarios() {
 #[test]
 #[ignore]
 fn damage_extent() {
-    let Ok(f) = std::env::var("HYBRID_DAMAGE") else {
-        return;
-    };
+    let f = std::env::var("HYBRID_DAMAGE").expect("HYBRID_DAMAGE=FILE.json names the scenario");
     let s: Scenario = serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
     let mut b = rockcut_engine::build(&s).unwrap();
     b.sim
         .run(&b.plan, &mut rockcut_engine::NullObserver)
         .unwrap();
     let Scene::PickCutting(p) = &s.scene else {
-        return;
+        panic!("HYBRID_DAMAGE must name a pick_cutting scenario");
     };
     let yc = 0.5 * p.block_m[1];
     let ev = &b.sim.bonds.as_ref().unwrap().events;
@@ -252,7 +251,7 @@ fn damage_extent() {
 #[test]
 #[ignore]
 fn full_runs() {
-    let files = std::env::var("HYBRID_RUN").unwrap_or_default();
+    let files = std::env::var("HYBRID_RUN").expect("HYBRID_RUN=a.json,b.json names the scenarios");
     let window: Option<f64> = std::env::var("HYBRID_WINDOW_S")
         .ok()
         .and_then(|s| s.parse().ok());

@@ -153,16 +153,6 @@ impl FemModel {
         }
     }
 
-    /// Constant traction `t` (Pa, force per reference area) on the faces tagged `tag`.
-    pub fn add_traction(&mut self, tag: u32, t: Vec3) {
-        for f in self.mesh.faces.clone().iter().filter(|f| f.tag == tag) {
-            let area = self.mesh.face_area_vector(&f.nodes).norm();
-            for &a in &f.nodes {
-                self.loads[a as usize] += t * (area / 3.0);
-            }
-        }
-    }
-
     /// Lysmer–Kuhlemeyer dashpots on the faces tagged `tag`: normal ρ c_p, tangential
     /// ρ c_s per unit area, lumped A/3 to each node of a face.
     pub fn add_absorbing(&mut self, tag: u32) {

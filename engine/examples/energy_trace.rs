@@ -32,7 +32,7 @@ fn main() {
             dump_tool_contacts(sim);
         }
         sim.step().expect("step");
-        if sim.step % built.plan.force_every == 0 {
+        if sim.step.is_multiple_of(built.plan.wear_every) {
             sim.apply_wear();
         }
         let r = &sim.energy.last;
@@ -51,7 +51,7 @@ fn main() {
             d(r.bond_break_released_j, prev.bond_break_released_j), d(r.removed_j, prev.removed_j));
         prev = r.clone();
         jumps.push((jump, sim.step, detail));
-        if sim.step % 5000 == 0 {
+        if sim.step.is_multiple_of(5000) {
             eprintln!(
                 "step {} imbalance {imbalance:.4e} J, tool work {:.4e} J",
                 sim.step, r.tool_work_j
@@ -94,7 +94,7 @@ fn dump_tool_contacts(sim: &rockcut_engine::Simulation) {
             sim.step,
             tool.name,
             tool.candidates.len(),
-            sim.rebuilds
+            sim.neighbours.rebuilds
         );
         let inv = tool.rotation.inverse();
         for &(i, t) in &tool.candidates {

@@ -24,16 +24,18 @@
 //! - The other strength is measured with the final parameters; everything
 //!   reported is measured on the final parameters, nothing is extrapolated.
 //!
-//! Results are cached process-wide by (density, radii, target); calibrations run
-//! one at a time, so a concurrent request for the same input waits and reuses it.
+//! [`calibrate`] runs one calibration and keeps nothing. [`calibrate_report`]
+//! caches results process-wide by (density, radii, target); a concurrent request
+//! for the same input waits and reuses it, different inputs run side by side.
 use crate::error::EngineError;
-use crate::packing::{pack, Packing, PackingSpec};
+use crate::packing::{pack_cancellable, Packing, PackingSpec};
 use crate::scene::region_of;
-use crate::scenes::lab::{build_brazilian, build_ucs, run_lab};
+use crate::scene::{never, Cancel};
+use crate::scenes::lab::{build_brazilian, build_ucs, run_lab_cancellable};
 use rockcut_proto::*;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
-use std::sync::{Mutex, OnceLock};
+use std::sync::{Condvar, Mutex, OnceLock};
 use std::time::Instant;
 
 /// Seed of the calibration specimens' packings.
@@ -102,9 +104,20 @@ pub struct CalibrationReport {
 
 type Cache = Mutex<HashMap<String, CalibrationReport>>;
 static CACHE: OnceLock<Cache> = OnceLock::new();
-/// Held while a calibration runs, so that concurrent requests for the same input
-/// wait for the first one instead of redoing it.
-static RUNNING: Mutex<()> = Mutex::new(());
+/// The inputs being calibrated now: a request for one of them waits for it
+/// instead of redoing it; different inputs calibrate side by side.
+static RUNNING: Mutex<Vec<String>> = Mutex::new(Vec::new());
+static DONE: Condvar = Condvar::new();
+
+/// Takes `key` off [`RUNNING`] when its calibration ends, however it ends.
+struct Running<'a>(&'a str);
+impl Drop for Running<'_> {
+    fn drop(&mut self) {
+        let mut running = RUNNING.lock().unwrap_or_else(|e| e.into_inner());
+        running.retain(|k| k != self.0);
+        DONE.notify_all();
+    }
+}
 
 fn cache_key(rock: &RockMaterial, target: &MacroProperties) -> String {
     // Debug of f64 is the shortest round-trip form: equal keys ⇔ equal inputs.
@@ -119,7 +132,16 @@ pub fn calibrated(
     rock: &RockMaterial,
     target: &MacroProperties,
 ) -> Result<(BondSpec, ContactSpec), EngineError> {
-    let r = calibrate_report(rock, target)?;
+    calibrated_cancellable(rock, target, &never)
+}
+
+/// [`calibrated`], abandoned with [`EngineError::Cancelled`] once `cancel` answers true.
+pub fn calibrated_cancellable(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+    cancel: Cancel,
+) -> Result<(BondSpec, ContactSpec), EngineError> {
+    let r = calibrate_report_cancellable(rock, target, cancel)?;
     Ok((r.bond, r.contact))
 }
 
@@ -127,6 +149,26 @@ pub fn calibrated(
 pub fn calibrate_report(
     rock: &RockMaterial,
     target: &MacroProperties,
+) -> Result<CalibrationReport, EngineError> {
+    calibrate_report_cancellable(rock, target, &never)
+}
+
+/// [`calibrate_report`], abandoned once `cancel` answers true (a cancelled
+/// calibration is not cached).
+pub fn calibrate_report_cancellable(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+    cancel: Cancel,
+) -> Result<CalibrationReport, EngineError> {
+    calibrate_report_with(rock, target, cancel, &mut |_| {})
+}
+
+/// [`calibrate_report_cancellable`], reporting each virtual test as it ends.
+pub fn calibrate_report_with(
+    rock: &RockMaterial,
+    target: &MacroProperties,
+    cancel: Cancel,
+    progress: &mut dyn FnMut(&CalibrationStep),
 ) -> Result<CalibrationReport, EngineError> {
     let key = cache_key(rock, target);
     let cache = CACHE.get_or_init(|| Mutex::new(HashMap::new()));
@@ -140,15 +182,21 @@ pub fn calibrate_report(
     if let Some(r) = lookup() {
         return Ok(r);
     }
-    let _running = RUNNING.lock().unwrap_or_else(|e| e.into_inner());
+    let mut running = RUNNING.lock().unwrap_or_else(|e| e.into_inner());
+    while running.contains(&key) {
+        running = DONE.wait(running).unwrap_or_else(|e| e.into_inner());
+    }
     if let Some(r) = lookup() {
         return Ok(r);
     }
-    let report = run_calibration(rock, target)?;
+    running.push(key.clone());
+    drop(running);
+    let _running = Running(&key);
+    let report = calibrate(rock, target, cancel, progress)?;
     cache
         .lock()
         .unwrap_or_else(|e| e.into_inner())
-        .insert(key, report.clone());
+        .insert(key.clone(), report.clone());
     Ok(report)
 }
 
@@ -199,6 +247,8 @@ struct Lab<'a> {
     ucs_packing: Packing,
     disc_packing: Packing,
     log: Vec<CalibrationStep>,
+    cancel: Cancel<'a>,
+    progress: &'a mut dyn FnMut(&CalibrationStep),
 }
 
 fn bond(e_b: f64, alpha: f64, s: f64) -> BondSpec {
@@ -236,6 +286,8 @@ fn scenario(scene: Scene) -> Scenario {
             snapshot_interval_s: 0.0,
             energy_interval_steps: 100,
             energy_error_limit: 0.5,
+            wear_interval_s: None,
+            lab_sample_interval_s: None,
         },
     }
 }
@@ -274,7 +326,7 @@ impl Lab<'_> {
         };
         let mut sc = scenario(Scene::Ucs(s.clone()));
         sc.run.duration_s = 1.1 * max_strain * self.h / (2.0 * v);
-        let mut built = build_ucs(&s, &sc, Some(self.ucs_packing.clone()))?;
+        let mut built = build_ucs(&s, &sc, Some(self.ucs_packing.clone()), self.cancel)?;
         self.finish(stage, b, &mut built, t0)
     }
 
@@ -296,7 +348,7 @@ impl Lab<'_> {
         };
         let mut sc = scenario(Scene::Brazilian(s.clone()));
         sc.run.duration_s = 1.1 * max_displacement / (2.0 * v);
-        let mut built = build_brazilian(&s, &sc, Some(self.disc_packing.clone()))?;
+        let mut built = build_brazilian(&s, &sc, Some(self.disc_packing.clone()), self.cancel)?;
         self.finish("brazilian", b, &mut built, t0)
     }
 
@@ -307,11 +359,11 @@ impl Lab<'_> {
         built: &mut crate::scene::BuiltScene,
         t0: Instant,
     ) -> Result<LabTestResult, EngineError> {
-        built.plan.force_every = (built.plan.total_steps / 500).max(1);
+        built.plan.probe_every = (built.plan.total_steps / 500).max(1);
         if let Some(p) = &mut built.sim.probe {
             p.drop_fraction = DROP;
         }
-        let res = run_lab(built)?;
+        let res = run_lab_cancellable(built, self.cancel)?;
         self.log.push(CalibrationStep {
             stage: stage.into(),
             bond: b.clone(),
@@ -322,6 +374,7 @@ impl Lab<'_> {
             steps: built.sim.step,
             wall_time_s: t0.elapsed().as_secs_f64(),
         });
+        (self.progress)(self.log.last().expect("just pushed"));
         Ok(res)
     }
 }
@@ -350,9 +403,13 @@ fn log_secant(points: &[(f64, f64)], target: f64) -> f64 {
     x1 * ((target / y1).ln() / slope).exp()
 }
 
-fn run_calibration(
+/// One calibration, uncached: micro-parameters for `rock` matched to `t` by
+/// virtual tests (see the module doc), each reported to `progress` as it ends.
+pub fn calibrate(
     rock: &RockMaterial,
     t: &MacroProperties,
+    cancel: Cancel,
+    progress: &mut dyn FnMut(&CalibrationStep),
 ) -> Result<CalibrationReport, EngineError> {
     check_inputs(rock, t)?;
     let t_start = Instant::now();
@@ -360,15 +417,16 @@ fn run_calibration(
     let r = SPECIMEN_RADII * r_mean;
     let h = 2.0 * r;
     let packing = |region: RegionSpec| {
-        pack(&PackingSpec {
-            region: region_of(&region),
-            r_min: rock.radius_min_m,
-            r_max: rock.radius_max_m,
-            seed: CALIBRATION_SEED,
-        })
-        .map_err(|crate::packing::PackingError::Invalid { field, reason }| {
-            EngineError::invalid(format!("scene.rock.{field}"), reason)
-        })
+        pack_cancellable(
+            &PackingSpec {
+                region: region_of(&region),
+                r_min: rock.radius_min_m,
+                r_max: rock.radius_max_m,
+                seed: CALIBRATION_SEED,
+            },
+            cancel,
+        )
+        .map_err(|e| e.at("scene.rock."))
     };
     let ucs_packing = packing(RegionSpec::Cylinder {
         base_m: [0.0; 3],
@@ -390,6 +448,8 @@ fn run_calibration(
         ucs_packing,
         disc_packing,
         log: Vec::new(),
+        cancel,
+        progress,
     };
     let e_t = t.young_modulus_pa;
 

@@ -30,6 +30,8 @@ mod net;
 mod openapi;
 mod queue;
 mod snapshots;
+#[cfg(test)]
+mod stop_tests;
 mod store;
 mod stream;
 mod study;

@@ -13,6 +13,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 mod config;
+mod font;
 mod http;
 mod load;
 mod plot;

@@ -16,6 +16,7 @@ mod bench;
 mod dashboard;
 mod execute;
 mod fem_snapshot;
+mod font;
 #[cfg(test)]
 mod fuzz_tests;
 mod input;

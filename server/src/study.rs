@@ -21,8 +21,10 @@
 //! `radius_min_m`/`radius_max_m` can be studied. Runs go to `DIR/runs/NAME/`
 //! through the same `execute` path as jobs.
 use crate::execute::{execute, ExecConfig, Hooks, Outcome};
+use crate::font;
 use crate::input::parse_scenario;
 use crate::snapshots::RunFiles;
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use rockcut_proto::RunSummary;
 use serde_json::Value;
@@ -471,8 +473,7 @@ fn report(scenario_path: &Path, runs: &[Run], seeds: u64, out: &Path) -> Result<
             format!("{x:.4e}")
         }
     };
-    // (family, quantity 0 mean / 1 peak / 2 damaged volume, wall time, error)
-    let mut front: Vec<(&'static str, usize, f64, f64)> = Vec::new();
+    let mut front: Vec<FrontPoint> = Vec::new();
     let mut families: Vec<&str> = groups.iter().map(|g| g.variant.family).collect();
     families.dedup();
     for fam in &families {
@@ -525,7 +526,13 @@ fn report(scenario_path: &Path, runs: &[Run], seeds: u64, out: &Path) -> Result<
                     .unwrap_or(0);
                 let d = m.len() - 1;
                 for (q, j) in [(0, k), (1, k + 3), (2, d)] {
-                    front.push((fam, q, wall, rel_error(m[j].1, ref_metrics[j].1)));
+                    front.push(FrontPoint {
+                        family: fam,
+                        label: g.variant.label.clone(),
+                        quantity: q,
+                        wall_s: wall,
+                        error: rel_error(m[j].1, ref_metrics[j].1),
+                    });
                 }
             }
         }
@@ -582,63 +589,169 @@ fn report(scenario_path: &Path, runs: &[Run], seeds: u64, out: &Path) -> Result<
         md,
         "## Speed against error\n\n![front](front.png)\n\n`front.png`: x = wall time (log₁₀ s), \
          y = relative error (log₁₀) of the mean (circle) and the peak (triangle) of the largest force component and of the damaged volume (cross); red = resolution, \
-         blue = time step, green = model, magenta = graded. No text is drawn (no font is bundled); the points are:\n"
+         blue = time step, green = model, magenta = graded; each point is labelled with its variant. The points are:\n"
     );
-    for (fam, q, wall, err) in &front {
-        let what = ["mean force", "peak force", "damaged volume"][*q];
-        let _ = writeln!(md, "- {fam}, {what}: {wall:.1} s, {:.2} %", 100.0 * err);
+    for p in &front {
+        let what = QUANTITIES[p.quantity];
+        let _ = writeln!(
+            md,
+            "- {} {}, {what}: {:.1} s, {:.2} %",
+            p.family,
+            p.label,
+            p.wall_s,
+            100.0 * p.error
+        );
     }
     let _ = writeln!(md);
     Ok(md)
 }
 
-fn plot_front(points: &[(&str, usize, f64, f64)], path: &Path) -> Result<(), String> {
-    let err = |e: &dyn std::fmt::Display| format!("plot {}: {e}", path.display());
-    let lg = |x: f64| x.max(1e-6).log10();
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for &(_, _, w, e) in points {
-        x0 = x0.min(lg(w));
-        x1 = x1.max(lg(w));
-        y0 = y0.min(lg(e));
-        y1 = y1.max(lg(e));
+/// One point of the speed/error front.
+struct FrontPoint {
+    family: &'static str,
+    /// The variant's label (drawn next to the point).
+    label: String,
+    /// Index into `QUANTITIES`.
+    quantity: usize,
+    wall_s: f64,
+    /// Relative error against the family's reference.
+    error: f64,
+}
+
+const QUANTITIES: [&str; 3] = ["mean force", "peak force", "damaged volume"];
+
+fn family_colour(family: &str) -> RGBColor {
+    match family {
+        "resolution" => RED,
+        "dt" => BLUE,
+        "graded" => MAGENTA,
+        _ => GREEN,
     }
-    if !x0.is_finite() {
-        (x0, x1, y0, y1) = (0.0, 1.0, -3.0, 0.0);
+}
+
+fn plot_front(points: &[FrontPoint], path: &Path) -> Result<(), String> {
+    font::register();
+    let root = BitMapBackend::new(path, (900, 640)).into_drawing_area();
+    draw_front(&root, points, true)
+        .and_then(|()| root.present().map_err(|e| e.to_string()))
+        .map_err(|e| format!("plot {}: {e}", path.display()))
+}
+
+/// The front on log axes; `text: false` draws the same markers without any
+/// text (the tests compare the two).
+fn draw_front<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    points: &[FrontPoint],
+    text: bool,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    // Errors of exactly zero (a variant equal to its reference) sit at the floor.
+    let floor = |x: f64| x.max(1e-6);
+    let range = |f: &dyn Fn(&FrontPoint) -> f64, default: (f64, f64)| {
+        let (lo, hi) = points
+            .iter()
+            .map(|p| floor(f(p)))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        if lo.is_finite() {
+            (lo / 2.0, hi * 2.0)
+        } else {
+            default
+        }
+    };
+    let (x0, x1) = range(&|p| p.wall_s, (0.1, 10.0));
+    let (y0, y1) = range(&|p| p.error, (1e-3, 1.0));
+    root.fill(&WHITE).map_err(e)?;
+    let mut builder = ChartBuilder::on(root);
+    builder
+        .margin(20)
+        .x_label_area_size(50)
+        .y_label_area_size(80);
+    if text {
+        builder.caption("Speed against error", ("sans-serif", 22));
     }
-    let root = BitMapBackend::new(path, (640, 480)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(&e))?;
-    let mut chart = ChartBuilder::on(&root)
-        .margin(30)
-        .build_cartesian_2d((x0 - 0.2)..(x1 + 0.2), (y0 - 0.3)..(y1 + 0.3))
-        .map_err(|e| err(&e))?;
-    chart
-        .draw_series(std::iter::once(Rectangle::new(
-            [(x0 - 0.2, y0 - 0.3), (x1 + 0.2, y1 + 0.3)],
-            BLACK.stroke_width(1),
-        )))
-        .map_err(|e| err(&e))?;
-    for &(fam, q, w, e) in points {
-        let colour = match fam {
-            "resolution" => RED,
-            "dt" => BLUE,
-            "graded" => MAGENTA,
-            _ => GREEN,
-        };
-        let at = (lg(w), lg(e));
-        let drawn = match q {
-            0 => chart.draw_series(std::iter::once(Circle::new(at, 6, colour.filled()))),
-            1 => chart.draw_series(std::iter::once(TriangleMarker::new(at, 7, colour.filled()))),
-            _ => chart.draw_series(std::iter::once(Cross::new(at, 6, colour.stroke_width(2)))),
-        };
-        drawn.map_err(|e| err(&e))?;
+    let mut chart = builder
+        .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+        .map_err(e)?;
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_desc("wall time (s, log scale)")
+            .y_desc("relative error against the family's reference (–, log scale)")
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 15))
+            .x_label_formatter(&|v| font::tick(*v))
+            .y_label_formatter(&|v| font::tick(*v));
+    } else {
+        mesh.x_label_style(("sans-serif", 0))
+            .y_label_style(("sans-serif", 0));
     }
-    root.present().map_err(|e| err(&e))?;
+    mesh.draw().map_err(e)?;
+    for p in points {
+        let c = family_colour(p.family);
+        let at = (floor(p.wall_s), floor(p.error));
+        match p.quantity {
+            0 => chart.draw_series([Circle::new(at, 6, c.filled())]),
+            1 => chart.draw_series([TriangleMarker::new(at, 7, c.filled())]),
+            _ => chart.draw_series([Cross::new(at, 6, c.stroke_width(2))]),
+        }
+        .map_err(e)?;
+        if text {
+            let label = Text::new(p.label.clone(), (8, -14), ("sans-serif", 12).into_font());
+            chart
+                .draw_series([EmptyElement::at(at) + label])
+                .map_err(e)?;
+        }
+    }
+    if text {
+        draw_front_legend(&mut chart, points)?;
+    }
     Ok(())
+}
+
+/// Legend entries: one per family (colour) and one per quantity (marker).
+fn draw_front_legend<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    points: &[FrontPoint],
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64>,
+    Y: Ranged<ValueType = f64>,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let mut families: Vec<&str> = points.iter().map(|p| p.family).collect();
+    families.sort_unstable();
+    families.dedup();
+    // Legend-only series: no points, only the label and its swatch.
+    for fam in families {
+        let c = family_colour(fam);
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(e)?
+            .label(format!("family {fam}"))
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 10, y + 5)], c.filled()));
+    }
+    for (q, name) in QUANTITIES.iter().enumerate() {
+        let g = BLACK;
+        chart
+            .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+            .map_err(e)?
+            .label(*name)
+            .legend(move |(x, y)| match q {
+                0 => Circle::new((x + 5, y), 5, g.filled()).into_dyn(),
+                1 => TriangleMarker::new((x + 5, y), 6, g.filled()).into_dyn(),
+                _ => Cross::new((x + 5, y), 5, g.stroke_width(2)).into_dyn(),
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(e)
 }
 
 #[cfg(test)]
@@ -716,5 +829,42 @@ mod tests {
             .unwrap();
         assert!(e.contains("scene.rock"), "{e}");
         assert!(variants(&base, &["colour".into()]).is_err());
+    }
+
+    #[test]
+    fn the_front_has_text_that_the_textless_front_lacks() {
+        font::register();
+        let points: Vec<FrontPoint> = (0..6)
+            .map(|k| FrontPoint {
+                family: ["resolution", "dt"][k % 2],
+                label: format!("v{k}"),
+                quantity: k % 3,
+                wall_s: 2.0 + 10.0 * k as f64,
+                error: 0.5 / (1.0 + k as f64).powi(2),
+            })
+            .collect();
+        let (w, h) = (900usize, 640usize);
+        let render = |text: bool| {
+            let mut buf = vec![0u8; 3 * w * h];
+            {
+                let root =
+                    BitMapBackend::with_buffer(&mut buf, (w as u32, h as u32)).into_drawing_area();
+                draw_front(&root, &points, text).unwrap();
+                root.present().unwrap();
+            }
+            buf
+        };
+        let (with, without) = (render(true), render(false));
+        assert_ne!(with, without);
+        let title = |b: &[u8]| font::testing::dark_pixels(b, w, 20, 45);
+        assert!(
+            title(&with) > title(&without) + 50,
+            "dark title pixels: {} with text, {} without",
+            title(&with),
+            title(&without)
+        );
+        if let Ok(dir) = std::env::var("ROCKCUT_PLOT_SAMPLES") {
+            plot_front(&points, &Path::new(&dir).join("front-sample.png")).unwrap();
+        }
     }
 }

@@ -82,11 +82,12 @@ enum Command {
         /// Where to write the MCAP file.
         #[arg(short, long, required_unless_present = "vtk")]
         output: Option<PathBuf>,
-        /// Write every snapshot as DIR/snapshot-K.vtu.
+        /// Write the ParaView series: DIR/series.pvd, particles_NNNN.vtu,
+        /// fem_NNNN.vtu (hybrid runs) and tools_NNNN.vtp.
         #[arg(long, value_name = "DIR")]
         vtk: Option<PathBuf>,
     },
-    /// Plot the force history to a PNG (fx red, fy green, fz blue against time).
+    /// Plot the force history to a PNG (fx red, fy green, fz blue against time, with a legend).
     Plot {
         id: u64,
         #[arg(short, long, default_value = "forces.png")]
@@ -382,18 +383,38 @@ fn download(api: &Api, id: u64, output: Option<PathBuf>, vtk: Option<PathBuf>) -
         eprintln!("wrote {} ({n} bytes)", path.display());
     }
     if let Some(dir) = vtk {
-        let j: Job = api.json(&format!("/v1/jobs/{id}"))?;
-        std::fs::create_dir_all(&dir).map_err(|e| other(format!("{}: {e}", dir.display())))?;
-        let n = j.progress.snapshots;
-        if n == 0 {
-            return Err(other(format!("job {id} has no snapshots yet")));
-        }
-        for k in 0..n {
-            let text = api.text(&format!("/v1/jobs/{id}/snapshots/{k}.vtu"))?;
-            let p = dir.join(format!("snapshot-{k:04}.vtu"));
-            std::fs::write(&p, text).map_err(|e| other(format!("{}: {e}", p.display())))?;
-        }
-        eprintln!("wrote {n} snapshot(s) to {}", dir.display());
+        download_series(api, id, &dir)?;
     }
+    Ok(())
+}
+
+/// The ParaView series of a job into `dir`: `series.pvd` and every file it names.
+fn download_series(api: &Api, id: u64, dir: &std::path::Path) -> Result<()> {
+    let pvd = api.text(&format!("/v1/jobs/{id}/snapshots/series.pvd"))?;
+    let names: Vec<&str> = pvd
+        .split("file=\"")
+        .skip(1)
+        .filter_map(|rest| rest.split('"').next())
+        .collect();
+    if names.is_empty() {
+        return Err(other(format!("job {id} has no snapshots yet")));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| other(format!("{}: {e}", dir.display())))?;
+    for name in &names {
+        // The server names files particles_NNNN.vtu etc.; nothing else is written.
+        if name.contains('/') || name.contains('\\') || name.starts_with('.') {
+            return Err(other(format!("series.pvd names an unsafe file {name:?}")));
+        }
+        let text = api.text(&format!("/v1/jobs/{id}/snapshots/{name}"))?;
+        let p = dir.join(name);
+        std::fs::write(&p, text).map_err(|e| other(format!("{}: {e}", p.display())))?;
+    }
+    let p = dir.join("series.pvd");
+    std::fs::write(&p, &pvd).map_err(|e| other(format!("{}: {e}", p.display())))?;
+    eprintln!(
+        "wrote series.pvd and {} file(s) to {}",
+        names.len(),
+        dir.display()
+    );
     Ok(())
 }

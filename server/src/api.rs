@@ -10,8 +10,8 @@ use crate::input::parse_scenario;
 use crate::jobs::{Jobs, JobsConfig, JobsError, LiveJob};
 use crate::limits::{Exceeded, Limits};
 use crate::store::Store;
-use crate::{dashboard, openapi, snapshots, stream, vtk, ServeArgs};
-use axum::body::{Body, Bytes};
+use crate::{dashboard, openapi, stream, ServeArgs};
+use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Extension, Path, Query, Request, State};
 use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
@@ -29,11 +29,13 @@ pub struct AppState {
     pub jobs: Arc<Jobs>,
     pub auth: Arc<Auth>,
     pub limits: Arc<Limits>,
+    pub downloads: Arc<crate::downloads::Downloads>,
 }
 
 /// Who calls: from the bearer token, or `local` with auth off. `/healthz` is open.
 async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) -> Response {
-    if req.uri().path() == "/healthz" {
+    // A CORS preflight carries no credentials; its answer holds no data.
+    if req.uri().path() == "/healthz" || req.method() == axum::http::Method::OPTIONS {
         return next.run(req).await;
     }
     let header = req
@@ -140,8 +142,11 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/jobs/{id}/forces", get(forces))
         .route("/v1/jobs/{id}/forces/stream", get(forces_stream))
         .route("/v1/jobs/{id}/result", get(result))
-        .route("/v1/jobs/{id}/snapshots.mcap", get(mcap))
-        .route("/v1/jobs/{id}/snapshots/{file}", get(vtu))
+        .route("/v1/jobs/{id}/snapshots.mcap", get(mcap).options(preflight))
+        .route(
+            "/v1/jobs/{id}/snapshots/{file}",
+            get(vtu).options(preflight),
+        )
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(limit))
         .layer(axum::middleware::from_fn_with_state(
@@ -236,7 +241,7 @@ impl From<JobsError> for AppError {
     }
 }
 
-type ApiResult<T> = Result<T, AppError>;
+pub(crate) type ApiResult<T> = Result<T, AppError>;
 
 async fn not_found() -> AppError {
     AppError::NotFound("no such route".into())
@@ -493,67 +498,25 @@ async fn mcap(
     State(st): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
+    headers: HeaderMap,
 ) -> ApiResult<Response> {
     let job = live(&st, &id, &caller).await?;
-    let path = st.jobs.job_dir(job.id).mcap();
-    let file = match tokio::fs::File::open(&path).await {
-        Ok(f) => f,
-        Err(_) => {
-            return Err(AppError::Conflict(
-                "not_ready",
-                format!(
-                    "job {} is {}; its MCAP file is written when it ends",
-                    job.id,
-                    job.status().state
-                ),
-            ))
-        }
-    };
-    let len = file
-        .metadata()
-        .await
-        .map(|m| m.len())
-        .map_err(|e| AppError::Internal(e.to_string()))?;
-    let body = Body::from_stream(tokio_util::io::ReaderStream::new(file));
-    Ok((
-        [
-            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
-            (header::CONTENT_LENGTH, len.to_string()),
-            (
-                header::CONTENT_DISPOSITION,
-                format!("attachment; filename=\"job-{}.mcap\"", job.id),
-            ),
-        ],
-        body,
-    )
-        .into_response())
+    crate::downloads::mcap(&st.downloads, &job, st.jobs.job_dir(job.id), &headers).await
 }
 
 async fn vtu(
     State(st): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path((id, file)): Path<(String, String)>,
+    headers: HeaderMap,
 ) -> ApiResult<Response> {
     let job = live(&st, &id, &caller).await?;
-    let k: u64 = file
-        .strip_suffix(".vtu")
-        .and_then(|k| k.parse().ok())
-        .ok_or_else(|| AppError::NotFound(format!("no snapshot {file:?}; ask for K.vtu")))?;
     let files = st.jobs.job_dir(job.id);
-    let points = blocking(move || {
-        let Some(path) = files.mcap_for_reading() else {
-            return Ok(None);
-        };
-        snapshots::read_snapshot(&path, k).map_err(|e| AppError::Internal(e.to_string()))
-    })
-    .await?;
-    let points =
-        points.ok_or_else(|| AppError::NotFound(format!("job {} has no snapshot {k}", job.id)))?;
-    Ok((
-        [(header::CONTENT_TYPE, "application/xml")],
-        vtk::to_vtu(&points),
-    )
-        .into_response())
+    crate::downloads::vtk_file(&st.downloads, &job, files, file, &headers).await
+}
+
+async fn preflight(State(st): State<AppState>, headers: HeaderMap) -> Response {
+    st.downloads.preflight(&headers)
 }
 
 async fn metrics(State(st): State<AppState>) -> ApiResult<Response> {
@@ -617,6 +580,7 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
         jobs: jobs.clone(),
         auth: Arc::new(Auth::new(auth_on, store)),
         limits: Arc::new(args.limits.clone()),
+        downloads: Arc::new(crate::downloads::Downloads::new(&args.downloads)),
     };
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

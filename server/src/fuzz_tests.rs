@@ -483,6 +483,7 @@ mod http {
                 jobs,
                 auth: Arc::new(Auth::new(true, store)),
                 limits: Arc::new(limits),
+                downloads: Default::default(),
             });
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)

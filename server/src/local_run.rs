@@ -1,6 +1,7 @@
 //! `rockcut-server run SCENARIO.json --out DIR`: one scenario, no HTTP, a
 //! progress bar on stderr; writes `DIR/result.json`, `DIR/forces.csv` and
-//! `DIR/snapshots.mcap` through the same code as the server's jobs.
+//! `DIR/snapshots.mcap` through the same code as the server's jobs, then the
+//! ParaView series of the snapshots (`DIR/series.pvd` and its files, see `vtk`).
 use crate::execute::{execute, ExecConfig, Hooks, Outcome};
 use crate::input::parse_scenario;
 use crate::snapshots::RunFiles;
@@ -65,8 +66,10 @@ pub fn run(scenario_path: &Path, out: &Path, threads: usize, quiet: bool) -> Res
     hooks.bar.finish_and_clear();
     match outcome {
         Outcome::Succeeded(s) => {
+            let n = crate::vtk::write_series(&files.mcap(), out)
+                .map_err(|e| format!("ParaView series in {}: {e}", out.display()))?;
             eprintln!(
-                "done: {} steps, {:.4e} s simulated in {:.2} s wall, {} of {} bonds broken; wrote {}",
+                "done: {} steps, {:.4e} s simulated in {:.2} s wall, {} of {} bonds broken; wrote {} ({n} snapshots in series.pvd)",
                 s.steps,
                 s.simulated_time_s,
                 s.wall_time_s,

@@ -14,9 +14,11 @@ mod api;
 mod auth;
 mod bench;
 mod dashboard;
+mod downloads;
 mod execute;
 mod fem_snapshot;
 mod font;
+mod frames;
 #[cfg(test)]
 mod fuzz_tests;
 mod input;
@@ -69,6 +71,8 @@ pub struct ServeArgs {
     pub auth: Option<auth::AuthMode>,
     #[command(flatten)]
     pub limits: limits::Limits,
+    #[command(flatten)]
+    pub downloads: downloads::DownloadArgs,
 }
 
 #[derive(Subcommand)]
@@ -80,7 +84,8 @@ enum Command {
         #[command(subcommand)]
         command: auth::TokenCommand,
     },
-    /// Run one scenario without HTTP; writes result.json, forces.csv, snapshots.mcap.
+    /// Run one scenario without HTTP; writes result.json, forces.csv, snapshots.mcap
+    /// and the ParaView series (series.pvd, particles_NNNN.vtu, fem_NNNN.vtu, tools_NNNN.vtp).
     Run {
         scenario: PathBuf,
         #[arg(long, short)]

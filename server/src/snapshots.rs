@@ -1,12 +1,15 @@
 //! The MCAP file of a run (zstd chunks) and the checkpoint encoding.
 //!
 //! Channels: `/particles` (`foxglove.PointCloud`, JSON, one message per snapshot:
-//! x, y, z, radius, speed, damage, vx, vy, vz as float32), `/tools/{name}/pose`
+//! x, y, z, radius, speed, damage, vx, vy, vz, wx, wy, wz (spin, rad/s) and
+//! material (the index, as a float) as float32), `/tools/{name}/pose`
 //! (`foxglove.PoseInFrame`, at every snapshot), `/tools/{name}/wear`
 //! (`rockcut.ToolWear`: the receded mesh and each triangle's worn depth, at every
 //! snapshot, only for wearing tools), `/forces` (`rockcut.ForceSample`,
 //! JSON, one message per sample) and `/checkpoints` (postcard [`CheckpointFile`]).
-//! Tool meshes are attachments `tools/{name}.stl` (binary STL, tool frame). The
+//! Tool meshes are attachments `tools/{name}.stl` (binary STL, tool frame); a
+//! hybrid run's FE connectivity is the attachment `fem/tets.u32le` (4 node
+//! indices per tetrahedron, little-endian u32; see `fem_snapshot`). The
 //! metadata record `rockcut` holds the scenario, the version, the scene info and
 //! the settings used. Every message has log_time = simulated time in ns and
 //! publish_time = the step it was recorded at.
@@ -35,9 +38,11 @@ use std::path::{Path, PathBuf};
 pub const TOPIC_PARTICLES: &str = "/particles";
 pub const TOPIC_FORCES: &str = "/forces";
 pub const TOPIC_CHECKPOINTS: &str = "/checkpoints";
-/// Bytes per point: nine float32 fields.
-const STRIDE: usize = 36;
-const FIELDS: [&str; 9] = ["x", "y", "z", "radius", "speed", "damage", "vx", "vy", "vz"];
+const FIELDS: [&str; 13] = [
+    "x", "y", "z", "radius", "speed", "damage", "vx", "vy", "vz", "wx", "wy", "wz", "material",
+];
+/// Bytes per point: one float32 per field.
+const STRIDE: usize = 4 * FIELDS.len();
 
 pub fn tool_topic(name: &str) -> String {
     format!("/tools/{name}/pose")
@@ -86,6 +91,8 @@ pub struct RunMeta {
     pub settings_json: String,
     /// (tool name, binary STL in the tool frame)
     pub tool_meshes: Vec<(String, Vec<u8>)>,
+    /// The FE tetrahedra of a hybrid run (`fem/tets.u32le`).
+    pub fem_tets: Option<Vec<u8>>,
 }
 
 impl RunMeta {
@@ -112,6 +119,7 @@ impl RunMeta {
                 .iter()
                 .map(|t| (t.name.clone(), t.mesh.to_stl_binary()))
                 .collect(),
+            fem_tets: crate::fem_snapshot::tets_attachment(&built.sim),
         }
     }
 }
@@ -172,6 +180,15 @@ impl McapSink {
                 name: format!("tools/{name}.stl"),
                 media_type: "model/stl".into(),
                 data: stl.as_slice().into(),
+            })?;
+        }
+        if let Some(tets) = &meta.fem_tets {
+            w.attach(&mcap::Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: crate::fem_snapshot::TETS_ATTACHMENT.into(),
+                media_type: "application/octet-stream".into(),
+                data: tets.as_slice().into(),
             })?;
         }
         let schema = |w: &mut mcap::Writer<_>, name: &str, text: &str| {
@@ -251,6 +268,9 @@ impl McapSink {
                     t if t.ends_with("/wear") => Some(sink.wear_channel(t)?),
                     crate::fem_snapshot::TOPIC_FEM_NODES => {
                         Some(crate::fem_snapshot::channel(&mut sink.w)?)
+                    }
+                    crate::fem_snapshot::TOPIC_FEM_STRESS => {
+                        Some(crate::fem_snapshot::stress_channel(&mut sink.w)?)
                     }
                     t => sink.ch.tools.get(t).copied(),
                 };
@@ -382,9 +402,24 @@ pub fn point_cloud_json(sim: &Simulation) -> Vec<u8> {
         if !p.is_active(i) {
             continue;
         }
-        let (x, v) = (p.pos[i], p.vel[i]);
+        let (x, v, w) = (p.pos[i], p.vel[i], p.omega[i]);
         let d = damage.as_ref().map_or(0.0, |d| d[i]);
-        for f in [x.x, x.y, x.z, p.radius[i], v.norm(), d, v.x, v.y, v.z] {
+        let m = f64::from(p.material[i]);
+        for f in [
+            x.x,
+            x.y,
+            x.z,
+            p.radius[i],
+            v.norm(),
+            d,
+            v.x,
+            v.y,
+            v.z,
+            w.x,
+            w.y,
+            w.z,
+            m,
+        ] {
             data.extend_from_slice(&(f as f32).to_le_bytes());
         }
     }
@@ -419,6 +454,10 @@ pub struct PointSet {
     pub radius: Vec<f32>,
     pub vel: Vec<[f32; 3]>,
     pub damage: Vec<f32>,
+    /// Angular velocity, rad/s (zero in files written before it was recorded).
+    pub spin: Vec<[f32; 3]>,
+    /// Material index (zero in files written before it was recorded).
+    pub material: Vec<u16>,
 }
 
 pub fn decode_point_cloud(data: &[u8], log_time: u64) -> Result<PointSet, Error> {
@@ -448,7 +487,12 @@ pub fn decode_point_cloud(data: &[u8], log_time: u64) -> Result<PointSet, Error>
         }
         Ok(f.offset)
     };
-    let o: Vec<usize> = FIELDS.iter().map(|f| off(f)).collect::<Result<_, _>>()?;
+    // The first nine fields are in every file; spin and material came later.
+    let o: Vec<usize> = FIELDS[..9]
+        .iter()
+        .map(|f| off(f))
+        .collect::<Result<_, _>>()?;
+    let later: Option<Vec<usize>> = FIELDS[9..].iter().map(|f| off(f).ok()).collect();
     if c.point_stride == 0 || bytes.len() % c.point_stride != 0 {
         return Err("point data is not a whole number of points".into());
     }
@@ -462,6 +506,13 @@ pub fn decode_point_cloud(data: &[u8], log_time: u64) -> Result<PointSet, Error>
         out.radius.push(g(3));
         out.damage.push(g(5));
         out.vel.push([g(6), g(7), g(8)]);
+        let h = |k: usize| {
+            later.as_ref().map_or(0.0, |l| {
+                f32::from_le_bytes(pt[l[k]..l[k] + 4].try_into().unwrap())
+            })
+        };
+        out.spin.push([h(0), h(1), h(2)]);
+        out.material.push(h(3) as u16);
     }
     Ok(out)
 }

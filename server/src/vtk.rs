@@ -263,3 +263,117 @@ pub fn series_file(mcap: &Path, name: &str) -> Result<Option<String>, Error> {
         .and_then(|f| frame_files(f).into_iter().find(|(n, _)| n == name))
         .map(|(_, text)| text))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two tetrahedra sharing a face, with a displacement and a stress.
+    fn fem() -> FemFrame {
+        FemFrame {
+            reference_m: vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [1.0, 1.0, 1.0],
+            ],
+            displacement_m: vec![
+                [0.0; 3],
+                [1e-3, 0.0, 0.0],
+                [0.0; 3],
+                [0.0; 3],
+                [0.0, 0.0, 2e-3],
+            ],
+            tets: vec![[0, 1, 2, 3], [1, 2, 3, 4]],
+            // Uniaxial 10 MPa: von Mises 10 MPa.
+            stress_pa: vec![[1e7, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0; 6]],
+        }
+    }
+
+    #[test]
+    fn von_mises_of_uniaxial_and_pure_shear() {
+        assert!((von_mises(&[1e7, 0.0, 0.0, 0.0, 0.0, 0.0]) - 1e7).abs() < 1.0);
+        // Pure shear τ: √3 τ.
+        let t = 2e6f32;
+        assert!((von_mises(&[0.0, 0.0, 0.0, t, 0.0, 0.0]) - 3f32.sqrt() * t).abs() < 1.0);
+    }
+
+    #[test]
+    fn a_hybrid_frame_reads_back_in_vtk() {
+        let particles = PointSet {
+            time_s: 1e-3,
+            pos: vec![[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]],
+            radius: vec![0.5, 0.25],
+            vel: vec![[1.0, 0.0, 0.0], [0.0, -1.0, 0.0]],
+            damage: vec![0.0, 0.5],
+            spin: vec![[0.0, 0.0, 3.0], [0.0; 3]],
+            material: vec![0, 1],
+        };
+        let tool = ToolFrame {
+            name: "pick".into(),
+            vertices_m: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            triangles: vec![[0, 1, 2]],
+            wear_depth_m: vec![2e-6],
+            pose: None,
+        };
+        let frame = Frame {
+            index: 3,
+            step: 10,
+            time_s: 1e-3,
+            particles,
+            fem: Some(fem()),
+            tools: vec![tool],
+        };
+        let files = frame_files(&frame);
+        let names: Vec<&str> = files.iter().map(|(n, _)| n.as_str()).collect();
+        assert_eq!(
+            names,
+            ["particles_0003.vtu", "fem_0003.vtu", "tools_0003.vtp"]
+        );
+        let ok = std::process::Command::new("python3")
+            .args(["-c", "import vtk"])
+            .status()
+            .is_ok_and(|s| s.success());
+        if !ok {
+            eprintln!("SKIPPED: python3 with `vtk` is not installed (tests/setup.sh)");
+            return;
+        }
+        let dir = std::env::temp_dir().join(format!("rockcut-vtk-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for (name, text) in &files {
+            std::fs::write(dir.join(name), text).unwrap();
+        }
+        let names = files.iter().map(|(n, _)| n.clone()).collect();
+        std::fs::write(dir.join("series.pvd"), series_pvd(&[(1e-3, names)])).unwrap();
+        let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/check_vtk.py");
+        let out = std::process::Command::new("python3")
+            .arg(script)
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let f = &r["files"];
+        assert_eq!(f[0]["points"], 2);
+        assert_eq!(f[0]["max_material"], 1.0);
+        assert_eq!(f[1]["part"], 1);
+        assert_eq!(
+            (f[1]["points"].clone(), f[1]["cells"].clone()),
+            (5.into(), 2.into())
+        );
+        assert_eq!(f[1]["cell_types"], serde_json::json!([10]), "tetrahedra");
+        assert_eq!(f[1]["components"]["stress"], 6);
+        let vm = f[1]["max_von_mises"].as_f64().unwrap();
+        assert!((vm - 1e7).abs() < 1.0, "{vm}");
+        let u = f[1]["max_displacement_m"].as_f64().unwrap();
+        assert!((u - 2e-3).abs() < 1e-9, "{u}");
+        assert_eq!(f[2]["cell_types"], serde_json::json!([5]));
+        assert!((f[2]["max_wear_depth_m"].as_f64().unwrap() - 2e-6).abs() < 1e-12);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+}

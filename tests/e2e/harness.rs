@@ -286,6 +286,28 @@ pub fn python_mcap() -> bool {
     )
 }
 
+pub fn python_vtk() -> bool {
+    have(
+        "python3 with the `vtk` package",
+        Command::new("python3").args(["-c", "import vtk"]),
+    )
+}
+
+/// `tests/check_vtk.py DIR` → its JSON report of DIR/series.pvd.
+pub fn check_vtk(dir: &Path) -> serde_json::Value {
+    let out = Command::new("python3")
+        .arg(repo().join("tests/check_vtk.py"))
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "check_vtk.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 /// `tests/check_mcap.py FILE` → its JSON report.
 pub fn check_mcap(path: &Path) -> serde_json::Value {
     let out = Command::new("python3")

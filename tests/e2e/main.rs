@@ -24,7 +24,15 @@ fn csv(s: &Server, id: u64) -> String {
 fn submit_stream_reconnect_watch_download() {
     let _g = serial();
     let dir = scratch("lifecycle");
-    let s = Server::start(&dir.join("data"), &["--checkpoint-interval-s", "0.5"]);
+    let s = Server::start(
+        &dir.join("data"),
+        &[
+            "--checkpoint-interval-s",
+            "0.5",
+            "--cors-origin",
+            "https://app.foxglove.dev",
+        ],
+    );
     let file = write_json(&dir, "scenario.json", &scenario(0.002));
 
     let out = s.client(&["submit", file.to_str().unwrap()]);
@@ -172,9 +180,16 @@ fn submit_stream_reconnect_watch_download() {
     assert!(out.status.success());
     let snapshots = job["progress"]["snapshots"].as_u64().unwrap();
     assert!(snapshots >= 2);
-    let vtus: Vec<_> = std::fs::read_dir(&vtk).unwrap().collect();
-    assert_eq!(vtus.len() as u64, snapshots);
-    let vtu = std::fs::read_to_string(vtk.join("snapshot-0000.vtu")).unwrap();
+    let particle_files = std::fs::read_dir(&vtk)
+        .unwrap()
+        .filter(|e| {
+            let name = e.as_ref().unwrap().file_name();
+            let name = name.to_string_lossy();
+            name.starts_with("particles_") && name.ends_with(".vtu")
+        })
+        .count();
+    assert_eq!(particle_files as u64, snapshots);
+    let vtu = std::fs::read_to_string(vtk.join("particles_0000.vtu")).unwrap();
     let particles = result["particles"].as_u64().unwrap();
     assert!(vtu.contains(&format!(
         "NumberOfPoints=\"{particles}\" NumberOfCells=\"{particles}\""
@@ -182,7 +197,9 @@ fn submit_stream_reconnect_watch_download() {
     for name in [
         "radius",
         "velocity",
+        "spin",
         "damage",
+        "material",
         "connectivity",
         "offsets",
         "types",
@@ -192,6 +209,17 @@ fn submit_stream_reconnect_watch_download() {
             "vtu lacks {name}"
         );
     }
+    // The legacy K.vtu is the same particle file.
+    let legacy = s
+        .get(&format!("/v1/jobs/{id}/snapshots/0.vtu"))
+        .text()
+        .unwrap();
+    assert_eq!(legacy, vtu);
+    if python_vtk() {
+        check_series(&vtk, snapshots, particles);
+        check_series(&local, snapshots, particles);
+    }
+    check_range_and_cors(&s, id);
     assert_eq!(
         s.get(&format!("/v1/jobs/{id}/snapshots/{snapshots}.vtu"))
             .status()
@@ -206,7 +234,10 @@ fn submit_stream_reconnect_watch_download() {
         assert_eq!(r["first_snapshot"]["points"].as_u64().unwrap(), particles);
         assert_eq!(
             r["first_snapshot"]["fields"],
-            json!(["x", "y", "z", "radius", "speed", "damage", "vx", "vy", "vz"])
+            json!([
+                "x", "y", "z", "radius", "speed", "damage", "vx", "vy", "vz", "wx", "wy", "wz",
+                "material"
+            ])
         );
         assert!(r["snapshot_steps_increasing"].as_bool().unwrap());
         assert_eq!(
@@ -224,6 +255,101 @@ fn submit_stream_reconnect_watch_download() {
         assert_eq!(local_r["forces"], r["forces"]);
         assert_eq!(local_r["snapshots"], r["snapshots"]);
     }
+}
+
+/// The series in `dir` read back by VTK's readers: every snapshot's particles
+/// (all of them, every field) and tool surfaces, in time order.
+fn check_series(dir: &std::path::Path, snapshots: u64, particles: u64) {
+    let r = check_vtk(dir);
+    let files = r["files"].as_array().unwrap();
+    let part = |k: u64| files.iter().filter(move |f| f["part"] == k);
+    assert_eq!(part(0).count() as u64, snapshots, "{r}");
+    for f in part(0) {
+        assert_eq!(f["points"], particles, "{f}");
+        assert_eq!(f["cells"], particles, "{f}");
+        assert_eq!(f["cell_types"], json!([1]), "vertex cells: {f}");
+        assert_eq!(
+            f["point_data"],
+            json!(["damage", "material", "radius", "spin", "velocity"])
+        );
+        assert_eq!(f["components"]["spin"], 3);
+        assert!(f["finite"].as_bool().unwrap());
+        assert!(f["max_radius"].as_f64().unwrap() > 0.0);
+    }
+    assert_eq!(part(1).count(), 0, "a pure-DEM run has no FE mesh");
+    assert_eq!(part(2).count() as u64, snapshots);
+    for f in part(2) {
+        assert!(f["cells"].as_u64().unwrap() > 0, "{f}");
+        assert_eq!(f["cell_types"], json!([5]), "triangles: {f}");
+        assert_eq!(f["cell_data"], json!(["tool", "wear_depth_m"]));
+    }
+    let times: Vec<f64> = part(0).map(|f| f["time_s"].as_f64().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[0] < w[1]), "{times:?}");
+}
+
+/// The MCAP and a VTK file answer a byte range with 206, and CORS headers
+/// go to the allowed origin only.
+fn check_range_and_cors(s: &Server, id: u64) {
+    let mcap_url = format!("{}/v1/jobs/{id}/snapshots.mcap", s.url);
+    let whole = http().get(&mcap_url).send().unwrap();
+    assert_eq!(whole.headers()["accept-ranges"], "bytes");
+    let len = whole.bytes().unwrap().len();
+    let part = http()
+        .get(&mcap_url)
+        .header("Range", "bytes=0-7")
+        .header("Origin", "https://app.foxglove.dev")
+        .send()
+        .unwrap();
+    assert_eq!(part.status().as_u16(), 206);
+    assert_eq!(part.headers()["content-range"], format!("bytes 0-7/{len}"));
+    assert_eq!(
+        part.headers()["access-control-allow-origin"],
+        "https://app.foxglove.dev"
+    );
+    assert_eq!(&part.bytes().unwrap()[..], b"\x89MCAP0\r\n");
+    let tail = http()
+        .get(&mcap_url)
+        .header("Range", "bytes=-8")
+        .send()
+        .unwrap();
+    assert_eq!(tail.status().as_u16(), 206);
+    assert_eq!(
+        &tail.bytes().unwrap()[..],
+        b"\x89MCAP0\r\n",
+        "MCAP ends with its magic"
+    );
+    let beyond = http()
+        .get(&mcap_url)
+        .header("Range", format!("bytes={len}-"))
+        .send()
+        .unwrap();
+    assert_eq!(beyond.status().as_u16(), 416);
+    let vtu_url = format!("{}/v1/jobs/{id}/snapshots/series.pvd", s.url);
+    let pvd = http()
+        .get(&vtu_url)
+        .header("Range", "bytes=0-4")
+        .send()
+        .unwrap();
+    assert_eq!(pvd.status().as_u16(), 206);
+    assert_eq!(&pvd.bytes().unwrap()[..], b"<?xml");
+    let other = http()
+        .get(&mcap_url)
+        .header("Origin", "https://elsewhere.example")
+        .send()
+        .unwrap();
+    assert!(other.headers().get("access-control-allow-origin").is_none());
+    let preflight = http()
+        .request(reqwest::Method::OPTIONS, &mcap_url)
+        .header("Origin", "https://app.foxglove.dev")
+        .header("Access-Control-Request-Method", "GET")
+        .header("Access-Control-Request-Headers", "range")
+        .send()
+        .unwrap();
+    assert_eq!(preflight.status().as_u16(), 204);
+    assert_eq!(
+        preflight.headers()["access-control-allow-origin"],
+        "https://app.foxglove.dev"
+    );
 }
 
 /// Kill the server mid-job; after a restart the job resumes from its checkpoint and

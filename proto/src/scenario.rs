@@ -8,7 +8,8 @@ pub const SCENARIO_VERSION: u32 = 1;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
-#[serde(deny_unknown_fields)]
+#[cfg_attr(feature = "schema", schemars(with = "ScenarioFile"))]
+#[serde(deny_unknown_fields, from = "ScenarioFile")]
 pub struct Scenario {
     /// Must equal [`SCENARIO_VERSION`].
     pub version: u32,
@@ -20,6 +21,41 @@ pub struct Scenario {
     pub seed: u64,
     pub scene: Scene,
     pub run: RunSpec,
+}
+
+/// A scenario as a file holds it: [`Scenario`] plus an optional `"$schema"`
+/// (the editor's pointer to `scenarios/schema.json`), which is read and dropped.
+#[derive(Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[cfg_attr(feature = "schema", schemars(rename = "Scenario"))]
+#[serde(deny_unknown_fields)]
+struct ScenarioFile {
+    /// The JSON Schema of this file, for editors (e.g. `./schema.json`); ignored.
+    #[serde(rename = "$schema", default)]
+    #[allow(dead_code)]
+    schema: Option<String>,
+    /// Must equal 1 (the scenario format version).
+    version: u32,
+    /// Free text shown in job lists.
+    #[serde(default)]
+    name: String,
+    /// Seed of every random choice (packing, initial velocities).
+    #[serde(default)]
+    seed: u64,
+    scene: Scene,
+    run: RunSpec,
+}
+
+impl From<ScenarioFile> for Scenario {
+    fn from(f: ScenarioFile) -> Scenario {
+        Scenario {
+            version: f.version,
+            name: f.name,
+            seed: f.seed,
+            scene: f.scene,
+            run: f.run,
+        }
+    }
 }
 
 /// The scene to build. Tagged by `kind`.

@@ -117,6 +117,8 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
         seeds: u64,
     },
+    /// Print the scenario JSON Schema (`rockcut-server schema > scenarios/schema.json`).
+    Schema,
     /// Run the bonded-block benchmark and print one JSON line.
     Bench {
         /// Use this packing (`x y z r` per line, metres) instead of generating one.
@@ -162,6 +164,10 @@ fn try_main(cli: Cli) -> Result<(), String> {
             api::serve(args)
         }
         Command::Token { command } => auth::token_command(command),
+        Command::Schema => {
+            print!("{}", openapi::scenario_schema_file());
+            Ok(())
+        }
         Command::Run {
             scenario,
             out,

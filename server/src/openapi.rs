@@ -46,6 +46,12 @@ pub fn scenario_schema_text() -> &'static str {
     TEXT.get_or_init(|| serde_json::to_string(scenario_schema()).expect("JSON"))
 }
 
+/// [`scenario_schema`] as `scenarios/schema.json` holds it (pretty, with a
+/// final newline): `rockcut-server schema > scenarios/schema.json`.
+pub fn scenario_schema_file() -> String {
+    serde_json::to_string_pretty(scenario_schema()).expect("JSON") + "\n"
+}
+
 /// [`document`] serialised, for `GET /openapi.json`.
 pub fn document_text() -> &'static str {
     static TEXT: OnceLock<String> = OnceLock::new();
@@ -250,6 +256,35 @@ fn paths_document() -> Value {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_committed_schema_is_the_generated_one() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/schema.json");
+        let committed = std::fs::read_to_string(path).unwrap();
+        assert!(
+            committed == scenario_schema_file(),
+            "scenarios/schema.json is stale: rockcut-server schema > scenarios/schema.json"
+        );
+        // The served text is the same document.
+        let served: Value = serde_json::from_str(scenario_schema_text()).unwrap();
+        assert_eq!(served, serde_json::from_str::<Value>(&committed).unwrap());
+    }
+
+    #[test]
+    fn a_schema_key_is_accepted_and_only_that_one() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenarios/tiny-cut.json");
+        let mut v: Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+        v["$schema"] = "./schema.json".into();
+        let bytes = serde_json::to_vec(&v).unwrap();
+        let with = crate::input::parse_scenario(&bytes).unwrap();
+        v.as_object_mut().unwrap().remove("$schema");
+        let without = crate::input::parse_scenario(&serde_json::to_vec(&v).unwrap()).unwrap();
+        assert_eq!(with, without);
+        assert!(scenario_schema()["properties"]["$schema"].is_object());
+        v["$schemas"] = "./schema.json".into();
+        let e = crate::input::parse_scenario(&serde_json::to_vec(&v).unwrap()).unwrap_err();
+        assert!(e.to_string().contains("$schemas"), "{e}");
+    }
+
     use super::*;
     use rockcut_proto::*;
     use std::path::PathBuf;
@@ -260,6 +295,8 @@ mod tests {
             .unwrap()
             .map(|e| e.unwrap().path())
             .filter(|p| p.extension().is_some_and(|e| e == "json"))
+            // The schema itself lives beside the examples.
+            .filter(|p| !p.ends_with("schema.json"))
             .map(|p| {
                 let text = std::fs::read_to_string(&p).unwrap();
                 (

@@ -737,3 +737,64 @@ fn dashboard_in_headless_chromium() {
     }
     assert_eq!(seen, total, "with auth on, the page streams every sample");
 }
+
+/// The Python package, pip-installed from client/python, against a real server:
+/// submit, follow, wait, forces and particles as DataFrames, result, errors.
+#[test]
+fn python_client_against_a_real_server() {
+    if !have(
+        "python3 with pandas, numpy, mcap and pip",
+        Command::new("python3").args(["-c", "import pandas, numpy, mcap.reader, pip"]),
+    ) {
+        return;
+    }
+    let _g = serial();
+    let dir = scratch("python-client");
+    let site = dir.join("site");
+    let st = Command::new("python3")
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--target",
+        ])
+        .arg(&site)
+        .arg(repo().join("client/python"))
+        .status()
+        .unwrap();
+    assert!(st.success(), "pip install ./client/python");
+    let s = Server::start(&dir.join("data"), &[]);
+    let file = write_json(&dir, "scenario.json", &scenario(0.002));
+    let out = Command::new("python3")
+        .arg(repo().join("tests/python_client.py"))
+        .arg(&s.url)
+        .arg(&file)
+        .env("PYTHONPATH", &site)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "python client: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let id = r["id"].as_u64().unwrap();
+    assert_eq!(r["state"], "succeeded");
+    assert!(r["fractions_increasing"].as_bool().unwrap());
+    assert_eq!(
+        r["force_rows"].as_u64().unwrap() as usize,
+        csv(&s, id).lines().count() - 1
+    );
+    assert_eq!(
+        r["force_columns"],
+        json!(["time_s", "tool", "fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm"])
+    );
+    let result = s.json(&format!("/v1/jobs/{id}/result"));
+    assert_eq!(r["result_particles"], result["particles"]);
+    assert_eq!(r["particle_rows"], result["particles"]);
+    assert_eq!(r["particle_columns"][3], "radius");
+    assert!(r["min_radius"].as_f64().unwrap() > 0.0);
+    assert_eq!(r["missing_job_status"], 404);
+}

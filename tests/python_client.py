@@ -1,0 +1,40 @@
+#!/usr/bin/env python3
+"""Drives the installed `rockcut` Python package against a live server:
+python_client.py URL SCENARIO.json → one JSON summary on stdout (checked by
+the e2e test `python_client_against_a_real_server`)."""
+import json
+import sys
+
+import rockcut
+
+
+def main(url, scenario):
+    c = rockcut.Client(url)
+    job = c.submit(scenario)
+    seen = [p.fraction for p in c.follow(job, poll_s=0.2)]
+    done = c.wait(job, timeout_s=300)
+    forces = c.forces(job)
+    first = c.particles(job, 0)
+    result = c.result(job)
+    try:
+        c.job(10**12)
+        missing = None
+    except rockcut.ApiError as e:
+        missing = e.status
+    print(json.dumps({
+        "id": done.id,
+        "state": done.state,
+        "fractions_increasing": all(a <= b for a, b in zip(seen, seen[1:])),
+        "snapshots": done.progress.snapshots,
+        "force_rows": len(forces),
+        "force_columns": list(forces.columns),
+        "particle_rows": len(first),
+        "particle_columns": list(first.columns),
+        "min_radius": float(first["radius"].min()),
+        "result_particles": result["particles"],
+        "missing_job_status": missing,
+    }))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], sys.argv[2])

@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
-# Runs every test on a fresh machine: installs what the tests need, then cargo test.
+# Runs every check on a fresh machine: installs what the tests need, then
+# rustfmt, clippy (warnings are errors) and cargo test, all against Cargo.lock.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash tests/setup.sh
-ROCKCUT_E2E_STRICT=1 cargo test --workspace --no-fail-fast 2>&1
+cargo fmt --all --check
+cargo clippy --locked --workspace --all-targets -- -D warnings
+ROCKCUT_E2E_STRICT=1 cargo test --locked --workspace --no-fail-fast 2>&1

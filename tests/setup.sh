@@ -1,6 +1,8 @@
 #!/bin/sh
 # Install what the end-to-end tests need, idempotently (Debian/Ubuntu, as root or with sudo):
-#   - python3 with the official MCAP reader (`pip install mcap`)
+#   - python3 with the official MCAP reader (`pip install mcap`), VTK's readers
+#     (`pip install vtk`, the ParaView series check) and pandas + numpy (the
+#     Python client's test, which pip-installs client/python itself)
 #   - Debian's `chromium` for the dashboard test (headless)
 #   - schemathesis (`pip install schemathesis`) for the time-bounded API fuzz test
 # Then run the tests with ROCKCUT_E2E_STRICT=1 so that a missing tool fails them
@@ -15,6 +17,12 @@ if ! python3 -c 'import mcap.reader' >/dev/null 2>&1; then
     python3 -m pip install --quiet mcap || python3 -m pip install --quiet --break-system-packages mcap
 fi
 
+pip_install() {
+    python3 -m pip install --quiet "$@" || python3 -m pip install --quiet --break-system-packages "$@"
+}
+python3 -c 'import vtk' >/dev/null 2>&1 || pip_install vtk
+python3 -c 'import pandas, numpy' >/dev/null 2>&1 || pip_install pandas numpy
+
 if ! command -v schemathesis >/dev/null 2>&1; then
     python3 -m pip install --quiet schemathesis || python3 -m pip install --quiet --break-system-packages schemathesis
     # pyenv installs console scripts behind shims that need a rehash.
@@ -27,5 +35,6 @@ if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/
 fi
 
 python3 -c 'import mcap.reader; print("python mcap ok")'
+python3 -c 'import vtk, pandas; print("python vtk", vtk.vtkVersion.GetVTKVersion(), "pandas", pandas.__version__)'
 schemathesis --version
 (chromium --version || chromium-browser --version)

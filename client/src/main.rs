@@ -62,6 +62,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Print a finished job's result.json (the run summary, SI units).
+    Result { id: u64 },
     /// Progress bar of a job until it ends (exit 4 unless it succeeds).
     Watch { id: u64 },
     /// Print the force history.
@@ -167,6 +169,12 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
             }
+            Ok(())
+        }
+        Command::Result { id } => {
+            let text = api.text(&format!("/v1/jobs/{id}/result"))?;
+            let v: serde_json::Value = serde_json::from_str(&text).map_err(other)?;
+            println!("{}", serde_json::to_string_pretty(&v).map_err(other)?);
             Ok(())
         }
         Command::Status { id, json } => {

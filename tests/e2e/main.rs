@@ -155,6 +155,10 @@ fn submit_stream_reconnect_watch_download() {
     ] {
         assert!(tool.get(k).is_some(), "tool summary lacks {k}");
     }
+    let out = s.client(&["result", &id.to_string()]);
+    assert!(out.status.success());
+    let printed: Value = serde_json::from_str(&stdout(&out)).unwrap();
+    assert_eq!(printed, result, "rockcut result prints result.json");
     let local_result: Value =
         serde_json::from_slice(&std::fs::read(local.join("result.json")).unwrap()).unwrap();
     assert_eq!(local_result["tools"], result["tools"]);
@@ -752,14 +756,7 @@ fn python_client_against_a_real_server() {
     let dir = scratch("python-client");
     let site = dir.join("site");
     let st = Command::new("python3")
-        .args([
-            "-m",
-            "pip",
-            "install",
-            "--quiet",
-            "--no-deps",
-            "--target",
-        ])
+        .args(["-m", "pip", "install", "--quiet", "--no-deps", "--target"])
         .arg(&site)
         .arg(repo().join("client/python"))
         .status()

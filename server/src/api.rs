@@ -15,7 +15,7 @@ use crate::limits::{Exceeded, Limits};
 use crate::net::HttpLimits;
 use crate::store::Store;
 use crate::stream::StreamCaps;
-use crate::{dashboard, openapi, queue, snapshots, stream, vtk, ServeArgs};
+use crate::{dashboard, openapi, queue, stream, ServeArgs};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Extension, Path, Query, Request, State};
@@ -41,6 +41,8 @@ pub struct AppState {
     /// Scenario parses and history reads under way (`--max-parallel-reads`).
     pub reads: Arc<Semaphore>,
     pub cookie: CookiePolicy,
+    /// Range and CORS policy of the MCAP and VTK downloads (`--cors-origin`).
+    pub downloads: Arc<crate::downloads::Downloads>,
 }
 
 impl AppState {
@@ -61,6 +63,7 @@ impl AppState {
             ),
             reads: Arc::new(Semaphore::new(http.max_parallel_reads as usize)),
             cookie,
+            downloads: Default::default(),
         }
     }
 }
@@ -74,7 +77,8 @@ const READ_BUDGET: Duration = Duration::from_secs(30);
 /// Who calls: from the bearer token (looked up in the store at every request,
 /// so a revoked token is refused at once), or `local` with auth off. `/healthz` is open.
 async fn authenticate(State(st): State<AppState>, mut req: Request, next: Next) -> Response {
-    if req.uri().path() == "/healthz" {
+    // A CORS preflight carries no credentials; its answer holds no data.
+    if req.uri().path() == "/healthz" || req.method() == axum::http::Method::OPTIONS {
         return next.run(req).await;
     }
     let from_header = req
@@ -190,8 +194,11 @@ pub fn app(state: AppState) -> Router {
         .route("/v1/jobs/{id}/forces", get(forces))
         .route("/v1/jobs/{id}/forces/stream", get(forces_stream))
         .route("/v1/jobs/{id}/result", get(result))
-        .route("/v1/jobs/{id}/snapshots.mcap", get(mcap))
-        .route("/v1/jobs/{id}/snapshots/{file}", get(vtu))
+        .route("/v1/jobs/{id}/snapshots.mcap", get(mcap).options(preflight))
+        .route(
+            "/v1/jobs/{id}/snapshots/{file}",
+            get(vtu).options(preflight),
+        )
         .fallback(not_found)
         .layer(DefaultBodyLimit::max(limit))
         .layer(axum::middleware::from_fn_with_state(
@@ -306,7 +313,7 @@ impl From<JobsError> for AppError {
     }
 }
 
-type ApiResult<T> = Result<T, AppError>;
+pub(crate) type ApiResult<T> = Result<T, AppError>;
 
 async fn not_found() -> AppError {
     AppError::NotFound("no such route".into())
@@ -746,67 +753,25 @@ async fn mcap(
     State(st): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
+    headers: HeaderMap,
 ) -> ApiResult<Response> {
     let job = live(&st, &id, &caller).await?;
-    let path = st.jobs.job_dir(job.id).mcap();
-    let file = match tokio::fs::File::open(&path).await {
-        Ok(f) => f,
-        Err(_) => {
-            return Err(AppError::Conflict(
-                "not_ready",
-                format!(
-                    "job {} is {}; its MCAP file is written when it ends",
-                    job.id,
-                    job.status().state
-                ),
-            ))
-        }
-    };
-    let len = file
-        .metadata()
-        .await
-        .map(|m| m.len())
-        .map_err(|e| AppError::Internal(e.to_string()))?;
-    let body = Body::from_stream(tokio_util::io::ReaderStream::new(file));
-    Ok((
-        [
-            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
-            (header::CONTENT_LENGTH, len.to_string()),
-            (
-                header::CONTENT_DISPOSITION,
-                format!("attachment; filename=\"job-{}.mcap\"", job.id),
-            ),
-        ],
-        body,
-    )
-        .into_response())
+    crate::downloads::mcap(&st.downloads, &job, st.jobs.job_dir(job.id), &headers).await
 }
 
 async fn vtu(
     State(st): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path((id, file)): Path<(String, String)>,
+    headers: HeaderMap,
 ) -> ApiResult<Response> {
     let job = live(&st, &id, &caller).await?;
-    let k: u64 = file
-        .strip_suffix(".vtu")
-        .and_then(|k| k.parse().ok())
-        .ok_or_else(|| AppError::NotFound(format!("no snapshot {file:?}; ask for K.vtu")))?;
     let files = st.jobs.job_dir(job.id);
-    let points = blocking(move || {
-        let Some(path) = files.mcap_for_reading() else {
-            return Ok(None);
-        };
-        snapshots::read_snapshot(&path, k).map_err(|e| AppError::Internal(e.to_string()))
-    })
-    .await?;
-    let points =
-        points.ok_or_else(|| AppError::NotFound(format!("job {} has no snapshot {k}", job.id)))?;
-    Ok((
-        [(header::CONTENT_TYPE, "application/xml")],
-        vtk::to_vtu(&points),
-    )
-        .into_response())
+    crate::downloads::vtk_file(&st.downloads, &job, files, file, &headers).await
+}
+
+async fn preflight(State(st): State<AppState>, headers: HeaderMap) -> Response {
+    st.downloads.preflight(&headers)
 }
 
 /// Prometheus text. An admin sees every job count; any other caller only the
@@ -888,13 +853,14 @@ pub fn serve(args: ServeArgs) -> Result<(), String> {
         max_age_s: args.session_max_age_s,
         secure: args.behind_tls,
     };
-    let state = AppState::new(
+    let mut state = AppState::new(
         jobs.clone(),
         Arc::new(Auth::new(auth_on, Arc::new(auth_store))),
         args.limits.clone(),
         &args.http,
         cookie,
     );
+    state.downloads = Arc::new(crate::downloads::Downloads::new(&args.downloads));
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()

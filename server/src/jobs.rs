@@ -13,8 +13,8 @@
 //! A cancel accepted while the job finishes wins: the job is reported
 //! `cancelled` (its result, if it reached the end, is kept).
 use crate::execute::{execute, ExecConfig, Hooks, Outcome};
-use crate::queue::FairQueue;
 use crate::history::History;
+use crate::queue::FairQueue;
 use crate::snapshots::RunFiles;
 use crate::store::{JobRow, Store};
 use rockcut_proto::{ForceSample, Job, JobLinks, JobProgress, JobState, Scenario};

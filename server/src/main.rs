@@ -16,8 +16,11 @@ mod auth;
 mod bench;
 mod dashboard;
 mod datalock;
+mod downloads;
 mod execute;
 mod fem_snapshot;
+mod font;
+mod frames;
 #[cfg(test)]
 mod fuzz_tests;
 mod history;
@@ -92,6 +95,8 @@ pub struct ServeArgs {
     pub limits: limits::Limits,
     #[command(flatten)]
     pub http: net::HttpLimits,
+    #[command(flatten)]
+    pub downloads: downloads::DownloadArgs,
 }
 
 #[derive(Subcommand)]
@@ -113,7 +118,8 @@ enum Command {
         #[command(subcommand)]
         command: auth::TokenCommand,
     },
-    /// Run one scenario without HTTP; writes result.json, forces.csv, snapshots.mcap.
+    /// Run one scenario without HTTP; writes result.json, forces.csv, snapshots.mcap
+    /// and the ParaView series (series.pvd, particles_NNNN.vtu, fem_NNNN.vtu, tools_NNNN.vtp).
     Run {
         scenario: PathBuf,
         #[arg(long, short)]
@@ -145,6 +151,8 @@ enum Command {
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
         seeds: u64,
     },
+    /// Print the scenario JSON Schema (`rockcut-server schema > scenarios/schema.json`).
+    Schema,
     /// Run the bonded-block benchmark and print one JSON line.
     Bench {
         /// Use this packing (`x y z r` per line, metres) instead of generating one.
@@ -192,6 +200,10 @@ fn try_main(cli: Cli) -> Result<(), String> {
         Command::Token { command } => auth::token_command(command),
         Command::Healthcheck { bind, timeout_s } => {
             net::healthcheck(bind, std::time::Duration::from_secs(timeout_s.max(1)))
+        }
+        Command::Schema => {
+            print!("{}", openapi::scenario_schema_file());
+            Ok(())
         }
         Command::Run {
             scenario,

@@ -14,6 +14,10 @@
 //! `scene` (Scenario → Simulation, cancellable build) · `scenes` (named scenes:
 //! cutting, TBM, lab tests, hybrid) · `calibrate` (micro-parameters from macro
 //! properties) · `fem` (tetrahedral FE model) · `coupling` (DEM–FE overlap tie).
+// `!(a <= b)` is meant: it is true for NaN, which the monitors must catch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Index loops over parallel arrays mirror the formulas they implement.
+#![allow(clippy::needless_range_loop)]
 pub mod adjacency;
 pub mod bonds;
 pub mod calibrate;

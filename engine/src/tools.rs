@@ -337,7 +337,7 @@ impl Tool {
             let t = self.candidates[start + k].1 as usize;
             let tri = self.mesh.triangles[t];
             let v = |q: usize| &self.mesh.vertices[tri[q] as usize];
-            let (c, f) = closest_point_on_triangle(&xb, v(0), v(1), v(2));
+            let (c, f) = closest_point_on_triangle(xb, v(0), v(1), v(2));
             if (xb - c).norm_squared() < r * r {
                 hits[k] = Some((c, f));
             }

@@ -1,5 +1,6 @@
 //! The paper's scenes, small: forces with the right signs, Archard wear, the TBM
 //! removal rule and where damage goes.
+#![allow(clippy::needless_range_loop)]
 use rockcut_engine::particles::Vec3;
 use rockcut_engine::{NullObserver, Simulation};
 use rockcut_proto::*;
@@ -92,8 +93,8 @@ fn linear_cutting(wear_constant: f64) -> Scenario {
     }
 }
 
-/// Conservation over the whole cut: at the end, tool work = stored + dissipated
-/// + released + removed + worn within 1 % of the largest term. (The worst error
+/// Conservation over the whole cut: at the end, tool work = stored +
+/// dissipated + released + removed + worn within 1 % of the largest term. (The worst error
 /// over all checks is printed: it peaks at the first sliding contacts, when the
 /// energies are a millionth of the final ones; see docs/hard-cases.md.)
 fn assert_energy_closes(sim: &Simulation) {

@@ -99,6 +99,8 @@ pub struct ServeArgs {
     pub downloads: downloads::DownloadArgs,
 }
 
+// Parsed once at start-up: the size of `Serve` costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Serve the HTTP API, the dashboard and the job queue.

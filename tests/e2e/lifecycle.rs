@@ -39,7 +39,14 @@ fn a_crash_at_any_finishing_step_loses_nothing() {
     let mut counts = Vec::new();
     for k in ["1", "2", "3"] {
         let data = dir.join(format!("data-{k}"));
-        let args = ["--bind", "127.0.0.1:0", "--checkpoint-every-samples", "5"];
+        let args = [
+            "--bind",
+            "127.0.0.1:0",
+            "--auth",
+            "off",
+            "--checkpoint-every-samples",
+            "5",
+        ];
         let mut s = Server::start_env(&data, &args, &[("ROCKCUT_CRASH_AT_FINISH_STEP", k)]);
         let id = s.submit(&v);
         let st = s

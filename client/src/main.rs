@@ -13,6 +13,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 mod config;
+// One font module for the client's and the server's plots, beside the font it embeds.
+#[path = "../../assets/fonts/font.rs"]
 mod font;
 mod http;
 mod load;

@@ -19,6 +19,8 @@ mod datalock;
 mod downloads;
 mod execute;
 mod fem_snapshot;
+// One font module for the client's and the server's plots, beside the font it embeds.
+#[path = "../../assets/fonts/font.rs"]
 mod font;
 mod frames;
 #[cfg(test)]

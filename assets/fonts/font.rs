@@ -6,7 +6,7 @@ use plotters::style::{register_font, FontStyle};
 use std::sync::Once;
 
 /// The TrueType file itself.
-pub const DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+pub const DEJAVU_SANS: &[u8] = include_bytes!("DejaVuSans.ttf");
 
 /// Make the embedded font plotters' "sans-serif" (idempotent, thread-safe).
 pub fn register() {

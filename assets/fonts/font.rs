@@ -41,6 +41,19 @@ pub mod testing {
             .filter(|p| p.iter().all(|&c| c < 128))
             .count()
     }
+
+    /// The renders with and without text differ, and the title band (rows
+    /// `y0..y1`, above the plot frame) holds glyphs only with text: at least 50
+    /// more dark pixels. (A textless chart starts higher, so its frame may
+    /// reach the band: hence a margin, not zero.)
+    pub fn assert_title_drawn(with: &[u8], without: &[u8], w: usize, y0: usize, y1: usize) {
+        assert_ne!(with, without);
+        let (a, b) = (
+            dark_pixels(with, w, y0, y1),
+            dark_pixels(without, w, y0, y1),
+        );
+        assert!(a > b + 50, "dark title pixels: {a} with text, {b} without");
+    }
 }
 
 #[cfg(test)]

@@ -149,15 +149,6 @@ mod tests {
             buf
         };
         let (with, without) = (render(true), render(false));
-        assert_ne!(with, without);
-        // The title band (above the plot frame) holds glyphs only with text.
-        let title = |b: &[u8]| font::testing::dark_pixels(b, w, 15, 38);
-        // (The textless chart starts higher, so its frame may reach the band.)
-        assert!(
-            title(&with) > title(&without) + 50,
-            "dark title pixels: {} with text, {} without",
-            title(&with),
-            title(&without)
-        );
+        font::testing::assert_title_drawn(&with, &without, w, 15, 38);
     }
 }

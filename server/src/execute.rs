@@ -728,37 +728,14 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// A small hybrid DEM/FEM pick (micro rock: no calibration), snapshots often.
-    fn hybrid_scenario() -> Scenario {
-        serde_json::from_value(serde_json::json!({
-            "version": 1, "name": "tiny hybrid pick", "seed": 3,
-            "scene": {
-                "kind": "pick_cutting",
-                "rock": {"density_kg_m3": 2630.0, "radius_min_m": 0.002, "radius_max_m": 0.003,
-                    "model": {"from": "micro",
-                        "bond": {"modulus_pa": 1e11, "shear_stiffness_ratio": 0.3,
-                                 "tensile_strength_pa": 4e7, "shear_strength_pa": 8e7,
-                                 "radius_factor": 1.0, "gap_tolerance": 0.1},
-                        "contact": {"model": "linear", "young_modulus_pa": 1e11, "poisson_ratio": 0.25,
-                                    "friction": 0.5, "restitution": 0.5, "shear_stiffness_ratio": 0.3}}},
-                "block_m": [0.08, 0.05, 0.04],
-                "tip_angle_rad": 1.396, "attack_angle_rad": 0.785, "tip_length_m": 0.03,
-                "depth_of_cut_m": 0.008, "speed_m_s": 5.0, "cutting_length_m": 0.001,
-                "contact": {"stiffness_modulus_pa": 1e10, "friction": 0.8, "restitution": 0.5},
-                "model": "hybrid",
-                "hybrid": {"dem_half_width_m": 0.017, "dem_depth_m": 0.015, "overlap_m": 0.005,
-                           "element_size_m": 0.005}
-            },
-            "run": {"duration_s": 1.0, "force_interval_s": 2e-5, "snapshot_interval_s": 1e-4}
-        }))
-        .unwrap()
-    }
-
     /// A partial MCAP cut anywhere after a checkpoint rebuilds to exactly the
     /// messages up to that checkpoint (the FE nodes of a hybrid run included).
     #[test]
     fn recover_truncated_mcap() {
-        for (k, sc) in [scenario(), hybrid_scenario()].into_iter().enumerate() {
+        for (k, sc) in [scenario(), crate::limits::tests::hybrid_pick(0.005)]
+            .into_iter()
+            .enumerate()
+        {
             recover_truncated(&sc, k);
         }
     }

@@ -424,7 +424,7 @@ struct RunCounts {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn tiny() -> Scenario {
@@ -510,8 +510,9 @@ mod tests {
         assert_eq!(l.check_scenario(&s).unwrap_err().limit, "max_particles");
     }
 
-    /// A small hybrid DEM/FEM pick (micro rock: no calibration).
-    fn hybrid_pick(element_size_m: f64) -> Scenario {
+    /// A small hybrid DEM/FEM pick (micro rock: no calibration), a snapshot
+    /// every 1e-4 s (also the execute tests' hybrid run).
+    pub(crate) fn hybrid_pick(element_size_m: f64) -> Scenario {
         serde_json::from_value(serde_json::json!({
             "version": 1, "name": "tiny hybrid pick", "seed": 3,
             "scene": {

@@ -253,15 +253,7 @@ mod tests {
             buf
         };
         let (with, without) = (render(true), render(false));
-        assert_ne!(with, without);
-        let title = |b: &[u8]| font::testing::dark_pixels(b, w, 8, 30);
-        // (The textless chart starts higher, so its frame may reach the band.)
-        assert!(
-            title(&with) > title(&without) + 50,
-            "dark title pixels: {} with text, {} without",
-            title(&with),
-            title(&without)
-        );
+        font::testing::assert_title_drawn(&with, &without, w, 8, 30);
         if let Ok(dir) = std::env::var("ROCKCUT_PLOT_SAMPLES") {
             draw(&Path::new(&dir).join("wear-sample.png"), &map()).unwrap();
         }

@@ -855,14 +855,7 @@ mod tests {
             buf
         };
         let (with, without) = (render(true), render(false));
-        assert_ne!(with, without);
-        let title = |b: &[u8]| font::testing::dark_pixels(b, w, 20, 45);
-        assert!(
-            title(&with) > title(&without) + 50,
-            "dark title pixels: {} with text, {} without",
-            title(&with),
-            title(&without)
-        );
+        font::testing::assert_title_drawn(&with, &without, w, 20, 45);
         if let Ok(dir) = std::env::var("ROCKCUT_PLOT_SAMPLES") {
             plot_front(&points, &Path::new(&dir).join("front-sample.png")).unwrap();
         }

@@ -1,8 +1,8 @@
 #!/bin/sh
 # Install what the end-to-end tests need, idempotently (Debian/Ubuntu, as root or with sudo):
 #   - python3 with the official MCAP reader (`pip install mcap`), VTK's readers
-#     (`pip install vtk`, the ParaView series check) and pandas + numpy (the
-#     Python client's test, which pip-installs client/python itself)
+#     (`pip install vtk`, the ParaView series check) and pandas + numpy + pyarrow
+#     (the Python client's test, which pip-installs client/python itself)
 #   - Debian's `chromium` for the dashboard test (headless)
 #   - schemathesis (`pip install schemathesis`) for the time-bounded API fuzz test
 #   - Debian's PostgreSQL (15 on bookworm) for the shared store's tests and the
@@ -24,6 +24,8 @@ pip_install() {
 }
 python3 -c 'import vtk' >/dev/null 2>&1 || pip_install vtk
 python3 -c 'import pandas, numpy' >/dev/null 2>&1 || pip_install pandas numpy
+# pyarrow: pandas' Parquet reader (the client's `format="parquet"`).
+python3 -c 'import pyarrow' >/dev/null 2>&1 || pip_install pyarrow
 
 if ! command -v schemathesis >/dev/null 2>&1; then
     python3 -m pip install --quiet schemathesis || python3 -m pip install --quiet --break-system-packages schemathesis

@@ -1,7 +1,7 @@
 //! How a running simulation talks to whoever drives it, without knowing who.
 use crate::plane::PlaneSimulation;
 use crate::simulation::Simulation;
-use rockcut_proto::ForceSample;
+use rockcut_proto::{CutterSample, ForceSample};
 
 /// Where the run stands, sent every energy check.
 #[derive(Clone, Debug, PartialEq)]
@@ -17,6 +17,9 @@ pub struct Progress {
 pub trait Observer {
     /// Tool-force samples of one interval, one per tool, in tool order.
     fn forces(&mut self, _samples: &[ForceSample]) {}
+    /// Rolling cutters' loads of the same interval, after [`Self::forces`]
+    /// (only scenes with rolling cutters send them), in tool and cutter order.
+    fn cutters(&mut self, _samples: &[CutterSample]) {}
     fn progress(&mut self, _p: &Progress) {}
     /// A snapshot point: read what you need from `sim`.
     fn snapshot(&mut self, _sim: &Simulation) {}

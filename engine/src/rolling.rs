@@ -59,6 +59,11 @@ pub struct Roller {
     pub peak_local_n: Vec3,
     pub total_spin_rad_s: f64,
     pub steps: u64,
+    /// The same sums over the current force interval (checkpointed with the
+    /// rest, so a run resumed mid-interval samples what it would have).
+    pub interval_local_n: Vec3,
+    pub interval_spin_rad_s: f64,
+    pub interval_steps: u64,
 }
 
 /// The rollers of one tool and the roller each triangle belongs to.
@@ -93,6 +98,9 @@ impl Roller {
             peak_local_n: Vec3::zeros(),
             total_spin_rad_s: 0.0,
             steps: 0,
+            interval_local_n: Vec3::zeros(),
+            interval_spin_rad_s: 0.0,
+            interval_steps: 0,
         }
     }
 
@@ -268,8 +276,28 @@ impl Rollers {
             }
             r.total_spin_rad_s += r.spin_rad_s;
             r.steps += 1;
+            r.interval_local_n += local;
+            r.interval_spin_rad_s += r.spin_rad_s;
+            r.interval_steps += 1;
         }
         sums
+    }
+
+    /// Per roller its mean load in its frame [normal, rolling, side], N, and
+    /// mean spin, rad/s, over the interval since the last call; resets them.
+    pub fn take_interval(&mut self) -> Vec<([f64; 3], f64)> {
+        self.rollers
+            .iter_mut()
+            .map(|r| {
+                let n = r.interval_steps.max(1) as f64;
+                let load = r.interval_local_n / n;
+                let spin = r.interval_spin_rad_s / n;
+                r.interval_local_n = Vec3::zeros();
+                r.interval_spin_rad_s = 0.0;
+                r.interval_steps = 0;
+                ([load.x, load.y, load.z], spin)
+            })
+            .collect()
     }
 
     /// Spin kinetic energy now (between steps, from the last spin), J.

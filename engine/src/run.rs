@@ -131,6 +131,10 @@ impl Simulation {
         if sampled {
             let samples = self.force_samples();
             obs.forces(&samples);
+            let cutters = self.cutter_samples();
+            if !cutters.is_empty() {
+                obs.cutters(&cutters);
+            }
             obs.interval(self);
         }
         if (plan.snapshot_every > 0 && self.step.is_multiple_of(plan.snapshot_every)) || last {
@@ -160,6 +164,30 @@ impl Simulation {
                 torque_nm: [m.x, m.y, m.z],
             })
             .collect()
+    }
+
+    /// Each rolling cutter's mean load and spin over the interval just ended
+    /// (resets the interval sums).
+    fn cutter_samples(&mut self) -> Vec<rockcut_proto::CutterSample> {
+        let time_s = self.time_s;
+        let mut out = Vec::new();
+        for t in &mut self.tools {
+            let Some(r) = &mut t.rollers else { continue };
+            for (k, ([normal_n, rolling_n, side_n], spin_rad_s)) in
+                r.take_interval().into_iter().enumerate()
+            {
+                out.push(rockcut_proto::CutterSample {
+                    time_s,
+                    tool: t.name.clone(),
+                    cutter: k as u32,
+                    normal_n,
+                    rolling_n,
+                    side_n,
+                    spin_rad_s,
+                });
+            }
+        }
+        out
     }
 
     pub fn bonds_broken(&self) -> usize {

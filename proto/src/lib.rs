@@ -17,8 +17,8 @@ pub use job::{
     JobList, JobPhase, JobProgress, JobState, MeanForceHistory, StreamEnd,
 };
 pub use result::{
-    EnergyReport, EnsembleReport, EnsembleResult, EnsembleStat, ForceSample, LabTestResult,
-    MeanForceSample, NaturalLoads, RunSummary, StopReason, ToolSummary,
+    CutterSample, EnergyReport, EnsembleReport, EnsembleResult, EnsembleStat, ForceSample,
+    LabTestResult, MeanForceSample, NaturalLoads, RunSummary, StopReason, ToolSummary,
 };
 pub use scenario::*;
 pub use scenes::*;

@@ -15,6 +15,30 @@ pub struct ForceSample {
     pub torque_nm: [f64; 3],
 }
 
+/// Load on one rolling cutter (a disc that turns on its own axle), averaged
+/// over one sampling interval, in the cutter's frame: the per-cutter loads a
+/// TBM's cutter monitoring reports. `cutters.csv`, MCAP `/cutters`, SSE `cutters`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+pub struct CutterSample {
+    /// Simulated time at the end of the interval, s.
+    pub time_s: f64,
+    /// Name of the tool the cutter is on.
+    pub tool: String,
+    /// The cutter's index on its tool, 0-based (`{tool}_cutter{k}_…` in the
+    /// result's `scene_outputs`).
+    pub cutter: u32,
+    /// Force of the rock on the cutter out of the rock (along the rim's
+    /// radius facing it), N.
+    pub normal_n: f64,
+    /// Force against the cutter's travel along its track, N.
+    pub rolling_n: f64,
+    /// Force along the axle, N.
+    pub side_n: f64,
+    /// Spin about the axle relative to the tool, rad/s.
+    pub spin_rad_s: f64,
+}
+
 /// One sample of an ensemble's replicate-averaged force history: the mean of
 /// sample i over the replicates that have reached it (time included: the
 /// replicates' interval ends differ by their packings' time steps), with the

@@ -20,7 +20,7 @@ use crate::routes::{RouteDoc, ROUTES};
 use crate::snapshots::RunFiles;
 use crate::store::Store;
 use crate::stream::StreamCaps;
-use crate::{dashboard, openapi, queue, stream, ServeArgs};
+use crate::{dashboard, openapi, parquet_file, queue, stream, ServeArgs};
 use axum::body::{Body, Bytes};
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{DefaultBodyLimit, Extension, Path, Query, Request, State};
@@ -267,6 +267,7 @@ fn handler(r: &RouteDoc) -> MethodRouter<AppState> {
         "getVtu" => get(vtu),
         "getBreaksCsv" => get(breaks_csv),
         "getEnergyCsv" => get(energy_csv),
+        "getCuttersCsv" => get(cutters_csv),
         "preflightMcap" | "preflightVtu" => options(preflight),
         other => panic!("route {} {} names no handler ({other})", r.method, r.path),
     }
@@ -670,18 +671,10 @@ async fn forces(
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
     Query(q): Query<ForcesQuery>,
+    headers: HeaderMap,
 ) -> ApiResult<Response> {
     let job = live(&st, &id, &caller).await?;
-    let csv = match q.format.as_deref() {
-        None | Some("json") => false,
-        Some("csv") => true,
-        Some(f) => {
-            return Err(AppError::BadRequest(
-                format!("unknown format {f:?}; use json or csv"),
-                Some("format".into()),
-            ))
-        }
-    };
+    let format = TableFormat::of(q.format.as_deref(), &["json", "csv", "parquet"])?;
     if q.from.is_some_and(|t| t.is_nan()) {
         return Err(AppError::BadRequest(
             "from must be a time in seconds".into(),
@@ -708,13 +701,92 @@ async fn forces(
         Ok((h, first, end))
     })
     .await?;
-    let kind = if csv {
-        "text/csv; charset=utf-8"
-    } else {
-        "application/json"
+    let kind = match format {
+        TableFormat::Json => "application/json",
+        TableFormat::Csv => "text/csv; charset=utf-8",
+        TableFormat::Parquet => {
+            let csv = history_csv_text(&st, history, first..end).await?;
+            let bytes = parquet_of(&st, "forces", csv).await?;
+            return crate::downloads::bytes_download(
+                &st.downloads,
+                bytes,
+                parquet_file::CONTENT_TYPE,
+                &headers,
+            );
+        }
     };
+    let csv = format == TableFormat::Csv;
     let body = history_body(st.clone(), job.id, history, first..end, csv);
     Ok(([(header::CONTENT_TYPE, kind)], body).into_response())
+}
+
+/// The formats a table download is offered in (`?format=`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum TableFormat {
+    Json,
+    Csv,
+    Parquet,
+}
+
+impl TableFormat {
+    /// The format `?format=` names (the first of `offered` when absent), or a
+    /// 422 naming the field and the formats offered.
+    fn of(asked: Option<&str>, offered: &[&str]) -> ApiResult<TableFormat> {
+        let name = asked.unwrap_or(offered[0]);
+        let format = match name {
+            "json" => Some(TableFormat::Json),
+            "csv" => Some(TableFormat::Csv),
+            "parquet" => Some(TableFormat::Parquet),
+            _ => None,
+        };
+        match format {
+            Some(f) if offered.contains(&name) => Ok(f),
+            _ => Err(AppError::Unprocessable(
+                "invalid_format",
+                format!(
+                    "format: unknown format {name:?}; use {}",
+                    offered.join(" or ")
+                ),
+                Some("format".into()),
+            )),
+        }
+    }
+}
+
+/// Samples `range` of a force history as one CSV text (header included),
+/// read on a blocking thread; the history is bounded by `max_force_samples`.
+async fn history_csv_text(
+    st: &AppState,
+    history: Arc<dyn ForceRows>,
+    range: std::ops::Range<u64>,
+) -> ApiResult<String> {
+    bounded(st, "reading the force history", move || {
+        let mut out = history.csv_header().as_bytes().to_vec();
+        let mut next = range.start;
+        while next < range.end {
+            let want = 4096.min((range.end - next) as usize);
+            let n = history
+                .encode(next, want, true, range.start, &mut out)
+                .map_err(|e| AppError::Internal(e.to_string()))?;
+            if n == 0 {
+                return Err(AppError::Internal(format!(
+                    "force history ends before sample {}",
+                    range.end
+                )));
+            }
+            next += n as u64;
+        }
+        String::from_utf8(out).map_err(|e| AppError::Internal(e.to_string()))
+    })
+    .await
+}
+
+/// A CSV table as a Parquet file ([`parquet_file`]), made on a blocking thread.
+async fn parquet_of(st: &AppState, table: &'static str, csv: String) -> ApiResult<Vec<u8>> {
+    bounded(st, "writing a Parquet file", move || {
+        parquet_file::from_csv(table, &csv).map_err(AppError::Internal)
+    })
+    .await
 }
 
 /// Samples `range` of a job's history as CSV or as a [`ForceHistory`] JSON
@@ -925,13 +997,29 @@ async fn vtu(
     crate::downloads::vtk_file(&st.downloads, &job, files, file, &headers).await
 }
 
+#[derive(Deserialize)]
+struct TableQuery {
+    format: Option<String>,
+}
+
+/// `breaks.csv`, or with `?format=parquet` the same table as Parquet.
 async fn breaks_csv(
-    st: State<AppState>,
-    caller: Extension<Caller>,
-    id: Path<String>,
+    State(st): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+    Query(q): Query<TableQuery>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
-    history_csv(st, caller, id, headers, RunFiles::breaks_csv).await
+    let format = TableFormat::of(q.format.as_deref(), &["csv", "parquet"])?;
+    let job = live(&st, &id, &caller).await?;
+    let path = st.jobs.job_dir(job.id).breaks_csv();
+    if format == TableFormat::Csv {
+        return crate::downloads::history_csv(&st.downloads, &job, path, &headers).await;
+    }
+    let csv = crate::downloads::read_history_csv(&job, &path).await?;
+    let csv = String::from_utf8(csv).map_err(|e| AppError::Internal(e.to_string()))?;
+    let bytes = parquet_of(&st, "breaks", csv).await?;
+    crate::downloads::bytes_download(&st.downloads, bytes, parquet_file::CONTENT_TYPE, &headers)
 }
 
 async fn energy_csv(
@@ -943,7 +1031,16 @@ async fn energy_csv(
     history_csv(st, caller, id, headers, RunFiles::energy_csv).await
 }
 
-/// One of a job's history CSVs (`breaks.csv`, `energy.csv`), by the file it is.
+async fn cutters_csv(
+    st: State<AppState>,
+    caller: Extension<Caller>,
+    id: Path<String>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    history_csv(st, caller, id, headers, RunFiles::cutters_csv).await
+}
+
+/// One of a job's history CSVs (`breaks.csv`, `energy.csv`, `cutters.csv`), by the file it is.
 async fn history_csv(
     State(st): State<AppState>,
     Extension(caller): Extension<Caller>,

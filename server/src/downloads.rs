@@ -221,33 +221,48 @@ pub async fn mcap(
     Ok(resp)
 }
 
-/// `GET /v1/jobs/{id}/breaks.csv` and `/energy.csv` ([`crate::exports`]):
-/// `breaks.csv` is written when the job ends, `energy.csv` as it runs.
+/// `GET /v1/jobs/{id}/breaks.csv`, `/energy.csv` and `/cutters.csv`
+/// ([`crate::exports`]): `breaks.csv` is written when the job ends, the others
+/// as it runs.
 pub async fn history_csv(
     dl: &Downloads,
     job: &LiveJob,
     path: std::path::PathBuf,
     req: &HeaderMap,
 ) -> ApiResult<Response> {
+    let bytes = read_history_csv(job, &path).await?;
+    bytes_download(dl, bytes, "text/csv; charset=utf-8", req)
+}
+
+/// The bytes of one of a job's history CSVs, or 409 while it has none.
+pub async fn read_history_csv(job: &LiveJob, path: &std::path::Path) -> ApiResult<Vec<u8>> {
     let name = path
         .file_name()
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
-    let bytes = match tokio::fs::read(&path).await {
-        Ok(b) => b,
-        Err(_) => {
-            return Err(AppError::Conflict(
-                "not_ready",
-                format!(
-                    "job {} is {} and has no {name} yet",
-                    job.id,
-                    job.status().state
-                ),
-            ))
-        }
-    };
+    tokio::fs::read(path).await.map_err(|_| {
+        AppError::Conflict(
+            "not_ready",
+            format!(
+                "job {} is {} and has no {name} yet",
+                job.id,
+                job.status().state
+            ),
+        )
+    })
+}
+
+/// A download made in memory: `ETag` / `If-None-Match`, a single `Range`, CORS.
+pub fn bytes_download(
+    dl: &Downloads,
+    bytes: Vec<u8>,
+    content_type: &str,
+    req: &HeaderMap,
+) -> ApiResult<Response> {
     let tag = crate::etag::of_bytes(&bytes);
     if crate::etag::matches(req, &tag) {
-        return Ok(crate::etag::not_modified(&tag));
+        let mut resp = crate::etag::not_modified(&tag);
+        dl.cors(req, &mut resp);
+        return Ok(resp);
     }
     let len = bytes.len() as u64;
     let span = span(req, len);
@@ -256,7 +271,7 @@ pub async fn history_csv(
         Span::Part(first, last) => Body::from(bytes.slice(first as usize..=last as usize)),
         _ => Body::from(bytes),
     };
-    let mut resp = framed(span, len, "text/csv; charset=utf-8", body);
+    let mut resp = framed(span, len, content_type, body);
     crate::etag::set(&mut resp, &tag);
     dl.cors(req, &mut resp);
     Ok(resp)

@@ -21,7 +21,7 @@ use crate::snapshots::{
 use rockcut_engine::{Observer, Progress, RunEnd, Simulation};
 use rockcut_proto::job::{forces_csv_row, FORCES_CSV_HEADER};
 use rockcut_proto::{
-    CalibrationProgress, ForceSample, JobPhase, JobProgress, RunSummary, Scenario,
+    CalibrationProgress, CutterSample, ForceSample, JobPhase, JobProgress, RunSummary, Scenario,
 };
 use std::cell::RefCell;
 use std::fs::{File, OpenOptions};
@@ -120,6 +120,11 @@ struct Recorder<'a> {
     csv: BufWriter<File>,
     /// `energy.csv`, a row per force interval.
     energy: BufWriter<File>,
+    /// `cutters.csv`, a row per rolling cutter and force interval (scenes
+    /// with rolling cutters only); flushed every interval, for the SSE stream.
+    cutters: Option<BufWriter<File>>,
+    /// This interval's cutter loads, for `/cutters` at [`Observer::interval`].
+    pending_cutters: Vec<CutterSample>,
     /// Break events already on `/breaks`.
     breaks_sent: usize,
     forces_count: u64,
@@ -164,6 +169,9 @@ impl Recorder<'_> {
         at(&csv, self.csv.get_ref().sync_data())?;
         let energy = self.files.energy_csv();
         at(&energy, self.energy.flush())?;
+        if let Some(c) = &mut self.cutters {
+            at(&self.files.cutters_csv(), c.flush())?;
+        }
         let cf = CheckpointFile {
             format: CHECKPOINT_FORMAT,
             sim: sim.checkpoint(),
@@ -221,6 +229,20 @@ impl Observer for Recorder<'_> {
         self.hooks.forces(first, samples);
     }
 
+    fn cutters(&mut self, samples: &[CutterSample]) {
+        if let Some(c) = &mut self.cutters {
+            let text: String = samples
+                .iter()
+                .map(crate::exports::cutters_csv_row)
+                .collect();
+            let path = self.files.cutters_csv();
+            let r = at(&path, c.write_all(text.as_bytes()).and_then(|()| c.flush()));
+            self.try_io(r);
+        }
+        // The MCAP message goes with the interval's other histories (its step).
+        self.pending_cutters = samples.to_vec();
+    }
+
     fn progress(&mut self, p: &Progress) {
         let wall = self.wall();
         let done = p.step.saturating_sub(self.step0);
@@ -262,6 +284,12 @@ impl Observer for Recorder<'_> {
         let r = at(
             &self.files.mcap_partial(),
             self.mcap.histories(sim, self.breaks_sent),
+        );
+        self.try_io(r);
+        let cutters = std::mem::take(&mut self.pending_cutters);
+        let r = at(
+            &self.files.mcap_partial(),
+            self.mcap.cutters(sim.step, &cutters),
         );
         self.try_io(r);
         self.breaks_sent = sim.bonds.as_ref().map_or(0, |b| b.events.len());
@@ -478,12 +506,21 @@ fn run_in_pool(
         &energy_csv,
         crate::exports::open_energy_csv(&energy_csv, resumed.map(|_| sim.time_s)),
     )?;
+    let cutters = match sim.tools.iter().any(|t| t.rollers.is_some()) {
+        true => Some(at(
+            &files.cutters_csv(),
+            crate::exports::open_cutters_csv(&files.cutters_csv(), resumed.map(|_| sim.time_s)),
+        )?),
+        false => None,
+    };
     let mut rec = Recorder {
         files,
         cfg,
         hooks,
         csv: BufWriter::new(csv),
         energy,
+        cutters,
+        pending_cutters: Vec::new(),
         breaks_sent: sim.bonds.as_ref().map_or(0, |b| b.events.len()),
         forces_count,
         forces_bytes,
@@ -528,6 +565,9 @@ fn run_in_pool(
     at(&csv, rec.csv.flush())?;
     at(&csv, rec.csv.get_ref().sync_data())?;
     at(&files.energy_csv(), rec.energy.flush())?;
+    if let Some(c) = &mut rec.cutters {
+        at(&files.cutters_csv(), c.flush())?;
+    }
     let wall = rec.wall();
     let Recorder { mut mcap, .. } = rec;
     let stop = rec.stop;

@@ -9,7 +9,7 @@
 //! from the simulation's break events, which checkpoints carry.
 use rockcut_engine::bonds::{BreakEvent, BreakMode};
 use rockcut_engine::simulation::Simulation;
-use rockcut_proto::EnergyReport;
+use rockcut_proto::{CutterSample, EnergyReport};
 use serde_json::json;
 use std::collections::BTreeMap;
 use std::io::{Seek, Write};
@@ -20,6 +20,86 @@ pub const TOPIC_ENERGY: &str = "/energy";
 pub const BREAKS_CSV_HEADER: &str = "time_s,x_m,y_m,z_m,mode,particle_i,particle_j,released_j\n";
 
 pub const ENERGY_CSV_HEADER: &str = "time_s,step,kinetic_j,bond_strain_j,contact_strain_j,damping_dissipated_j,friction_dissipated_j,bond_break_released_j,tool_work_j,boundary_work_j,gravity_work_j,removed_j,worn_j,fem_kinetic_j,fem_strain_j,coupling_strain_j,error\n";
+
+pub const TOPIC_CUTTERS: &str = "/cutters";
+
+pub const CUTTERS_CSV_HEADER: &str = "time_s,tool,cutter,normal_n,rolling_n,side_n,spin_rad_s\n";
+
+/// One `cutters.csv` row (the tool name quoted RFC 4180 style when it holds a
+/// comma, quote or line break, as in `forces.csv`).
+pub fn cutters_csv_row(s: &CutterSample) -> String {
+    let tool = if s.tool.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.tool.replace('"', "\"\""))
+    } else {
+        s.tool.clone()
+    };
+    format!(
+        "{},{tool},{},{},{},{},{}\n",
+        s.time_s, s.cutter, s.normal_n, s.rolling_n, s.side_n, s.spin_rad_s
+    )
+}
+
+/// The samples of `cutters.csv` rows (as [`cutters_csv_row`] wrote them).
+pub fn parse_cutters_csv(text: &str) -> Result<Vec<CutterSample>, String> {
+    crate::parquet_file::csv_records(text)?
+        .into_iter()
+        .map(|f| {
+            let num = |k: usize| -> Result<f64, String> {
+                f.get(k)
+                    .ok_or_else(|| format!("cutters.csv row {f:?}: missing field {k}"))?
+                    .parse()
+                    .map_err(|e| format!("cutters.csv row {f:?}: {e}"))
+            };
+            Ok(CutterSample {
+                time_s: num(0)?,
+                tool: f.get(1).cloned().unwrap_or_default(),
+                cutter: num(2)? as u32,
+                normal_n: num(3)?,
+                rolling_n: num(4)?,
+                side_n: num(5)?,
+                spin_rad_s: num(6)?,
+            })
+        })
+        .collect()
+}
+
+/// `cutters.csv` to append to (as [`open_energy_csv`]).
+pub fn open_cutters_csv(
+    path: &std::path::Path,
+    resumed_at: Option<f64>,
+) -> std::io::Result<std::io::BufWriter<std::fs::File>> {
+    open_history_csv(path, CUTTERS_CSV_HEADER, resumed_at)
+}
+
+pub fn cutters_channel<W: Write + Seek>(w: &mut mcap::Writer<W>) -> Result<u16, mcap::McapError> {
+    channel(
+        w,
+        TOPIC_CUTTERS,
+        "rockcut.CutterLoads",
+        include_str!("schemas/CutterLoads.json"),
+    )
+}
+
+/// The `/cutters` message of one interval's samples.
+pub fn cutters_message(samples: &[CutterSample]) -> Vec<u8> {
+    let cutters: Vec<serde_json::Value> = samples
+        .iter()
+        .map(|s| {
+            json!({
+                "tool": s.tool,
+                "cutter": s.cutter,
+                "normal_n": s.normal_n,
+                "rolling_n": s.rolling_n,
+                "side_n": s.side_n,
+                "spin_rad_s": s.spin_rad_s,
+            })
+        })
+        .collect();
+    let time_s = samples.first().map_or(0.0, |s| s.time_s);
+    json!({ "time_s": time_s, "cutters": cutters })
+        .to_string()
+        .into_bytes()
+}
 
 fn mode(m: BreakMode) -> &'static str {
     match m {
@@ -90,7 +170,13 @@ pub fn energy_csv_row(sim: &Simulation) -> String {
 /// `energy.csv` as it was when the checkpoint at `time_s` was taken: the
 /// header and the rows up to that time (a resumed run writes the rest again).
 pub fn energy_csv_upto(text: &str, time_s: f64) -> String {
-    let mut out = ENERGY_CSV_HEADER.to_string();
+    csv_upto(ENERGY_CSV_HEADER, text, time_s)
+}
+
+/// A history CSV (`header`, then rows starting with their time) cut back to
+/// the rows at or before `time_s`.
+fn csv_upto(header: &str, text: &str, time_s: f64) -> String {
+    let mut out = header.to_string();
     for line in text.lines().skip(1) {
         let t = line.split(',').next().and_then(|t| t.parse::<f64>().ok());
         match t {
@@ -110,9 +196,21 @@ pub fn open_energy_csv(
     path: &std::path::Path,
     resumed_at: Option<f64>,
 ) -> std::io::Result<std::io::BufWriter<std::fs::File>> {
+    open_history_csv(path, ENERGY_CSV_HEADER, resumed_at)
+}
+
+fn open_history_csv(
+    path: &std::path::Path,
+    header: &str,
+    resumed_at: Option<f64>,
+) -> std::io::Result<std::io::BufWriter<std::fs::File>> {
     let text = match resumed_at {
-        Some(t) => energy_csv_upto(&std::fs::read_to_string(path).unwrap_or_default(), t),
-        None => ENERGY_CSV_HEADER.to_string(),
+        Some(t) => csv_upto(
+            header,
+            &std::fs::read_to_string(path).unwrap_or_default(),
+            t,
+        ),
+        None => header.to_string(),
     };
     let mut f = std::fs::File::create(path)?;
     f.write_all(text.as_bytes())?;

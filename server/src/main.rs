@@ -44,6 +44,7 @@ mod metrics;
 mod net;
 mod openapi;
 mod paging;
+mod parquet_file;
 mod plane_run;
 mod queue;
 mod routes;

@@ -83,6 +83,7 @@ fn job_links() -> Value {
         "getVtu",
         "getBreaksCsv",
         "getEnergyCsv",
+        "getCuttersCsv",
     ] {
         let mut l = json!({ "operationId": op, "parameters": { "id": "$response.body#/id" } });
         if op == "getVtu" {
@@ -258,7 +259,7 @@ fn operation(op: &str) -> Value {
         "getJob" | "deleteJob" | "cancelJob" => job_op(op),
         "getForces" | "streamForces" => forces_op(op),
         "getResult" | "getMcap" | "getVtu" => download_op(op),
-        "getBreaksCsv" | "getEnergyCsv" => history_op(op),
+        "getBreaksCsv" | "getEnergyCsv" | "getCuttersCsv" => history_op(op),
         "preflightMcap" | "preflightVtu" => preflight_op(op),
         "jobPage" | "getForcesDecimated" | "listFrames" | "getFrame" => dashboard_op(op),
         _ => service_op(op),
@@ -315,15 +316,21 @@ fn forces_op(op: &str) -> Value {
     match op {
         "getForces" => json!({ "summary": "Force history so far",
             "parameters": [id,
-                { "name": "format", "in": "query", "schema": { "type": "string", "enum": ["json", "csv"], "default": "json" } },
+                { "name": "format", "in": "query", "description": "json, csv, or parquet (the CSV's table as a Parquet file: one row group, plain encoding, uncompressed; tool as UTF8, n as INT64, every other column DOUBLE, the same names and values; with ETag and Range like the other downloads). Anything else is 422 naming `format`.",
+                    "schema": { "type": "string", "enum": ["json", "csv", "parquet"], "default": "json" } },
+                range_param(), if_none_match(),
                 { "name": "from", "in": "query", "description": "only samples at or after this simulated time, s", "schema": { "type": "number" } },
                 { "name": "tail", "in": "query", "description": "only the last N samples", "schema": { "type": "integer" } },
                 { "name": "replicate", "in": "query", "description": "An ensemble job's replicate k (0-based; 400 naming `replicate` when there is none); without it an ensemble's replicate-averaged history", "schema": { "type": "integer", "minimum": 0 } }],
             "description": "An ensemble job's default history is the replicate mean (MeanForceHistory; CSV with the columns n and the 95 % half-widths fx_ci95_n … tz_ci95_nm), over the replicates that have reached each sample while it runs; `from` goes by the longest replicate's times.",
             "responses": { "200": { "description": "Samples", "content": {
                 "application/json": { "schema": { "oneOf": [reference("ForceHistory"), reference("MeanForceHistory")] } },
-                "text/csv": { "schema": { "type": "string", "description": "time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm (an ensemble's mean adds n,fx_ci95_n,fy_ci95_n,fz_ci95_n,tx_ci95_nm,ty_ci95_nm,tz_ci95_nm)" } } } },
-                "404": error_response("No such job") } }),
+                "text/csv": { "schema": { "type": "string", "description": "time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm (an ensemble's mean adds n,fx_ci95_n,fy_ci95_n,fz_ci95_n,tx_ci95_nm,ty_ci95_nm,tz_ci95_nm)" } },
+                crate::parquet_file::CONTENT_TYPE: { "schema": { "type": "string", "format": "binary" } } } },
+                "206": { "description": "The range asked for (format=parquet)" },
+                "304": { "description": "Not modified (format=parquet)", "headers": etag_headers() },
+                "404": error_response("No such job"),
+                "422": error_response("An unknown format (code invalid_format, field format)") } }),
         _ => json!({ "summary": "Force samples as Server-Sent Events",
             "description": "Events `forces` (data ForceHistory, id = index of its last sample) and one final `end` (data StreamEnd). Reconnect with Last-Event-ID (or ?after=N) to continue with no gap and no duplicate. An ensemble job's default stream is its replicate mean (data MeanForceHistory): a batch may revise samples sent before (another replicate reached them; keep the newest value of each index), its id is `r` and the replicates' sample counts joined by `.` (a reconnect with it gets exactly what changed), and the client drops samples past the `end` event's `samples`.",
             "parameters": [id,
@@ -364,20 +371,37 @@ fn download_op(op: &str) -> Value {
 fn history_op(op: &str) -> Value {
     let (summary, columns) = match op {
         "getBreaksCsv" => (
-            "Every bond break of the job (written when it ends): time, position, mode (tension, shear, removed), the two particles, released strain energy",
+            "Every bond break of the job (written when it ends): time, position, mode (tension, shear, removed), the two particles, released strain energy; ?format=parquet: the same table as Parquet (mode UTF8, particle_i/j INT64, the rest DOUBLE)",
             crate::exports::BREAKS_CSV_HEADER,
+        ),
+        "getCuttersCsv" => (
+            "Rolling cutters' loads at every force interval so far: per tool and cutter (0-based) the interval means of the normal (out of the rock), rolling (against the travel) and side (along the axle) force in the cutter's frame, N, and of its spin about the axle, rad/s. Only scenes with rolling cutters have it (409 otherwise)",
+            crate::exports::CUTTERS_CSV_HEADER,
         ),
         _ => (
             "The energy terms at every force interval so far (J), as of each interval's last energy check",
             crate::exports::ENERGY_CSV_HEADER,
         ),
     };
-    json!({ "summary": summary, "parameters": [id_param(), range_param(), if_none_match()],
-        "responses": { "200": { "description": "CSV", "headers": etag_headers(),
-                "content": { "text/csv": { "schema": { "type": "string", "description": columns.trim() } } } },
+    let mut params = vec![id_param(), range_param(), if_none_match()];
+    let mut content =
+        json!({ "text/csv": { "schema": { "type": "string", "description": columns.trim() } } });
+    let mut doc = json!({ "summary": summary,
+        "responses": { "200": { "description": "CSV", "headers": etag_headers() },
             "206": { "description": "The range asked for" },
             "304": { "description": "Not modified", "headers": etag_headers() },
-            "404": error_response("No such job"), "409": error_response("Not written yet (breaks.csv: the job has not ended)") } })
+            "404": error_response("No such job"), "409": error_response("Not written yet (breaks.csv: the job has not ended; cutters.csv: the scene has no rolling cutters)") } });
+    if op == "getBreaksCsv" {
+        params.push(json!({ "name": "format", "in": "query", "description": "csv or parquet; anything else is 422 naming `format`",
+            "schema": { "type": "string", "enum": ["csv", "parquet"], "default": "csv" } }));
+        content[crate::parquet_file::CONTENT_TYPE] =
+            json!({ "schema": { "type": "string", "format": "binary" } });
+        doc["responses"]["422"] =
+            error_response("An unknown format (code invalid_format, field format)");
+    }
+    doc["parameters"] = Value::Array(params);
+    doc["responses"]["200"]["content"] = content;
+    doc
 }
 
 /// The job page and the routes its plots and 3D view read.

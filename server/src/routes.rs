@@ -44,6 +44,7 @@ pub const ROUTES: &[RouteDoc] = &[
     r("get", "/v1/jobs/{id}/frames/{k}", "getFrame"),
     r("get", "/v1/jobs/{id}/result", "getResult"),
     r("get", "/v1/jobs/{id}/breaks.csv", "getBreaksCsv"),
+    r("get", "/v1/jobs/{id}/cutters.csv", "getCuttersCsv"),
     r("get", "/v1/jobs/{id}/energy.csv", "getEnergyCsv"),
     r("get", "/v1/jobs/{id}/snapshots.mcap", "getMcap"),
     r("options", "/v1/jobs/{id}/snapshots.mcap", "preflightMcap"),

@@ -28,7 +28,7 @@ use mcap::records::MessageHeader;
 use mcap::sans_io::LinearReaderOptions;
 use rockcut_engine::checkpoint::Checkpoint;
 use rockcut_engine::Simulation;
-use rockcut_proto::ForceSample;
+use rockcut_proto::{CutterSample, ForceSample};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 use std::collections::BTreeMap;
@@ -75,7 +75,8 @@ pub struct CheckpointFile {
     pub mcap_sequence: u32,
 }
 
-pub const CHECKPOINT_FORMAT: u32 = 2;
+/// 3: rolling cutters carry their force-interval sums.
+pub const CHECKPOINT_FORMAT: u32 = 3;
 
 pub fn encode_checkpoint(c: &CheckpointFile) -> Result<Vec<u8>, Error> {
     Ok(postcard::to_allocvec(c)?)
@@ -340,6 +341,16 @@ impl McapSink {
             self.put(self.ch.forces, s.time_s, step, &data)?;
         }
         Ok(())
+    }
+
+    /// One interval's rolling-cutter loads as one `/cutters` message.
+    pub fn cutters(&mut self, step: u64, samples: &[CutterSample]) -> Result<(), Error> {
+        let Some(first) = samples.first() else {
+            return Ok(());
+        };
+        let ch = crate::exports::cutters_channel(&mut self.w)?;
+        let data = crate::exports::cutters_message(samples);
+        self.put(ch, first.time_s, step, &data)
     }
 
     /// The particle cloud, the tool poses and surfaces at this step.
@@ -662,6 +673,11 @@ impl RunFiles {
     /// The energy terms at every force interval, written as the run goes.
     pub fn energy_csv(&self) -> PathBuf {
         self.dir.join("energy.csv")
+    }
+    /// Rolling cutters' loads at every force interval, written as the run goes
+    /// (scenes with rolling cutters only).
+    pub fn cutters_csv(&self) -> PathBuf {
+        self.dir.join("cutters.csv")
     }
     /// The MCAP to read now: the finished file, else the partial one of a running job.
     pub fn mcap_for_reading(&self) -> Option<PathBuf> {

@@ -701,8 +701,8 @@ fn health_openapi_schema() {
 #[test]
 fn python_client_against_a_real_server() {
     if !have(
-        "python3 with pandas, numpy, mcap and pip",
-        Command::new("python3").args(["-c", "import pandas, numpy, mcap.reader, pip"]),
+        "python3 with pandas, numpy, pyarrow, mcap and pip",
+        Command::new("python3").args(["-c", "import pandas, numpy, pyarrow, mcap.reader, pip"]),
     ) {
         return;
     }
@@ -753,4 +753,9 @@ fn python_client_against_a_real_server() {
         "read from the problem+json"
     );
     assert_eq!(r["listed_ids"], json!([id]));
+    assert_eq!(r["parquet_forces_same"], true, "forces: Parquet = CSV");
+    assert_eq!(r["parquet_breaks_same"], true, "breaks: Parquet = CSV");
+    assert_eq!(r["break_rows"], result["bonds_broken"]);
+    assert_eq!(r["parquet_dtypes"]["particle_i"], "int64");
+    assert_eq!(r["parquet_dtypes"]["time_s"], "float64");
 }

@@ -182,10 +182,33 @@ class Client:
             time.sleep(poll_s)
 
     # --- results --------------------------------------------------------
-    def forces(self, job: JobRef) -> pd.DataFrame:
-        """The force history: time_s, tool, fx_n … tz_nm (forces.csv)."""
-        with self._request("GET", f"/v1/jobs/{_id(job)}/forces?format=csv") as r:
+    def forces(self, job: JobRef, format: str = "csv") -> pd.DataFrame:
+        """The force history: time_s, tool, fx_n … tz_nm (forces.csv).
+        `format="parquet"` fetches the same table as Parquet (needs pyarrow):
+        the floats exact, the types those of the file."""
+        return self._table(f"/v1/jobs/{_id(job)}/forces", format)
+
+    def breaks(self, job: JobRef, format: str = "csv") -> pd.DataFrame:
+        """Every bond break: time_s, x_m, y_m, z_m, mode, particle_i,
+        particle_j, released_j (breaks.csv, written when the job ends)."""
+        return self._table(f"/v1/jobs/{_id(job)}/breaks.csv", format)
+
+    def cutters(self, job: JobRef) -> pd.DataFrame:
+        """Per rolling cutter and force interval: time_s, tool, cutter,
+        normal_n, rolling_n, side_n (interval means in the cutter's frame),
+        spin_rad_s (cutters.csv; only scenes with rolling cutters have one)."""
+        with self._request("GET", f"/v1/jobs/{_id(job)}/cutters.csv") as r:
             return pd.read_csv(io.BytesIO(r.read()))
+
+    def _table(self, path: str, format: str) -> pd.DataFrame:
+        if format not in ("csv", "parquet"):
+            raise ValueError(f"format must be 'csv' or 'parquet', not {format!r}")
+        with self._request("GET", f"{path}?format={format}") as r:
+            body = io.BytesIO(r.read())
+        if format == "parquet":
+            return pd.read_parquet(body)
+        # float_precision="round_trip": the exact f64 the server wrote.
+        return pd.read_csv(body, float_precision="round_trip")
 
     def result(self, job: JobRef) -> dict:
         """result.json: the run summary."""

@@ -238,3 +238,107 @@ fn tbm_rolling_cutters_restart_bit_identically_from_a_checkpoint() {
     assert_eq!(resumed.particles.pos, whole.particles.pos);
     assert_eq!(resumed.tools[0].force, whole.tools[0].force);
 }
+
+/// A small linear cut with a rolling disc (kinematic or free): its per-cutter
+/// interval samples, sent to the observer after each interval's forces.
+fn rolling_cut(mode: &str) -> Scenario {
+    let text = include_str!("../../scenarios/tiny-rolling-cut.json");
+    let mut v: serde_json::Value = serde_json::from_str(text).unwrap();
+    v["scene"]["cutter"]["rolling"]["mode"] = mode.into();
+    serde_json::from_value(v).unwrap()
+}
+
+#[derive(Default)]
+struct Cutters {
+    forces: Vec<rockcut_proto::ForceSample>,
+    cutters: Vec<Vec<rockcut_proto::CutterSample>>,
+}
+
+impl rockcut_engine::Observer for Cutters {
+    fn forces(&mut self, s: &[rockcut_proto::ForceSample]) {
+        self.forces.extend_from_slice(s);
+    }
+    fn cutters(&mut self, s: &[rockcut_proto::CutterSample]) {
+        assert_eq!(
+            self.forces.last().map(|f| f.time_s),
+            Some(s[0].time_s),
+            "after the forces of its interval"
+        );
+        self.cutters.push(s.to_vec());
+    }
+}
+
+/// The interval samples are interval means: weighted by their steps they give
+/// the run means of `scene_outputs` (to rounding, 1e-9 of the peak), and a
+/// kinematic disc's spin is −v/R in every interval (1e-12).
+#[test]
+fn per_cutter_interval_samples_add_up_to_the_run_means() {
+    for mode in ["kinematic", "free"] {
+        let s = rolling_cut(mode);
+        let built = rockcut_engine::build(&s).unwrap();
+        let (plan, mut sim) = (built.plan, built.sim);
+        let mut obs = Cutters::default();
+        sim.run(&plan, &mut obs).unwrap();
+        assert_eq!(
+            obs.cutters.len(),
+            obs.forces.len(),
+            "{mode}: one per interval"
+        );
+        assert!(
+            obs.cutters.len() > 5,
+            "{mode}: {} intervals",
+            obs.cutters.len()
+        );
+        let summary = sim.summary(s.scene.kind(), 0.0);
+        let out = |k: &str| summary.scene_outputs[&format!("cutter_cutter0_{k}")];
+        // Every interval is `force_every` steps but the last, which may be shorter.
+        let every = plan.force_every as f64;
+        let total = sim.step as f64;
+        let steps = |i: usize| match i + 1 == obs.cutters.len() {
+            true => total - every * i as f64,
+            false => every,
+        };
+        let weighted = |f: &dyn Fn(&rockcut_proto::CutterSample) -> f64| {
+            obs.cutters
+                .iter()
+                .enumerate()
+                .map(|(i, c)| f(&c[0]) * steps(i))
+                .sum::<f64>()
+                / total
+        };
+        for (axis, f) in [
+            (
+                "normal",
+                &(|c: &rockcut_proto::CutterSample| c.normal_n) as &dyn Fn(&_) -> f64,
+            ),
+            ("rolling", &|c: &rockcut_proto::CutterSample| c.rolling_n),
+            ("side", &|c: &rockcut_proto::CutterSample| c.side_n),
+        ] {
+            let (mean, peak) = (
+                out(&format!("mean_{axis}_n")),
+                out(&format!("peak_{axis}_n")),
+            );
+            let got = weighted(f);
+            assert!(
+                (got - mean).abs() <= 1e-9 * peak.abs().max(1.0),
+                "{mode} {axis}: {got} vs {mean}"
+            );
+        }
+        assert!(
+            out("mean_normal_n") > 0.0,
+            "{mode}: the rock pushes the disc up"
+        );
+        let spin = weighted(&|c| c.spin_rad_s);
+        assert!((spin - out("mean_spin_rad_s")).abs() <= 1e-9 * spin.abs().max(1.0));
+        if mode == "kinematic" {
+            let (v, r) = (10.0, 0.04);
+            for c in &obs.cutters {
+                assert!(
+                    (c[0].spin_rad_s.abs() - v / r).abs() < 1e-12 * v / r,
+                    "rolls at v/R: {}",
+                    c[0].spin_rad_s
+                );
+            }
+        }
+    }
+}

@@ -905,7 +905,29 @@ async fn forces_stream(
         stream::MeanStart::After(n) => n + 1,
         _ => 0,
     };
-    Ok(stream::force_stream(job, history, next, permit).into_response())
+    // The job's own cutter loads (a replicate's stream has only its forces).
+    let cutters = match q.replicate {
+        None => {
+            let h = history.clone();
+            let seen_s = blocking(move || {
+                Ok(match next.checked_sub(1) {
+                    Some(last) => h
+                        .read(last, 1)
+                        .ok()
+                        .and_then(|s| s.first().map(|s| s.time_s)),
+                    None => None,
+                })
+            })
+            .await?;
+            let path = st.jobs.job_dir(job.id).cutters_csv();
+            Some(stream::CutterTail::new(
+                path,
+                seen_s.unwrap_or(f64::NEG_INFINITY),
+            ))
+        }
+        Some(_) => None,
+    };
+    Ok(stream::force_stream(job, history, next, cutters, permit).into_response())
 }
 
 /// Where a stream starts: `Last-Event-ID` (or `?after=`) is a sample index,

@@ -2,7 +2,9 @@
 //! carries a batch `{first, samples}` and has `id` = index of its last sample; a
 //! client reconnecting with `Last-Event-ID: n` (or `?after=n`) gets samples from
 //! n + 1 on, so nothing is missed or repeated. One `end` event closes the stream
-//! once the job is final.
+//! once the job is final. A job with rolling cutters also sends `cutters`
+//! events (data `{samples: [CutterSample]}`, no `id`) with the rows of its
+//! `cutters.csv`, each after the `forces` event holding the samples of its time.
 //!
 //! Streams are counted ([`StreamCaps`]): per user and in total, a stream over
 //! the cap is refused (429) before it opens; its permit goes when the client
@@ -12,7 +14,7 @@ use crate::history::History;
 use crate::jobs::LiveJob;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::stream::{self, Stream};
-use rockcut_proto::{ForceBatch, MeanForceHistory, StreamEnd};
+use rockcut_proto::{CutterSample, ForceBatch, MeanForceHistory, StreamEnd};
 use std::collections::HashMap;
 use std::convert::Infallible;
 use std::sync::{Arc, Mutex};
@@ -92,15 +94,117 @@ struct Cursor {
     history: Arc<History>,
     rx: tokio::sync::watch::Receiver<u64>,
     next: u64,
+    /// The job's `cutters.csv`, followed behind the force samples.
+    cutters: Option<CutterTail>,
     ended: bool,
 }
 
+/// Where a stream stands in `cutters.csv`: its rows go out as `cutters`
+/// events (no `id`, so `Last-Event-ID` stays a force sample index) once the
+/// force samples of their time have gone out, and a resumed stream skips the
+/// rows at or before the last sample the client had.
+pub struct CutterTail {
+    path: std::path::PathBuf,
+    /// Byte offset of the first row not yet sent (past the header at first).
+    offset: u64,
+    /// Rows up to this time may go (that of the last force sample sent), s.
+    sent_upto_s: f64,
+    /// Rows at or before this time were sent before a reconnect, s.
+    skip_upto_s: f64,
+}
+
+impl CutterTail {
+    /// Following `path` for a stream whose client has the force samples up to
+    /// simulated time `seen_s` (−∞ for a new stream).
+    pub fn new(path: std::path::PathBuf, seen_s: f64) -> CutterTail {
+        CutterTail {
+            path,
+            offset: 0,
+            sent_upto_s: seen_s,
+            skip_upto_s: seen_s,
+        }
+    }
+
+    /// The rows that may go now (at most [`BATCH`]); moves past them. Reads
+    /// the file: call on a blocking thread.
+    fn take(&mut self) -> std::io::Result<Vec<CutterSample>> {
+        use std::io::{Read, Seek};
+        let mut f = match std::fs::File::open(&self.path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(e),
+        };
+        f.seek(std::io::SeekFrom::Start(self.offset))?;
+        let mut text = String::new();
+        f.take(1 << 20).read_to_string(&mut text)?;
+        if self.offset == 0 {
+            // The header line.
+            let Some(end) = text.find('\n') else {
+                return Ok(Vec::new());
+            };
+            self.offset = end as u64 + 1;
+            text.drain(..=end);
+        }
+        let mut out = Vec::new();
+        let mut used = 0;
+        // Whole rows only (the writer may be mid-row). A row is one line:
+        // rolling cutters are on the named scenes' own tools (`cutter`, `tbm`).
+        for line in text.split_inclusive('\n').take_while(|l| l.ends_with('\n')) {
+            let row = crate::exports::parse_cutters_csv(line)
+                .map_err(std::io::Error::other)?
+                .pop();
+            let Some(row) = row else { break };
+            if row.time_s > self.sent_upto_s || out.len() >= BATCH {
+                break;
+            }
+            used += line.len();
+            if row.time_s > self.skip_upto_s {
+                out.push(row);
+            }
+        }
+        self.offset += used as u64;
+        Ok(out)
+    }
+}
+
+/// The `cutters` events' data.
+#[derive(serde::Serialize)]
+struct CutterBatch {
+    samples: Vec<CutterSample>,
+}
+
+/// The next `cutters` event of `c`, if rows are due.
+async fn next_cutters_event(c: &mut Cursor) -> Option<Event> {
+    let mut tail = c.cutters.take()?;
+    let (tail, rows) = tokio::task::spawn_blocking(move || {
+        let rows = tail.take();
+        (tail, rows)
+    })
+    .await
+    .ok()?;
+    c.cutters = Some(tail);
+    match rows {
+        Ok(rows) if rows.is_empty() => None,
+        Ok(samples) => Event::default()
+            .event("cutters")
+            .json_data(&CutterBatch { samples })
+            .ok(),
+        Err(e) => {
+            tracing::error!("job {}: cutters.csv: {e}", c.job.id);
+            c.cutters = None;
+            None
+        }
+    }
+}
+
 /// The stream of `history` (the job's own or one of its replicates', which
-/// ends with the job) from sample `next` on.
+/// ends with the job) from sample `next` on, with the rows of `cutters`
+/// interleaved behind the samples of their time.
 pub fn force_stream(
     job: Arc<LiveJob>,
     history: Arc<History>,
     next: u64,
+    cutters: Option<CutterTail>,
     permit: StreamPermit,
 ) -> Sse<impl Stream<Item = Result<Event, Infallible>>> {
     let rx = job.changed.subscribe();
@@ -110,6 +214,7 @@ pub fn force_stream(
         history,
         rx,
         next,
+        cutters,
         ended: false,
     };
     let events = stream::unfold(cursor, |mut c| async move {
@@ -118,6 +223,9 @@ pub fn force_stream(
         }
         loop {
             c.rx.mark_unchanged();
+            if let Some(ev) = next_cutters_event(&mut c).await {
+                return Some((Ok(ev), c));
+            }
             // State first, then the samples: a final state implies all samples are in.
             let status = c.job.status();
             // Old samples come from the file: read them on a blocking thread.
@@ -149,6 +257,9 @@ pub fn force_stream(
             if let Some(b) = batch {
                 let last = b.first + b.samples.len() as u64 - 1;
                 c.next = last + 1;
+                if let (Some(t), Some(s)) = (&mut c.cutters, b.samples.last()) {
+                    t.sent_upto_s = s.time_s;
+                }
                 let ev = Event::default()
                     .event("forces")
                     .id(last.to_string())
@@ -159,6 +270,13 @@ pub fn force_stream(
                 ));
             }
             if status.state.is_terminal() {
+                // Every sample is out: so may every cutter row be, before `end`.
+                if let Some(t) = &mut c.cutters {
+                    t.sent_upto_s = f64::INFINITY;
+                }
+                if let Some(ev) = next_cutters_event(&mut c).await {
+                    return Some((Ok(ev), c));
+                }
                 c.ended = true;
                 let end = StreamEnd {
                     state: status.state,

@@ -92,6 +92,9 @@ enum Command {
         /// CSV (`time_s,tool,fx_n,...`) instead of a table.
         #[arg(long)]
         csv: bool,
+        /// Write the history to FILE as Parquet (the CSV's columns) instead of printing it.
+        #[arg(long, value_name = "FILE", conflicts_with_all = ["follow", "csv"])]
+        parquet: Option<PathBuf>,
         /// Replicate k (from 0) of an ensemble job; without it an ensemble
         /// prints its replicate-averaged history.
         #[arg(long)]
@@ -216,10 +219,24 @@ fn run(cli: Cli) -> Result<()> {
         }
         Command::Watch { id } => watch(&api, id),
         Command::Forces {
+            parquet: Some(path),
+            id,
+            replicate,
+            ..
+        } => {
+            let query = replicate.map_or_else(String::new, |k| format!("&replicate={k}"));
+            save(
+                &api,
+                &format!("/v1/jobs/{id}/forces?format=parquet{query}"),
+                &path,
+            )
+        }
+        Command::Forces {
             id,
             follow,
             csv,
             replicate,
+            ..
         } => forces(&api, id, follow, csv, replicate),
         Command::Cancel { id } => {
             let j: Job = api.post_json(&format!("/v1/jobs/{id}/cancel"), Vec::new())?;
@@ -542,18 +559,24 @@ fn forces(api: &Api, id: u64, follow: bool, csv: bool, replicate: Option<u64>) -
     }
 }
 
+/// Save the body of GET `url` to `path` (through `path.part`, renamed when whole).
+fn save(api: &Api, url: &str, path: &std::path::Path) -> Result<()> {
+    let mut resp = api.get_long(url, None)?;
+    let tmp = path.with_extension("part");
+    let mut f =
+        std::fs::File::create(&tmp).map_err(|e| other(format!("{}: {e}", tmp.display())))?;
+    let n = resp
+        .copy_to(&mut f)
+        .map_err(|e| other(format!("download: {e}")))?;
+    f.sync_all().map_err(other)?;
+    std::fs::rename(&tmp, path).map_err(|e| other(format!("{}: {e}", path.display())))?;
+    eprintln!("wrote {} ({n} bytes)", path.display());
+    Ok(())
+}
+
 fn download(api: &Api, id: u64, output: Option<PathBuf>, vtk: Option<PathBuf>) -> Result<()> {
     if let Some(path) = output {
-        let mut resp = api.get_long(&format!("/v1/jobs/{id}/snapshots.mcap"), None)?;
-        let tmp = path.with_extension("part");
-        let mut f =
-            std::fs::File::create(&tmp).map_err(|e| other(format!("{}: {e}", tmp.display())))?;
-        let n = resp
-            .copy_to(&mut f)
-            .map_err(|e| other(format!("download: {e}")))?;
-        f.sync_all().map_err(other)?;
-        std::fs::rename(&tmp, &path).map_err(|e| other(format!("{}: {e}", path.display())))?;
-        eprintln!("wrote {} ({n} bytes)", path.display());
+        save(api, &format!("/v1/jobs/{id}/snapshots.mcap"), &path)?;
     }
     if let Some(dir) = vtk {
         download_series(api, id, &dir)?;

@@ -13,26 +13,26 @@ use serde_json::Value;
 use std::sync::Arc;
 use tower::ServiceExt;
 
-struct Server {
+pub(crate) struct Server {
     router: axum::Router,
     rt: tokio::runtime::Runtime,
 }
 
-struct Answer {
-    status: StatusCode,
-    headers: axum::http::HeaderMap,
-    body: Vec<u8>,
+pub(crate) struct Answer {
+    pub status: StatusCode,
+    pub headers: axum::http::HeaderMap,
+    pub body: Vec<u8>,
 }
 
 impl Answer {
-    fn json(&self) -> Value {
+    pub fn json(&self) -> Value {
         serde_json::from_slice(&self.body).unwrap_or(Value::Null)
     }
 }
 
 /// A server with auth off over a fresh store holding `finished` failed jobs
 /// (nothing for the worker to run).
-fn server(name: &str, finished: usize) -> (Server, Arc<Store>) {
+pub(crate) fn server(name: &str, finished: usize) -> (Server, Arc<Store>) {
     let dir = std::env::temp_dir().join(format!("rockcut-http-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(dir.join("jobs")).unwrap();
@@ -80,7 +80,7 @@ fn server(name: &str, finished: usize) -> (Server, Arc<Store>) {
 }
 
 impl Server {
-    fn send(&self, method: Method, uri: &str, headers: &[(&str, &str)], body: &str) -> Answer {
+    pub fn send(&self, method: Method, uri: &str, headers: &[(&str, &str)], body: &str) -> Answer {
         let mut req = Request::builder().method(method).uri(uri);
         for (k, v) in headers {
             req = req.header(*k, *v);
@@ -98,7 +98,7 @@ impl Server {
         })
     }
 
-    fn get(&self, uri: &str) -> Answer {
+    pub fn get(&self, uri: &str) -> Answer {
         self.send(Method::GET, uri, &[], "")
     }
 }

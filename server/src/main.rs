@@ -54,6 +54,9 @@ mod stop_tests;
 mod store;
 mod stream;
 mod study;
+mod study_replot;
+#[cfg(test)]
+mod table_tests;
 mod vtk;
 mod worker;
 
@@ -199,7 +202,8 @@ enum Command {
     /// Run variants of one scenario (resolution, time step, model) and write
     /// DIR/report.md with the speed/error front and convergence orders.
     Study {
-        scenario: PathBuf,
+        #[arg(required_unless_present = "replot")]
+        scenario: Option<PathBuf>,
         /// Families to vary, comma-separated: resolution, dt, model, graded.
         #[arg(long, value_delimiter = ',', default_value = "resolution,dt")]
         vary: Vec<String>,
@@ -211,6 +215,9 @@ enum Command {
         /// Reuse variants already run into OUT (same scenario) instead of running them again.
         #[arg(long)]
         reuse: bool,
+        /// Run nothing: draw OUT/front.png again from the figures of OUT/report.md.
+        #[arg(long)]
+        replot: bool,
         /// Run every variant with this many seeds (the scenario's seed, +1, …) and
         /// compare means over them, with their standard deviations.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=64))]
@@ -317,15 +324,19 @@ fn try_main(cli: Cli) -> Result<(), String> {
             out,
             threads,
             reuse,
+            replot,
             seeds,
-        } => study::run(
-            &scenario,
-            &vary,
-            &out,
-            threads.unwrap_or_else(default_threads),
-            reuse,
-            seeds,
-        ),
+        } => match (replot, scenario) {
+            (true, _) => study_replot::replot(&out),
+            (false, scenario) => study::run(
+                &scenario.unwrap_or_default(),
+                &vary,
+                &out,
+                threads.unwrap_or_else(default_threads),
+                reuse,
+                seeds,
+            ),
+        },
         Command::Bench {
             dimension: 2,
             particles,

@@ -651,18 +651,18 @@ fn report(scenario_path: &Path, runs: &[Run], seeds: u64, out: &Path) -> Result<
 }
 
 /// One point of the speed/error front.
-struct FrontPoint {
-    family: &'static str,
+pub(crate) struct FrontPoint {
+    pub family: &'static str,
     /// The variant's label (drawn next to the point).
-    label: String,
+    pub label: String,
     /// Index into `QUANTITIES`.
-    quantity: usize,
-    wall_s: f64,
+    pub quantity: usize,
+    pub wall_s: f64,
     /// Relative error against the family's reference.
-    error: f64,
+    pub error: f64,
 }
 
-const QUANTITIES: [&str; 3] = ["mean force", "peak force", "damaged volume"];
+pub(crate) const QUANTITIES: [&str; 3] = ["mean force", "peak force", "damaged volume"];
 
 fn family_colour(family: &str) -> RGBColor {
     match family {
@@ -673,7 +673,7 @@ fn family_colour(family: &str) -> RGBColor {
     }
 }
 
-fn plot_front(points: &[FrontPoint], path: &Path) -> Result<(), String> {
+pub(crate) fn plot_front(points: &[FrontPoint], path: &Path) -> Result<(), String> {
     font::register();
     let root = BitMapBackend::new(path, (900, 640)).into_drawing_area();
     draw_front(&root, points, true)

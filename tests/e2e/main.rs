@@ -235,6 +235,23 @@ fn submit_stream_reconnect_watch_download() {
         result["bonds_broken"].as_u64().unwrap() as usize,
         "breaks.csv: a row per broken bond"
     );
+    // `rockcut forces ID --parquet FILE` saves the server's Parquet file.
+    let pq = dir.join("forces.parquet");
+    let out = s.client(&["forces", &id.to_string(), "--parquet", pq.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let served = s.get(&format!("/v1/jobs/{id}/forces?format=parquet"));
+    assert_eq!(
+        served.headers()["content-type"],
+        "application/vnd.apache.parquet"
+    );
+    assert_eq!(
+        std::fs::read(&pq).unwrap(),
+        served.bytes().unwrap().to_vec()
+    );
     let energy = s.get(&format!("/v1/jobs/{id}/energy.csv")).text().unwrap();
     assert!(energy.starts_with("time_s,step,kinetic_j,"), "{energy}");
     assert!(energy.lines().count() > 1);
@@ -678,6 +695,7 @@ fn health_openapi_schema() {
         "/v1/jobs/{id}/snapshots/{file}",
         "/v1/jobs/{id}/breaks.csv",
         "/v1/jobs/{id}/energy.csv",
+        "/v1/jobs/{id}/cutters.csv",
     ] {
         assert!(doc["paths"].get(p).is_some(), "openapi lacks {p}");
     }

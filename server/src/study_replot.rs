@@ -11,7 +11,7 @@ use crate::study::{plot_front, FrontPoint, QUANTITIES};
 use std::path::Path;
 
 /// The sentence that says how the front is drawn, as reports say it now.
-const FRONT_TEXT: &str = "each point is labelled with its variant";
+const FRONT_TEXT: &str = "Each point is labelled with its variant";
 /// What reports written before the plots had text said instead.
 const OLD_FRONT_TEXT: &str = "No text is drawn (no font is bundled)";
 

@@ -169,6 +169,7 @@ pub fn energy_csv_row(sim: &Simulation) -> String {
 
 /// `energy.csv` as it was when the checkpoint at `time_s` was taken: the
 /// header and the rows up to that time (a resumed run writes the rest again).
+#[cfg(test)]
 pub fn energy_csv_upto(text: &str, time_s: f64) -> String {
     csv_upto(ENERGY_CSV_HEADER, text, time_s)
 }

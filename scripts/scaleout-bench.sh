@@ -2,8 +2,13 @@
 # Throughput of worker nodes on a shared PostgreSQL store: the same batch of
 # single-thread jobs with 1 worker, then with 2 (fresh database and data
 # directory each time, one API node with --jobs 0), wall time from the first
-# submission to the last job's end. Prints both times, the ratio
-# (2 workers / 1 worker; ideal 0.5 on 2 free cores) and the machine's load.
+# submission to the last job's end (its `finished_s` in the store, so the
+# script's own polling, every 0.5 s, neither rounds it up nor takes CPU
+# from the workers). Prints both times, the ratio (2 workers / 1 worker;
+# ideal 0.5 on 2 free cores), the machine's load, and per batch where time
+# went besides running: submit -> claim of the jobs claimed at once, the
+# end of one job -> the next claim (jobs that waited for a worker), and each
+# job's run time (claim -> end).
 #
 #   scripts/scaleout-bench.sh [JOBS] [DURATION_S]     (defaults 6, 0.004)
 #
@@ -18,9 +23,7 @@ BIN=${ROCKCUT_SERVER_BIN:-target/debug/rockcut-server}
 
 eval "$(sh tests/pg.sh start)"
 WORK=$(mktemp -d)
-PIDS=()
 cleanup() {
-    for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done
     sh tests/pg.sh stop
     rm -rf "$WORK"
 }
@@ -28,9 +31,13 @@ trap cleanup EXIT
 
 jq ".run.duration_s = $DURATION_S" scenarios/tiny-cut.json >"$WORK/scenario.json"
 
-# batch WORKERS: seconds from the first POST to the last job's end.
+# batch WORKERS: seconds from the first POST to the last job's end. Runs
+# in a subshell ($(batch N)): its own EXIT trap stops the nodes it started
+# (a trap of the script would not see PIDS filled in here).
 batch() {
     local n=$1 db="bench_$1" data="$WORK/data-$1"
+    PIDS=()
+    trap 'for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done' EXIT
     psql -q "$ROCKCUT_TEST_PG_URL" -c "CREATE DATABASE $db" >/dev/null
     local store="${ROCKCUT_TEST_PG_URL%/*}/$db"
     mkdir -p "$data"
@@ -63,10 +70,31 @@ batch() {
             succeeded) break ;;
             failed | cancelled) echo "job $id $state" >&2; exit 1 ;;
             esac
-            sleep 0.05
+            sleep 0.5
         done
     done
-    awk -v a="$(date +%s.%N)" -v b="$t0" 'BEGIN { print a - b }' 
+    latencies "$store" "$n" >&2
+    psql -qtA "$store" -c "SELECT MAX(finished_s) - $t0 FROM jobs"
+}
+
+# Where a batch's time went, from the store's times (Unix s): min / mean /
+# max of each latency, in ms.
+latencies() {
+    psql -qtA -F' ' "$1" <<SQL | awk -v n="$2" '
+        { printf "%d worker(s) %-26s n=%d min %6.0f  mean %6.0f  max %6.0f ms\n", n, $1, $2, $3, $4, $5 }'
+WITH j AS (
+    SELECT created_s, started_s, finished_s,
+           (SELECT MAX(i.finished_s) FROM jobs i WHERE i.finished_s <= j.started_s) AS freed_s
+    FROM jobs j),
+l AS (
+    SELECT 'submit->claim(free-worker)' AS what, started_s - created_s AS s FROM j
+        WHERE freed_s IS NULL OR freed_s < created_s
+    UNION ALL
+    SELECT 'job-end->next-claim', started_s - freed_s FROM j WHERE freed_s >= created_s
+    UNION ALL
+    SELECT 'claim->end(run)', finished_s - started_s FROM j)
+SELECT what, COUNT(*), 1000 * MIN(s), 1000 * AVG(s), 1000 * MAX(s) FROM l GROUP BY what ORDER BY what;
+SQL
 }
 
 load_before=$(cut -d' ' -f1-3 /proc/loadavg)

@@ -95,6 +95,12 @@ impl Jobs {
             }
             EnsembleOutcome::Cancelled => self.finish(job, JobState::Cancelled, None, None)?,
             EnsembleOutcome::Failed(e) => self.finish(job, JobState::Failed, Some(e), None)?,
+            EnsembleOutcome::Interrupted if job.lease_lost.load(Ordering::SeqCst) => {
+                tracing::warn!(
+                    "job {}: its lease went to another worker; stopped here",
+                    job.id
+                );
+            }
             EnsembleOutcome::Interrupted => {
                 let mut st = job.lock();
                 st.state = JobState::Queued;
@@ -278,11 +284,15 @@ impl Hooks for ReplicateHooks<'_> {
     }
 
     fn shutdown_requested(&self) -> bool {
-        self.jobs.shutdown.load(Ordering::SeqCst)
+        self.jobs.shutdown.load(Ordering::SeqCst) || self.job.lease_lost.load(Ordering::SeqCst)
     }
 
     fn checkpoint_half_written(&mut self) {
         abort_if_crash_at_checkpoint(self.job.id);
+    }
+
+    fn may_publish(&mut self) -> bool {
+        self.job.still_holds_lease(&self.jobs.store)
     }
 
     fn finishing(&mut self, step: u32) -> Result<(), crate::snapshots::Error> {

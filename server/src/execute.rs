@@ -88,6 +88,13 @@ pub trait Hooks {
     /// A checkpoint is in the MCAP but not yet in `checkpoint.bin` (a crash
     /// point the chaos script injects).
     fn checkpoint_half_written(&mut self) {}
+    /// Whether the run may still write, rename or remove its final files: a
+    /// worker of a shared store asks the store whether it still holds the
+    /// job's lease. `false` stops the run as [`Outcome::Interrupted`],
+    /// writing nothing more (the job is another worker's now).
+    fn may_publish(&mut self) -> bool {
+        true
+    }
 }
 
 #[derive(Debug)]
@@ -538,6 +545,12 @@ fn run_in_pool(
         (Ok(e), _) => Ok(e),
         (Err(e), _) => Err(e.to_string()),
     };
+    // A worker that lost its job's lease meanwhile writes no final file
+    // (another worker runs the job into the same folder): asked before each
+    // finishing step that renames or removes one.
+    if !rec.hooks.may_publish() {
+        return Ok(Outcome::Interrupted);
+    }
     let end = match end {
         Err(e) => {
             // A failed run has no result: its MCAP is kept for inspection.
@@ -563,11 +576,17 @@ fn run_in_pool(
         write_atomic(&files.result(), &serde_json::to_vec_pretty(&summary)?),
     )?;
     rec.hooks.finishing(1)?;
+    if !rec.hooks.may_publish() {
+        return Ok(Outcome::Interrupted);
+    }
     at(
         &files.mcap(),
         mcap.finish(&files.mcap_partial(), &files.mcap()),
     )?;
     rec.hooks.finishing(2)?;
+    if !rec.hooks.may_publish() {
+        return Ok(Outcome::Interrupted);
+    }
     at(&files.checkpoint(), remove_if_there(&files.checkpoint()))?;
     rec.hooks.finishing(3)?;
     Ok(if end == RunEnd::Stopped && stop == Some(Stop::Cancel) {
@@ -780,6 +799,48 @@ mod tests {
                 "step {k}: {again:?}"
             );
             assert_same_files(&files, &want, &format!("crash after finishing step {k}"));
+        }
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// A worker whose lease is lost from its `n`-th final-file check on.
+    struct LeaseLostAt(u32);
+    impl Hooks for LeaseLostAt {
+        fn may_publish(&mut self) -> bool {
+            self.0 = self.0.saturating_sub(1);
+            self.0 > 0
+        }
+    }
+
+    /// A run that lost its job's lease (a stalled worker of a shared store)
+    /// writes, renames and removes no final file from then on: before the
+    /// result, the folder keeps no `result.json` or sealed MCAP and keeps its
+    /// checkpoint; and the worker that took the job over finishes it to the
+    /// same files as an uninterrupted run.
+    #[test]
+    fn a_run_that_lost_its_lease_writes_no_final_file() {
+        let root = std::env::temp_dir().join(format!("rockcut-fenced-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        let want = reference(&root.join("ref"));
+        for n in 1..=3 {
+            let files = RunFiles::new(root.join(format!("lost-{n}")));
+            let stale = execute(&scenario(), &files, &often(), true, &mut LeaseLostAt(n));
+            assert!(
+                matches!(stale, Outcome::Interrupted),
+                "check {n}: {stale:?}"
+            );
+            assert_eq!(files.result().exists(), n > 1, "check {n}: result.json");
+            assert_eq!(files.mcap().exists(), n > 2, "check {n}: sealed MCAP");
+            assert!(
+                files.checkpoint().exists(),
+                "check {n}: the checkpoint stays"
+            );
+            let taken_over = execute(&scenario(), &files, &often(), true, &mut Counted(0));
+            assert!(
+                matches!(taken_over, Outcome::Succeeded(_)),
+                "check {n}: {taken_over:?}"
+            );
+            assert_same_files(&files, &want, &format!("lease lost at check {n}"));
         }
         let _ = std::fs::remove_dir_all(&root);
     }

@@ -17,7 +17,7 @@ use crate::history::History;
 use crate::metrics::{self, Phase};
 use crate::queue::FairQueue;
 use crate::snapshots::RunFiles;
-use crate::store::{IdempotencyKey, JobRow, Store};
+use crate::store::{Fence, IdempotencyKey, JobRow, Store};
 use rockcut_proto::{
     CalibrationProgress, ForceSample, Job, JobLinks, JobPhase, JobProgress, JobState, Scenario,
 };
@@ -121,6 +121,9 @@ pub struct LiveJob {
     lease_lost: AtomicBool,
     /// Run by another node: status and force history follow the store and the files.
     remote: AtomicBool,
+    /// This node's claim of the job while it runs it (a shared store): its
+    /// finish and final files are written only while the claim holds.
+    fence: Mutex<Option<Fence>>,
     pub forces: Arc<History>,
     /// Bumped at every new sample batch and state change.
     pub changed: watch::Sender<u64>,
@@ -131,6 +134,28 @@ pub struct LiveJob {
 }
 
 impl LiveJob {
+    /// This node's claim of the job, while it runs it on a shared store.
+    fn fence(&self) -> Option<Fence> {
+        self.fence.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+
+    /// Whether this node may still write the job's final files: on a shared
+    /// store, only while the store says its claim holds (asked, not
+    /// assumed: the heartbeat may not have heard of a takeover yet).
+    fn still_holds_lease(&self, store: &Store) -> bool {
+        let Some(fence) = self.fence() else {
+            return true;
+        };
+        let held = store.holds(&fence).unwrap_or_else(|e| {
+            tracing::error!("job {}: asking for its lease: {e}", self.id);
+            false
+        });
+        if !held {
+            self.lease_lost.store(true, Ordering::SeqCst);
+        }
+        held
+    }
+
     /// Run by another node of a shared store (its files may lag the store).
     pub fn is_remote(&self) -> bool {
         self.remote.load(Ordering::SeqCst)
@@ -719,15 +744,39 @@ impl Jobs {
         st.error = error;
         st.steps_per_s = 0.0;
         st.finished_s = Some(now_s());
-        self.store.finish(
-            job.id,
-            state,
-            st.error.as_deref(),
-            result.as_deref(),
-            &st.progress,
-            n,
-            now_s(),
-        )?;
+        let fence = job.fence();
+        let recorded = match &fence {
+            Some(f) => self.store.finish_held(
+                f,
+                state,
+                st.error.as_deref(),
+                result.as_deref(),
+                &st.progress,
+                n,
+                now_s(),
+            )?,
+            None => {
+                self.store.finish(
+                    job.id,
+                    state,
+                    st.error.as_deref(),
+                    result.as_deref(),
+                    &st.progress,
+                    n,
+                    now_s(),
+                )?;
+                true
+            }
+        };
+        if !recorded {
+            // The status in memory follows the store again (`lease::follow`).
+            job.lease_lost.store(true, Ordering::SeqCst);
+            tracing::warn!(
+                "job {}: its lease went to another worker before it finished here; its {state} is not recorded",
+                job.id
+            );
+            return Ok(());
+        }
         tracing::info!(
             "job {} {state}{}",
             job.id,
@@ -849,6 +898,10 @@ impl Hooks for JobHooks<'_> {
         abort_if_crash_at_checkpoint(self.job.id);
     }
 
+    fn may_publish(&mut self) -> bool {
+        self.job.still_holds_lease(&self.jobs.store)
+    }
+
     fn finishing(&mut self, step: u32) -> Result<(), crate::snapshots::Error> {
         if step == 1 {
             metrics::enter(self.job.id, Phase::Finishing);
@@ -925,6 +978,7 @@ fn live_of(row: JobRow, forces: History) -> LiveJob {
         cancel: AtomicBool::new(false),
         lease_lost: AtomicBool::new(false),
         remote: AtomicBool::new(false),
+        fence: Mutex::new(None),
         forces: Arc::new(forces),
         changed,
         ensemble: Mutex::new(ensemble),

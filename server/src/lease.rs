@@ -4,7 +4,13 @@
 //!
 //! - A worker thread claims the next job from the store (fair share, then
 //!   priority, then submission, in SQL: `FOR UPDATE SKIP LOCKED`) and holds
-//!   it under a lease of [`SharedNode::lease_s`].
+//!   it under a lease of [`SharedNode::lease_s`]; an idle one waits for the
+//!   store's word that a job was queued (`LISTEN/NOTIFY` on PostgreSQL),
+//!   [`SharedNode::poll_s`] at most.
+//! - Each claim has its own epoch ([`Fence`]): the job's final state is
+//!   recorded only under it (`finish_held`), and its final files are
+//!   renamed or removed only after the store confirmed it still holds, so
+//!   a worker that stalled past its lease and lost the job writes neither.
 //! - One heartbeat thread per node renews the leases of the jobs it runs
 //!   every `lease_s / 4` (at most 0.5 s), and reads their cancel flags then,
 //!   so a cancel accepted by any API node reaches the run within a tick. A
@@ -17,10 +23,11 @@
 //!   `forces.csv` back to the checkpoint's samples and writes the same rows
 //!   again (runs are deterministic).
 //! - It also follows the jobs other nodes run that this node has in memory:
-//!   status from the store, force history from the shared `forces.csv`
-//!   (complete rows only), so a stream of any node carries them.
+//!   status from the store (one query per tick for all of them), force
+//!   history from the shared `forces.csv` (complete rows only), so a stream
+//!   of any node carries them.
 use super::{ensemble_job, now_s, Jobs, JobsConfig, JobsError, LiveJob};
-use crate::store::{Held, JobRow, Store};
+use crate::store::{Fence, Held, JobRow, Store};
 use rockcut_proto::{Job, JobState};
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -34,7 +41,8 @@ pub struct SharedNode {
     /// A claimed job stays this node's this long after the last renewal, s:
     /// the time after which a dead worker's job is resumed elsewhere.
     pub lease_s: f64,
-    /// How often an idle worker asks the store for a job, s.
+    /// Longest an idle worker waits before asking the store for a job again,
+    /// s (a store that notifies submissions wakes it sooner).
     pub poll_s: f64,
 }
 
@@ -100,7 +108,9 @@ impl Jobs {
         while !self.shutdown.load(Ordering::SeqCst) {
             match self.claim_and_run() {
                 Ok(true) => {}
-                Ok(false) => std::thread::sleep(Duration::from_secs_f64(self.node().poll_s)),
+                Ok(false) => self
+                    .store
+                    .wait_for_queued(Duration::from_secs_f64(self.node().poll_s)),
                 Err(e) => {
                     tracing::error!("claiming a job: {e}");
                     std::thread::sleep(Duration::from_secs(1));
@@ -113,11 +123,12 @@ impl Jobs {
     fn claim_and_run(&self) -> Result<bool, JobsError> {
         let node = self.node();
         let now = now_s();
-        let Some(id) = self.store.claim(&node.name, now, now + node.lease_s)? else {
+        let Some(fence) = self.store.claim(&node.name, now, now + node.lease_s)? else {
             return Ok(false);
         };
+        let id = fence.id;
         self.running_here.lock().unwrap().insert(id);
-        let run = self.run_claimed(id);
+        let run = self.run_claimed(fence);
         self.running_here.lock().unwrap().remove(&id);
         if let Some(job) = self.cached(id) {
             // The store has the last word (a cancel recorded as it finished).
@@ -126,13 +137,21 @@ impl Jobs {
         run.map(|()| true)
     }
 
-    fn run_claimed(&self, id: u64) -> Result<(), JobsError> {
+    fn run_claimed(&self, fence: Fence) -> Result<(), JobsError> {
+        let id = fence.id;
         let Some(row) = self.store.get(id)? else {
             return Ok(());
         };
         let job = self.live(id)?.ok_or(JobsError::NotFound(id))?;
         job.remote.store(false, Ordering::SeqCst);
         job.lease_lost.store(false, Ordering::SeqCst);
+        *job.fence.lock().unwrap_or_else(|p| p.into_inner()) = Some(fence);
+        let run = self.run_fenced(&job, row);
+        *job.fence.lock().unwrap_or_else(|p| p.into_inner()) = None;
+        run
+    }
+
+    fn run_fenced(&self, job: &Arc<LiveJob>, row: JobRow) -> Result<(), JobsError> {
         {
             // The local copy starts as the queue left it; `run_loaded` counts the attempt.
             let mut st = job.lock();
@@ -141,7 +160,7 @@ impl Jobs {
             st.resumes = row.resumes;
             st.progress = row.progress.clone();
         }
-        self.run_loaded(job, row)
+        self.run_loaded(job.clone(), row)
     }
 
     /// A cancel on a shared store: a queued job ends at once unless a worker
@@ -242,9 +261,21 @@ impl Jobs {
                 .cloned()
                 .collect()
         };
-        for job in followed {
-            if let Err(e) = self.follow(&job) {
-                tracing::error!("job {}: following: {e}", job.id);
+        if followed.is_empty() {
+            return;
+        }
+        // One query for all of them, whatever their number.
+        let ids: Vec<u64> = followed.iter().map(|j| j.id).collect();
+        let rows = match self.store.get_many(&ids) {
+            Ok(rows) => rows,
+            Err(e) => {
+                tracing::error!("following {} job(s) run elsewhere: {e}", ids.len());
+                return;
+            }
+        };
+        for row in rows {
+            if let Some(job) = followed.iter().find(|j| j.id == row.id) {
+                follow_row(job, row);
             }
         }
     }
@@ -253,32 +284,36 @@ impl Jobs {
     /// rows in the shared file), then the status, so a stream that sees a
     /// final state has every sample already.
     fn follow(&self, job: &LiveJob) -> Result<(), JobsError> {
-        let Some(row) = self.store.get(job.id)? else {
-            return Ok(());
-        };
-        job.remote.store(true, Ordering::SeqCst);
-        let before = (
-            job.forces().len(),
-            job.status().state,
-            job.status().progress.step,
-        );
-        if row.state.is_terminal() {
-            job.forces().reload();
-        } else {
-            job.forces().follow_file();
-        }
-        *job.ensemble.lock().unwrap_or_else(|p| p.into_inner()) = ensemble_job::stored_status(&row);
-        let samples = job.forces().len();
-        sync_status(job, row, samples);
-        let after = (
-            job.forces().len(),
-            job.status().state,
-            job.status().progress.step,
-        );
-        if before != after {
-            job.bump();
+        if let Some(row) = self.store.get(job.id)? {
+            follow_row(job, row);
         }
         Ok(())
+    }
+}
+
+/// [`Jobs::follow`] with the job's row read already.
+fn follow_row(job: &LiveJob, row: JobRow) {
+    job.remote.store(true, Ordering::SeqCst);
+    let before = (
+        job.forces().len(),
+        job.status().state,
+        job.status().progress.step,
+    );
+    if row.state.is_terminal() {
+        job.forces().reload();
+    } else {
+        job.forces().follow_file();
+    }
+    *job.ensemble.lock().unwrap_or_else(|p| p.into_inner()) = ensemble_job::stored_status(&row);
+    let samples = job.forces().len();
+    sync_status(job, row, samples);
+    let after = (
+        job.forces().len(),
+        job.status().state,
+        job.status().progress.step,
+    );
+    if before != after {
+        job.bump();
     }
 }
 

@@ -83,6 +83,17 @@ pub struct Held {
     pub cancel_requested: bool,
 }
 
+/// One claim of a job: the worker that holds its lease and the claim's
+/// epoch. The epoch grows at every claim, so a worker that stalled past its
+/// lease (and whose job another worker took since) holds an older one, and
+/// its finishing writes are refused ([`JobStore::finish_held`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Fence {
+    pub id: u64,
+    pub worker: String,
+    pub epoch: u64,
+}
+
 /// What jobs, the API and the auth layer ask of a store. Times are Unix s.
 pub trait JobStore: Send + Sync {
     /// Several processes share this store (API and worker nodes): jobs are
@@ -149,6 +160,10 @@ pub trait JobStore: Send + Sync {
     fn counts_by_state(&self) -> Result<Vec<(JobState, u64)>>;
 
     fn get(&self, id: u64) -> Result<Option<JobRow>>;
+
+    /// The rows of those of `ids` that exist, in one query (an API node
+    /// follows every unfinished job it has in memory at each tick).
+    fn get_many(&self, ids: &[u64]) -> Result<Vec<JobRow>>;
 
     /// Jobs newest first, optionally of one state and of one owner.
     #[cfg(test)]
@@ -237,11 +252,39 @@ pub trait JobStore: Send + Sync {
         finished_s: f64,
     ) -> Result<()>;
 
+    /// [`JobStore::finish`] only while `fence` still holds the job's lease
+    /// (running, same worker, same claim epoch): whether it did. A refused
+    /// finish writes nothing (another worker owns the job now).
+    #[allow(clippy::too_many_arguments)]
+    fn finish_held(
+        &self,
+        fence: &Fence,
+        state: JobState,
+        error: Option<&str>,
+        result_json: Option<&str>,
+        p: &JobProgress,
+        forces_count: u64,
+        finished_s: f64,
+    ) -> Result<bool>;
+
+    /// Whether `fence` still holds its job's lease (the job is running under
+    /// that worker and claim epoch).
+    fn holds(&self, fence: &Fence) -> Result<bool>;
+
     /// Claim the next queued job for `worker` under a lease until
     /// `lease_until_s`: fair share first (the owner with the fewest jobs
     /// running in the whole store), then priority, then submission order, as
-    /// [`crate::queue`] defines. The job is `running`, one more attempt.
-    fn claim(&self, worker: &str, now_s: f64, lease_until_s: f64) -> Result<Option<u64>>;
+    /// [`crate::queue`] defines. The job is `running`, one more attempt,
+    /// under a new claim epoch.
+    fn claim(&self, worker: &str, now_s: f64, lease_until_s: f64) -> Result<Option<Fence>>;
+
+    /// Wait up to `timeout` for a job to be queued (an idle worker's wait
+    /// between claims): PostgreSQL wakes it at once by `LISTEN/NOTIFY` on
+    /// every submission and requeue; the default just sleeps. A spurious
+    /// early return only costs one empty claim.
+    fn wait_for_queued(&self, timeout: std::time::Duration) {
+        std::thread::sleep(timeout);
+    }
 
     /// Renew `worker`'s leases of `ids` until `lease_until_s`; the jobs it
     /// still holds (a job missing from the answer was taken from it).

@@ -12,7 +12,7 @@
 use super::schema::{
     ADDED_COLUMNS, ADDED_INDEXES, COLUMNS, POISON_MESSAGE, SCHEMA, SESSIONS_SCHEMA,
 };
-use super::{Held, IdempotencyKey, JobRow, JobStore, Result, TokenOwner, TokenRow};
+use super::{Fence, Held, IdempotencyKey, JobRow, JobStore, Result, TokenOwner, TokenRow};
 use postgres::{Client, NoTls, Row};
 use rockcut_proto::{JobProgress, JobState};
 use std::sync::Mutex;
@@ -21,7 +21,15 @@ pub struct PgStore {
     url: String,
     /// `None` only while a broken connection is opened again.
     client: Mutex<Option<Client>>,
+    /// A second connection, opened by the first idle wait, that `LISTEN`s on
+    /// [`QUEUED_CHANNEL`] (a connection waiting for notifications cannot
+    /// serve other statements meanwhile).
+    listener: Mutex<Option<Client>>,
 }
+
+/// Notified at every job put in the queue (submitted, requeued): idle
+/// workers claim it at once instead of at their next poll.
+const QUEUED_CHANNEL: &str = "rockcut_queued";
 
 /// Key of the advisory lock that makes concurrent migrations of several
 /// nodes starting together take turns.
@@ -160,7 +168,29 @@ impl PgStore {
         Ok(PgStore {
             url: url.to_string(),
             client: Mutex::new(Some(client)),
+            listener: Mutex::new(None),
         })
+    }
+
+    /// Wait for one notification on the listening connection (opened on
+    /// first use); `false` when there is no listening connection to be had.
+    fn wait_notified(&self, timeout: std::time::Duration) -> bool {
+        let mut guard = self.listener.lock().unwrap_or_else(|p| p.into_inner());
+        let slot: &mut Option<Client> = &mut guard;
+        let url = &self.url;
+        off_runtime(move || {
+            if slot.as_ref().is_none_or(|c| c.is_closed()) {
+                *slot = None;
+                let mut c = Client::connect(url, NoTls)?;
+                c.batch_execute(&format!("LISTEN {QUEUED_CHANNEL}"))?;
+                *slot = Some(c);
+            }
+            let c = slot.as_mut().expect("connected just now");
+            use postgres::fallible_iterator::FallibleIterator;
+            c.notifications().timeout_iter(timeout).next().map(|_| ())
+        })
+        .map_err(|e| tracing::warn!("waiting for queued jobs: {}", message(&e)))
+        .is_ok()
     }
 
     fn with<T: Send>(
@@ -214,6 +244,7 @@ impl JobStore for PgStore {
                 "INSERT INTO jobs (name, kind, state, priority, scenario, created_s, owner, idempotency_key, request_sha256) VALUES ($1, $2, 'queued', $3, $4, $5, $6, $7, $8) RETURNING id",
                 &[&name, &kind, &(priority as i64), &scenario_json, &created_s, &owner, &k, &sha],
             )?;
+            c.batch_execute(&format!("NOTIFY {QUEUED_CHANNEL}"))?;
             Ok(r.get::<_, i64>(0) as u64)
         })
     }
@@ -345,6 +376,20 @@ impl JobStore for PgStore {
         })
     }
 
+    fn get_many(&self, ids: &[u64]) -> Result<Vec<JobRow>> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let ids: Vec<i64> = ids.iter().map(|&i| i as i64).collect();
+        self.with(|c| {
+            let rows = c.query(
+                &format!("SELECT {COLUMNS} FROM jobs WHERE id = ANY($1) ORDER BY id"),
+                &[&ids],
+            )?;
+            Ok(rows.iter().map(row_of).collect())
+        })
+    }
+
     fn list_page(
         &self,
         state: Option<JobState>,
@@ -470,6 +515,7 @@ impl JobStore for PgStore {
                 "UPDATE jobs SET state = 'queued', resumes = resumes + 1, lease_owner = NULL WHERE id = $1",
                 &[&(id as i64)],
             )?;
+            c.batch_execute(&format!("NOTIFY {QUEUED_CHANNEL}"))?;
             Ok(())
         })
     }
@@ -533,7 +579,37 @@ impl JobStore for PgStore {
         })
     }
 
-    fn claim(&self, worker: &str, now_s: f64, lease_until_s: f64) -> Result<Option<u64>> {
+    fn finish_held(
+        &self,
+        fence: &Fence,
+        state: JobState,
+        error: Option<&str>,
+        result_json: Option<&str>,
+        p: &JobProgress,
+        forces_count: u64,
+        finished_s: f64,
+    ) -> Result<bool> {
+        let progress = serde_json::to_string(p).unwrap_or_default();
+        self.with(|c| {
+            let n = c.execute(
+                "UPDATE jobs SET state = $2, error = $3, result = $4, progress = $5, forces_count = $6, finished_s = $7, lease_owner = NULL WHERE id = $1 AND state = 'running' AND lease_owner = $8 AND lease_epoch = $9",
+                &[&(fence.id as i64), &state.as_str(), &error, &result_json, &progress, &(forces_count as i64), &finished_s, &fence.worker, &(fence.epoch as i64)],
+            )?;
+            Ok(n == 1)
+        })
+    }
+
+    fn holds(&self, fence: &Fence) -> Result<bool> {
+        self.with(|c| {
+            let r = c.query_one(
+                "SELECT COUNT(*) FROM jobs WHERE id = $1 AND state = 'running' AND lease_owner = $2 AND lease_epoch = $3",
+                &[&(fence.id as i64), &fence.worker, &(fence.epoch as i64)],
+            )?;
+            Ok(r.get::<_, i64>(0) == 1)
+        })
+    }
+
+    fn claim(&self, worker: &str, now_s: f64, lease_until_s: f64) -> Result<Option<Fence>> {
         self.with(|c| {
             let mut tx = c.transaction()?;
             // Running counts are read without locks: a claim racing another
@@ -543,16 +619,27 @@ impl JobStore for PgStore {
                 "SELECT j.id FROM jobs j LEFT JOIN (SELECT COALESCE(owner, 'local') AS o, COUNT(*) AS n FROM jobs WHERE state = 'running' GROUP BY 1) r ON r.o = COALESCE(j.owner, 'local') WHERE j.state = 'queued' ORDER BY COALESCE(r.n, 0), j.priority DESC, j.id LIMIT 1 FOR UPDATE OF j SKIP LOCKED",
                 &[],
             )?;
-            let id = next.map(|r| r.get::<_, i64>(0));
-            if let Some(id) = id {
-                tx.execute(
-                    "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_s = COALESCE(started_s, $2), lease_owner = $3, lease_expires_s = $4 WHERE id = $1",
+            let mut fence = None;
+            if let Some(id) = next.map(|r| r.get::<_, i64>(0)) {
+                let r = tx.query_one(
+                    "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_s = COALESCE(started_s, $2), lease_owner = $3, lease_expires_s = $4, lease_epoch = lease_epoch + 1 WHERE id = $1 RETURNING lease_epoch",
                     &[&id, &now_s, &worker, &lease_until_s],
                 )?;
+                fence = Some(Fence {
+                    id: id as u64,
+                    worker: worker.to_string(),
+                    epoch: r.get::<_, i64>(0) as u64,
+                });
             }
             tx.commit()?;
-            Ok(id.map(|id| id as u64))
+            Ok(fence)
         })
+    }
+
+    fn wait_for_queued(&self, timeout: std::time::Duration) {
+        if !self.wait_notified(timeout) {
+            std::thread::sleep(timeout);
+        }
     }
 
     fn renew(&self, worker: &str, ids: &[u64], lease_until_s: f64) -> Result<Vec<Held>> {
@@ -604,6 +691,9 @@ impl PgStore {
                 &format!("UPDATE jobs SET state = 'queued', resumes = resumes + 1, lease_owner = NULL WHERE {which} AND $1::DOUBLE PRECISION IS NOT NULL"),
                 &[&now_s],
             )?;
+            if requeued > 0 {
+                tx.batch_execute(&format!("NOTIFY {QUEUED_CHANNEL}"))?;
+            }
             tx.commit()?;
             Ok((requeued as usize, failed as usize))
         })

@@ -54,7 +54,7 @@ CREATE INDEX IF NOT EXISTS sessions_token ON sessions(token_hash);
 ";
 
 /// Columns of `jobs` added after the first release: (name, declaration).
-pub const ADDED_COLUMNS: [(&str, &str); 9] = [
+pub const ADDED_COLUMNS: [(&str, &str); 10] = [
     ("owner", "TEXT"),
     ("attempts", "INTEGER NOT NULL DEFAULT 0"),
     ("resumed_from_step", "INTEGER"),
@@ -68,6 +68,8 @@ pub const ADDED_COLUMNS: [(&str, &str); 9] = [
     // The worker node running the job and until when its lease holds (shared stores).
     ("lease_owner", "TEXT"),
     ("lease_expires_s", "REAL"),
+    // Claims of the job so far: the epoch that fences a stale worker's finish.
+    ("lease_epoch", "INTEGER NOT NULL DEFAULT 0"),
 ];
 
 /// Indexes over added columns (after [`ADDED_COLUMNS`]).

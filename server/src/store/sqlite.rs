@@ -3,7 +3,7 @@
 use super::schema::{
     ADDED_COLUMNS, ADDED_INDEXES, COLUMNS, POISON_MESSAGE, SCHEMA, SESSIONS_SCHEMA,
 };
-use super::{Held, IdempotencyKey, JobRow, JobStore, Result, TokenOwner, TokenRow};
+use super::{Fence, Held, IdempotencyKey, JobRow, JobStore, Result, TokenOwner, TokenRow};
 use rockcut_proto::{JobProgress, JobState};
 use rusqlite::{params, Connection, OptionalExtension};
 use std::path::Path;
@@ -269,6 +269,24 @@ impl JobStore for SqliteStore {
         })
     }
 
+    fn get_many(&self, ids: &[u64]) -> Result<Vec<JobRow>> {
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let list = ids
+            .iter()
+            .map(|id| id.to_string())
+            .collect::<Vec<_>>()
+            .join(",");
+        self.with(|c| {
+            let mut stmt = c.prepare(&format!(
+                "SELECT {COLUMNS} FROM jobs WHERE id IN ({list}) ORDER BY id"
+            ))?;
+            let rows = stmt.query_map([], row_of)?;
+            rows.collect()
+        })
+    }
+
     /// [`Store::list`] with ids below `before` only, when given (the list's cursor).
     fn list_page(
         &self,
@@ -496,7 +514,38 @@ impl JobStore for SqliteStore {
         })
     }
 
-    fn claim(&self, worker: &str, now_s: f64, lease_until_s: f64) -> Result<Option<u64>> {
+    fn finish_held(
+        &self,
+        fence: &Fence,
+        state: JobState,
+        error: Option<&str>,
+        result_json: Option<&str>,
+        p: &JobProgress,
+        forces_count: u64,
+        finished_s: f64,
+    ) -> Result<bool> {
+        let progress = serde_json::to_string(p).unwrap_or_default();
+        self.with(|c| {
+            let n = c.execute(
+                "UPDATE jobs SET state = ?2, error = ?3, result = ?4, progress = ?5, forces_count = ?6, finished_s = ?7, lease_owner = NULL WHERE id = ?1 AND state = 'running' AND lease_owner = ?8 AND lease_epoch = ?9",
+                params![fence.id as i64, state.as_str(), error, result_json, progress, forces_count as i64, finished_s, fence.worker, fence.epoch as i64],
+            )?;
+            Ok(n == 1)
+        })
+    }
+
+    fn holds(&self, fence: &Fence) -> Result<bool> {
+        self.with(|c| {
+            let n: i64 = c.query_row(
+                "SELECT COUNT(*) FROM jobs WHERE id = ?1 AND state = 'running' AND lease_owner = ?2 AND lease_epoch = ?3",
+                params![fence.id as i64, fence.worker, fence.epoch as i64],
+                |r| r.get(0),
+            )?;
+            Ok(n == 1)
+        })
+    }
+
+    fn claim(&self, worker: &str, now_s: f64, lease_until_s: f64) -> Result<Option<Fence>> {
         self.with(|c| {
             let tx = c.unchecked_transaction()?;
             let next: Option<i64> = tx
@@ -506,14 +555,21 @@ impl JobStore for SqliteStore {
                     |r| r.get(0),
                 )
                 .optional()?;
+            let mut fence = None;
             if let Some(id) = next {
-                tx.execute(
-                    "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_s = COALESCE(started_s, ?2), lease_owner = ?3, lease_expires_s = ?4 WHERE id = ?1",
+                let epoch: i64 = tx.query_row(
+                    "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_s = COALESCE(started_s, ?2), lease_owner = ?3, lease_expires_s = ?4, lease_epoch = lease_epoch + 1 WHERE id = ?1 RETURNING lease_epoch",
                     params![id, now_s, worker, lease_until_s],
+                    |r| r.get(0),
                 )?;
+                fence = Some(Fence {
+                    id: id as u64,
+                    worker: worker.to_string(),
+                    epoch: epoch as u64,
+                });
             }
             tx.commit()?;
-            Ok(next.map(|id| id as u64))
+            Ok(fence)
         })
     }
 

@@ -34,6 +34,11 @@ pub(crate) fn pg_url(name: &str) -> Option<String> {
     Some(format!("{head}/{db}{query}"))
 }
 
+/// The id of the job `worker` claims, if any.
+fn claimed(s: &Store, worker: &str, now_s: f64, until_s: f64) -> Option<u64> {
+    s.claim(worker, now_s, until_s).unwrap().map(|f| f.id)
+}
+
 /// Run `test` on an in-memory SQLite store, then on a fresh PostgreSQL one.
 fn each_backend(name: &str, test: impl Fn(&Store)) {
     test(&Store::in_memory().unwrap());
@@ -251,7 +256,7 @@ fn claims_take_fair_share_order_each_job_once() {
         let b1 = s.insert("b1", "generic", -5, "{}", 1.0, "bob").unwrap();
         let b2 = s.insert("b2", "generic", 3, "{}", 1.0, "bob").unwrap();
         let claims: Vec<u64> = (0..5)
-            .filter_map(|_| s.claim("w", 10.0, 20.0).unwrap())
+            .filter_map(|_| s.claim("w", 10.0, 20.0).unwrap().map(|f| f.id))
             .collect();
         assert_eq!(
             claims,
@@ -273,8 +278,8 @@ fn an_expired_lease_requeues_the_job() {
     each_backend("lease", |s| {
         let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
         let b = s.insert("b", "generic", 0, "{}", 1.0, "bob").unwrap();
-        assert_eq!(s.claim("w1", 10.0, 20.0).unwrap(), Some(a));
-        assert_eq!(s.claim("w2", 10.0, 20.0).unwrap(), Some(b));
+        assert_eq!(claimed(s, "w1", 10.0, 20.0), Some(a));
+        assert_eq!(claimed(s, "w2", 10.0, 20.0), Some(b));
         let held = s.renew("w1", &[a, b], 30.0).unwrap();
         assert_eq!(
             held,
@@ -291,7 +296,7 @@ fn an_expired_lease_requeues_the_job() {
         let row = s.get(b).unwrap().unwrap();
         assert_eq!((row.state, row.resumes), (JobState::Queued, 1));
         assert!(s.renew("w2", &[b], 40.0).unwrap().is_empty(), "w2 lost b");
-        assert_eq!(s.claim("w1", 26.0, 40.0).unwrap(), Some(b));
+        assert_eq!(claimed(s, "w1", 26.0, 40.0), Some(b));
         assert_eq!(s.get(b).unwrap().unwrap().attempts, 2);
         // Twice expired with no checkpoint between: the poison-job guard.
         assert_eq!(s.reap_expired(2, 50.0).unwrap(), (0, 1));
@@ -312,7 +317,7 @@ fn cancel_queued_loses_to_a_claim() {
         let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
         let b = s.insert("b", "generic", 0, "{}", 1.0, "ada").unwrap();
         assert!(s.cancel_queued(a, &p, 0, 2.0).unwrap());
-        assert_eq!(s.claim("w", 3.0, 9.0).unwrap(), Some(b));
+        assert_eq!(claimed(s, "w", 3.0, 9.0), Some(b));
         assert!(!s.cancel_queued(b, &p, 0, 4.0).unwrap());
         assert_eq!(s.get(a).unwrap().unwrap().state, JobState::Cancelled);
         assert_eq!(s.get(b).unwrap().unwrap().state, JobState::Running);
@@ -343,7 +348,7 @@ fn concurrent_claims_on_postgres_never_share_a_job() {
                 sc.spawn(move || {
                     let s = Store::open_for(&dir, Some(&url)).unwrap();
                     let mut got = Vec::new();
-                    while let Some(id) = s.claim(&format!("w{w}"), 1.0, 100.0).unwrap() {
+                    while let Some(id) = claimed(&s, &format!("w{w}"), 1.0, 100.0) {
                         got.push(id);
                     }
                     got
@@ -358,4 +363,99 @@ fn concurrent_claims_on_postgres_never_share_a_job() {
     for id in ids {
         assert_eq!(first.get(id).unwrap().unwrap().attempts, 1);
     }
+}
+
+/// Finishing is fenced by the claim: a worker that stalled past its lease,
+/// whose job was requeued and claimed again (by another worker, or by
+/// another thread of the same node), has its finish refused and the job's
+/// row stays the new holder's; the holder's own finish goes through once.
+#[test]
+fn a_stale_claim_cannot_finish_the_job() {
+    each_backend("fence", |s| {
+        let p = JobProgress::default();
+        let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        let stale = s.claim("w1", 10.0, 20.0).unwrap().unwrap();
+        assert!(s.holds(&stale).unwrap());
+        assert_eq!(s.reap_expired(3, 25.0).unwrap(), (1, 0), "w1 stalled");
+        let same_node = s.claim("w1", 26.0, 40.0).unwrap().unwrap();
+        assert_eq!((same_node.id, same_node.epoch), (a, stale.epoch + 1));
+        assert!(
+            !s.holds(&stale).unwrap(),
+            "an older epoch of the same worker"
+        );
+        assert_eq!(s.reap_expired(3, 45.0).unwrap(), (1, 0));
+        let fresh = s.claim("w2", 46.0, 60.0).unwrap().unwrap();
+        for old in [&stale, &same_node] {
+            assert!(!s.holds(old).unwrap());
+            let done = s
+                .finish_held(old, JobState::Failed, Some("stale"), None, &p, 9, 47.0)
+                .unwrap();
+            assert!(!done, "epoch {} finished a job it lost", old.epoch);
+        }
+        let row = s.get(a).unwrap().unwrap();
+        assert_eq!(
+            (row.state, row.error, row.forces_count),
+            (JobState::Running, None, 0)
+        );
+        assert!(s
+            .finish_held(&fresh, JobState::Succeeded, None, Some("{}"), &p, 5, 48.0)
+            .unwrap());
+        let row = s.get(a).unwrap().unwrap();
+        assert_eq!((row.state, row.forces_count), (JobState::Succeeded, 5));
+        assert!(
+            !s.finish_held(&fresh, JobState::Failed, None, None, &p, 0, 49.0)
+                .unwrap(),
+            "a finished job is finished once"
+        );
+        assert!(!s.holds(&fresh).unwrap());
+    });
+}
+
+/// `get_many` answers the rows of the ids that exist, in id order, in one query.
+#[test]
+fn get_many_reads_several_rows_at_once() {
+    each_backend("get_many", |s| {
+        let a = s.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        let b = s.insert("b", "generic", 0, "{}", 2.0, "bob").unwrap();
+        s.claim("w", 3.0, 9.0).unwrap();
+        let rows = s.get_many(&[b, 999, a]).unwrap();
+        let got: Vec<(u64, JobState)> = rows.iter().map(|r| (r.id, r.state)).collect();
+        assert_eq!(got, vec![(a, JobState::Running), (b, JobState::Queued)]);
+        assert!(s.get_many(&[]).unwrap().is_empty());
+    });
+}
+
+/// An idle worker's wait on PostgreSQL ends as soon as another node queues
+/// a job (`LISTEN/NOTIFY`), long before its timeout; with nothing queued it
+/// waits the timeout out.
+#[test]
+fn a_submission_wakes_a_waiting_worker_on_postgres() {
+    use std::time::{Duration, Instant};
+    let Some(url) = pg_url("notify") else {
+        return;
+    };
+    let dir = std::env::temp_dir();
+    let worker = Store::open_for(&dir, Some(&url)).unwrap();
+    let api = Store::open_for(&dir, Some(&url)).unwrap();
+    let t0 = Instant::now();
+    worker.wait_for_queued(Duration::from_millis(300));
+    assert!(
+        t0.elapsed() >= Duration::from_millis(300),
+        "nothing queued: the full wait"
+    );
+    std::thread::scope(|sc| {
+        let waiting = sc.spawn(|| {
+            let t0 = Instant::now();
+            worker.wait_for_queued(Duration::from_secs(60));
+            t0.elapsed()
+        });
+        // However late the insert comes, the wait ends with it, not after 60 s.
+        std::thread::sleep(Duration::from_millis(200));
+        api.insert("a", "generic", 0, "{}", 1.0, "ada").unwrap();
+        let waited = waiting.join().unwrap();
+        assert!(
+            waited < Duration::from_secs(30),
+            "woken by the insert, waited {waited:?}"
+        );
+    });
 }

@@ -212,14 +212,19 @@ impl PgStore {
 }
 
 impl Drop for PgStore {
-    /// The client's own runtime closes the connection: not on an async thread.
+    /// The clients' own runtimes close the connections: not on an async thread.
     fn drop(&mut self) {
         let client = self
             .client
             .get_mut()
             .unwrap_or_else(|p| p.into_inner())
             .take();
-        off_runtime(move || drop(client));
+        let listener = self
+            .listener
+            .get_mut()
+            .unwrap_or_else(|p| p.into_inner())
+            .take();
+        off_runtime(move || drop((client, listener)));
     }
 }
 

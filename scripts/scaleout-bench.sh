@@ -31,13 +31,19 @@ trap cleanup EXIT
 
 jq ".run.duration_s = $DURATION_S" scenarios/tiny-cut.json >"$WORK/scenario.json"
 
+stop_nodes() {
+    for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done
+}
+
 # batch WORKERS: seconds from the first POST to the last job's end. Runs
-# in a subshell ($(batch N)): its own EXIT trap stops the nodes it started
-# (a trap of the script would not see PIDS filled in here).
+# in a subshell ($(batch N)), so it stops the nodes it started itself: at
+# its end, and by its own EXIT trap when it fails (a trap of the script
+# would not see PIDS filled in here; and bash may exec the last command of
+# the subshell, skipping the trap, hence the explicit stop).
 batch() {
-    local n=$1 db="bench_$1" data="$WORK/data-$1"
+    local n=$1 db="bench_$1" data="$WORK/data-$1" took
     PIDS=()
-    trap 'for p in "${PIDS[@]}"; do kill -9 "$p" 2>/dev/null || true; done' EXIT
+    trap stop_nodes EXIT
     psql -q "$ROCKCUT_TEST_PG_URL" -c "CREATE DATABASE $db" >/dev/null
     local store="${ROCKCUT_TEST_PG_URL%/*}/$db"
     mkdir -p "$data"
@@ -74,7 +80,9 @@ batch() {
         done
     done
     latencies "$store" "$n" >&2
-    psql -qtA "$store" -c "SELECT MAX(finished_s) - $t0 FROM jobs"
+    took=$(psql -qtA "$store" -c "SELECT MAX(finished_s) - $t0 FROM jobs")
+    stop_nodes
+    echo "$took"
 }
 
 # Where a batch's time went, from the store's times (Unix s): min / mean /

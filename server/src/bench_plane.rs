@@ -53,6 +53,7 @@ pub fn run(particles: usize, steps: u64, threads: usize) -> Result<serde_json::V
             "bonds": built.info.bonds,
             "area_fraction": built.info.solid_fraction,
             "build_s_packing_included": build_s,
+            "build_phases_s": built.phases,
             "threads": threads,
             "steps": steps,
             "wall_s": wall,

@@ -27,6 +27,26 @@ pub struct PlaneScene {
     pub plan: RunPlan,
     pub info: SceneInfo,
     pub run: RunSpec,
+    /// Wall time of each build phase, s (printed by `bench --dimension 2`).
+    pub phases: BuildPhases,
+}
+
+/// Where a 2D build spends its time, s.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct BuildPhases {
+    pub packing_s: f64,
+    /// Renumbering the packing in cell order and creating the discs.
+    pub discs_s: f64,
+    pub bond_search_s: f64,
+    pub step_bound_s: f64,
+}
+
+/// Run `f`, adding its wall time to `acc`.
+fn time_into<T>(acc: &mut f64, f: impl FnOnce() -> T) -> T {
+    let t = std::time::Instant::now();
+    let out = f();
+    *acc += t.elapsed().as_secs_f64();
+    out
 }
 
 /// Build a 2D scenario (generic or linear cutting, `dimension: 2`).
@@ -45,8 +65,9 @@ pub fn build(scenario: &Scenario, cancel: Cancel) -> Result<PlaneScene, EngineEr
             ))
         }
     };
+    let dem = time_into(&mut scene.phases.step_bound_s, || critical_step(&scene.sim));
     let bounds = StepBounds {
-        dem: critical_step(&scene.sim),
+        dem,
         coupled_s: None,
     };
     let step = choose_time_step(&bounds, &scene.run)?;
@@ -73,23 +94,27 @@ pub fn generic(
         ));
     };
     let (lo, hi) = (Vec2::new(min_m[0], min_m[2]), Vec2::new(max_m[0], max_m[2]));
+    let mut phases = BuildPhases::default();
     let packing = match given {
         Some(p) => p,
-        None => pack_rectangle(
-            lo,
-            hi,
-            rock.radius_min_m,
-            rock.radius_max_m,
-            scenario.seed,
-            cancel,
-            "scene.rock.region",
-        )?,
+        None => time_into(&mut phases.packing_s, || {
+            pack_rectangle(
+                lo,
+                hi,
+                rock.radius_min_m,
+                rock.radius_max_m,
+                scenario.seed,
+                cancel,
+                "scene.rock.region",
+            )
+        })?,
     };
-    let mut discs = Discs::new(thickness);
-    for k in cell_order(&packing.centers, 2.0 * rock.radius_max_m) {
-        discs.push(packing.centers[k], packing.radii[k], rock.density_kg_m3);
-    }
-    let bonds = rock.bond.as_ref().map(|b| bonds_of(&discs, b));
+    let mut discs = time_into(&mut phases.discs_s, || {
+        discs_of(&packing, thickness, rock.radius_max_m, rock.density_kg_m3)
+    });
+    let bonds = time_into(&mut phases.bond_search_s, || {
+        rock.bond.as_ref().map(|b| bonds_of(&discs, b))
+    });
     let contacts = rock
         .contact
         .as_ref()
@@ -134,7 +159,17 @@ pub fn generic(
         plan: RunPlan::default(),
         info,
         run: scenario.run.clone(),
+        phases,
     })
+}
+
+/// The packing's discs, renumbered in cell order (neighbours close in memory).
+fn discs_of(packing: &PlanePacking, thickness: f64, r_max: f64, density: f64) -> Discs {
+    let mut discs = Discs::new(thickness);
+    for k in cell_order(&packing.centers, 2.0 * r_max) {
+        discs.push(packing.centers[k], packing.radii[k], density);
+    }
+    discs
 }
 
 /// Linear cutting in plane strain: a block of [x, z] = [block_m[0], block_m[2]],

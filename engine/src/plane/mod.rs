@@ -26,7 +26,7 @@ pub mod run;
 pub mod simulation;
 pub mod tools;
 
-pub use build::{build, PlaneScene};
+pub use build::{build, BuildPhases, PlaneScene};
 pub use simulation::PlaneSimulation;
 
 use nalgebra::Vector2;

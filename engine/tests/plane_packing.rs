@@ -49,3 +49,58 @@ fn forty_thousand_discs() {
         t.elapsed().as_secs_f64()
     );
 }
+
+/// Stepping figures of the 2D bonded block (as `rockcut-server bench
+/// --dimension 2`, here at the test profile's opt-level 3) on 1 and 2 threads,
+/// with the stage times and the states compared bit for bit:
+/// `cargo test -p rockcut-engine --test plane_packing stepping -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn stepping_forty_thousand_discs_on_one_and_two_threads() {
+    let json = serde_json::json!({
+        "version": 1, "name": "bonded block (2D)", "seed": 1,
+        "scene": {"kind": "generic", "dimension": 2,
+            "rock": {"region": {"shape": "box", "min_m": [0.0, 0.0, 0.0], "max_m": [0.4, 0.01, 0.2]},
+                "radius_min_m": 0.001, "radius_max_m": 0.0015, "density_kg_m3": 2700.0,
+                "bond": {"modulus_pa": 50e9, "shear_stiffness_ratio": 2.0 / 7.0,
+                         "tensile_strength_pa": 1e30, "shear_strength_pa": 1e30},
+                "contact": {"young_modulus_pa": 50e9, "friction": 0.5, "shear_stiffness_ratio": 2.0 / 7.0}},
+            "initial_velocity_m_s": 0.01},
+        "run": {"duration_s": 1.0, "force_interval_s": 1.0}
+    });
+    let s: rockcut_proto::Scenario = serde_json::from_value(json).unwrap();
+    let t = std::time::Instant::now();
+    let built = rockcut_engine::plane::build(&s, &never).unwrap();
+    println!(
+        "{} discs, {} bonds, build {:.2} s, phases {:?}",
+        built.sim.len(),
+        built.info.bonds,
+        t.elapsed().as_secs_f64(),
+        built.phases
+    );
+    let mut states = Vec::new();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut sim = built.sim.clone();
+        pool.install(|| {
+            sim.step().unwrap();
+            let t = std::time::Instant::now();
+            for _ in 0..200 {
+                sim.step().unwrap();
+            }
+            let wall = t.elapsed().as_secs_f64();
+            println!(
+                "{threads} thread(s): {:.3e} particle-steps/s, bonds {:.3} s, integrate {:.3} s, contacts {:.3} s",
+                sim.len() as f64 * 200.0 / wall,
+                sim.timers.bonds_s,
+                sim.timers.integrate_s,
+                sim.timers.contacts_s
+            );
+        });
+        states.push((sim.discs.pos, sim.discs.omega));
+    }
+    assert_eq!(states[0], states[1]);
+}

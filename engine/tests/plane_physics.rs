@@ -322,3 +322,47 @@ fn a_2d_run_is_bit_identical_on_one_and_two_threads() {
     };
     assert_eq!(run(1), run(2));
 }
+
+/// Bonds, contacts and discs over several parallel chunks (> 2048 bonds and
+/// contact pairs, > 1024 discs), bonds breaking: the chunked stages give the
+/// same state bit for bit on one and two threads.
+#[test]
+fn a_2d_block_over_many_chunks_is_bit_identical_on_one_and_two_threads() {
+    let json = block_json(2.0, "")
+        .replace("[0.02, 0.01, 0.012]", "[0.18, 0.01, 0.09]")
+        .replace(
+            r#""tensile_strength_pa": 1e30"#,
+            r#""tensile_strength_pa": 2e5"#,
+        );
+    let s = scenario(&json);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
+            for _ in 0..300 {
+                sim.step().unwrap();
+            }
+            sim
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    let (bonds, contacts) = (a.bonds.as_ref().unwrap(), a.contacts.as_ref().unwrap());
+    println!(
+        "{} discs, {} bonds ({} broken), {} contact pairs",
+        a.len(),
+        bonds.len(),
+        bonds.broken(),
+        contacts.pairs.len()
+    );
+    assert!(a.len() > 2 * 1024 && bonds.len() > 2 * 2048);
+    assert!(bonds.broken() > 0 && contacts.pairs.len() > 2048);
+    assert_eq!(
+        (&a.discs.pos, &a.discs.vel, &a.discs.omega),
+        (&b.discs.pos, &b.discs.vel, &b.discs.omega)
+    );
+    assert_eq!(bonds.intact, b.bonds.as_ref().unwrap().intact);
+    assert_eq!(a.energy, b.energy);
+}

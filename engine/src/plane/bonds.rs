@@ -4,9 +4,11 @@
 //! the contact points; broken for good when kn·un > Rn or |kt·ut| exceeds the
 //! shear limit (the 3D law's [`ShearStrength`], constant or Mohr–Coulomb).
 use super::discs::Discs;
+use super::pair_loads::{PairIndex, PairLoad, PAIR_CHUNK};
 use super::{moment_y, spin_cross, Vec2};
 use crate::bond_laws::strength::ShearStrength;
 use crate::bonds::BreakMode;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// Constants of one bond, SI (as [`crate::bonds::BondParams`]).
@@ -58,6 +60,21 @@ pub struct PlaneBonds {
     pub intact: Vec<bool>,
     pub strength: PlaneStrength,
     pub events: Vec<PlaneBreak>,
+    /// This step's loads and each disc's bonds: rebuilt, not checkpointed.
+    #[serde(skip)]
+    loads: Vec<PairLoad>,
+    #[serde(skip)]
+    index: PairIndex,
+}
+
+/// A bond that breaks this step: its index, how, the energy it releases.
+type Breaking = (usize, BreakMode, f64);
+
+/// One chunk's strain energy and breaks (ascending bond order).
+#[derive(Default)]
+struct ChunkOut {
+    strain_j: f64,
+    breaks: Vec<Breaking>,
 }
 
 /// What the bond stage returns: strain at x(t) (measured steps) and the pairs
@@ -85,6 +102,8 @@ impl PlaneBonds {
             intact: vec![true; n],
             strength,
             events: Vec::new(),
+            loads: Vec::new(),
+            index: PairIndex::default(),
         }
     }
 
@@ -101,36 +120,57 @@ impl PlaneBonds {
     }
 
     /// Every intact bond adds its force and moments to the discs' loads
-    /// (serial, bond order); a bond that breaks this step adds nothing and
-    /// books ½ kn un(t−dt) un(t) + ½ kt ut(t−dt) ut(t) as released.
+    /// (evaluated in fixed chunks in parallel, gathered per disc in bond
+    /// order); a bond that breaks this step adds nothing and books
+    /// ½ kn un(t−dt) un(t) + ½ kt ut(t−dt) ut(t) as released.
     pub fn compute(&mut self, d: &mut Discs, time_s: f64, dt: f64, measure: bool) -> BondStage {
+        if !self.index.covers(d.len()) {
+            self.index = PairIndex::build(d.len(), self.params.iter().map(|b| (b.i, b.j)));
+        }
+        self.loads.resize(self.params.len(), PairLoad::default());
+        let (params, strength, discs) = (&self.params, &self.strength, &*d);
+        let chunks: Vec<ChunkOut> = self
+            .loads
+            .par_chunks_mut(PAIR_CHUNK)
+            .zip(self.ut.par_chunks_mut(PAIR_CHUNK))
+            .zip(self.intact.par_chunks_mut(PAIR_CHUNK))
+            .enumerate()
+            .map(|(c, ((loads, ut), intact))| {
+                let base = c * PAIR_CHUNK;
+                let mut out = ChunkOut::default();
+                for k in 0..loads.len() {
+                    loads[k].active = false;
+                    if !intact[k] {
+                        continue;
+                    }
+                    let b = &params[base + k];
+                    match evaluate(b, strength, discs, &mut ut[k], dt) {
+                        Ok((load, strain)) => {
+                            loads[k] = load;
+                            if measure {
+                                out.strain_j += strain;
+                            }
+                        }
+                        Err((mode, released)) => {
+                            intact[k] = false;
+                            out.breaks.push((base + k, mode, released));
+                        }
+                    }
+                }
+                out
+            })
+            .collect();
+        self.index.gather(&self.loads, d);
+        self.book(chunks, time_s)
+    }
+
+    /// The chunks' strain (in chunk order) and breaks (in bond order).
+    fn book(&mut self, chunks: Vec<ChunkOut>, time_s: f64) -> BondStage {
         let mut out = BondStage::default();
-        for k in 0..self.params.len() {
-            if !self.intact[k] {
-                continue;
-            }
-            let b = self.params[k];
-            let (i, j) = (b.i as usize, b.j as usize);
-            let dx = d.pos[j] - d.pos[i];
-            let dist = dx.norm();
-            let n = dx / dist;
-            let t = Vec2::new(-n.y, n.x);
-            let un = dist - b.d0;
-            let f_n = b.kn * un;
-            let ut = self.ut[k] + contact_velocity(d, i, j, n).dot(&t) * dt;
-            let f_t = b.kt * ut;
-            let limit = self.strength.limit(b.rt, f_n);
-            let mode = if f_n > b.rn {
-                Some(BreakMode::Tension)
-            } else if f_t.abs() > limit {
-                Some(BreakMode::Shear)
-            } else {
-                None
-            };
-            if let Some(mode) = mode {
-                let un_prev = (dx - (d.vel[j] - d.vel[i]) * dt).norm() - b.d0;
-                let released = 0.5 * b.kn * un_prev * un + 0.5 * b.kt * self.ut[k] * ut;
-                self.intact[k] = false;
+        for c in chunks {
+            out.strain_j += c.strain_j;
+            for (k, mode, released) in c.breaks {
+                let b = &self.params[k];
                 self.events.push(PlaneBreak {
                     bond: k as u32,
                     time_s,
@@ -139,16 +179,6 @@ impl PlaneBonds {
                 });
                 out.released_j += released;
                 out.broken_pairs.push((b.i, b.j));
-                continue;
-            }
-            self.ut[k] = ut;
-            let f = n * f_n + t * f_t;
-            d.force[i] += f;
-            d.force[j] -= f;
-            d.torque[i] += moment_y(n * d.radius[i], f);
-            d.torque[j] += moment_y(-n * d.radius[j], -f);
-            if measure {
-                out.strain_j += 0.5 * b.kn * un * un + 0.5 * b.kt * ut * ut;
             }
         }
         out
@@ -175,4 +205,46 @@ impl PlaneBonds {
         }
         count
     }
+}
+
+/// One intact bond at x(t): its load and strain energy, or how it breaks and
+/// the energy it releases (its `ut` is then left at the last intact value).
+#[inline(always)]
+fn evaluate(
+    b: &PlaneBond,
+    strength: &PlaneStrength,
+    d: &Discs,
+    ut_k: &mut f64,
+    dt: f64,
+) -> Result<(PairLoad, f64), (BreakMode, f64)> {
+    let (i, j) = (b.i as usize, b.j as usize);
+    let dx = d.pos[j] - d.pos[i];
+    let dist = dx.norm();
+    let n = dx / dist;
+    let t = Vec2::new(-n.y, n.x);
+    let un = dist - b.d0;
+    let f_n = b.kn * un;
+    let ut = *ut_k + contact_velocity(d, i, j, n).dot(&t) * dt;
+    let f_t = b.kt * ut;
+    let limit = strength.limit(b.rt, f_n);
+    let mode = if f_n > b.rn {
+        Some(BreakMode::Tension)
+    } else if f_t.abs() > limit {
+        Some(BreakMode::Shear)
+    } else {
+        None
+    };
+    if let Some(mode) = mode {
+        let un_prev = (dx - (d.vel[j] - d.vel[i]) * dt).norm() - b.d0;
+        return Err((mode, 0.5 * b.kn * un_prev * un + 0.5 * b.kt * *ut_k * ut));
+    }
+    *ut_k = ut;
+    let f = n * f_n + t * f_t;
+    let load = PairLoad {
+        f,
+        torque_i: moment_y(n * d.radius[i], f),
+        torque_j: moment_y(-n * d.radius[j], -f),
+        active: true,
+    };
+    Ok((load, 0.5 * b.kn * un * un + 0.5 * b.kt * ut * ut))
 }

@@ -22,6 +22,7 @@ pub mod discs;
 pub mod grid;
 pub mod integrate;
 pub mod packing;
+pub mod pair_loads;
 pub mod run;
 pub mod simulation;
 pub mod tools;

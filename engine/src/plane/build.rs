@@ -11,7 +11,7 @@ use super::packing::{pack_rectangle, PlanePacking};
 use super::simulation::{PlaneSettings, PlaneSimulation};
 use super::tools::{circle, rectangle, PlaneTool};
 use super::{lift, Vec2};
-use crate::cancel::Cancel;
+use crate::cancel::{never, Cancel};
 use crate::contact_law::{damping_for_restitution, ContactLaw};
 use crate::error::EngineError;
 use crate::particles::Motion;
@@ -55,7 +55,7 @@ pub fn build(scenario: &Scenario, cancel: Cancel) -> Result<PlaneScene, EngineEr
     let thickness = scenario.scene.thickness_m().ok_or_else(|| {
         EngineError::invalid("scene.dimension", "is not 2: build it with the 3D build")
     })?;
-    let mut scene = match &scenario.scene {
+    let scene = match &scenario.scene {
         Scene::Generic(g) => generic(g, scenario, thickness, None, cancel)?,
         Scene::LinearCutting(s) => linear(s, scenario, thickness, cancel)?,
         _ => {
@@ -65,6 +65,29 @@ pub fn build(scenario: &Scenario, cancel: Cancel) -> Result<PlaneScene, EngineEr
             ))
         }
     };
+    with_time_step(scene)
+}
+
+/// A 2D generic scenario on a packing given instead of packed (the 2D lab's
+/// specimens, lattices): validated, its time step chosen as in [`build`].
+pub fn build_with_packing(
+    scenario: &Scenario,
+    packing: PlanePacking,
+) -> Result<PlaneScene, EngineError> {
+    scenario.validate()?;
+    let (Scene::Generic(g), Some(thickness)) = (&scenario.scene, scenario.scene.thickness_m())
+    else {
+        return Err(EngineError::invalid(
+            "scene.kind",
+            "a given packing builds a 2D generic scene",
+        ));
+    };
+    let scene = generic(g, scenario, thickness, Some(packing), &never)?;
+    with_time_step(scene)
+}
+
+/// The scene's critical step and the run plan it gives.
+fn with_time_step(mut scene: PlaneScene) -> Result<PlaneScene, EngineError> {
     let dem = time_into(&mut scene.phases.step_bound_s, || critical_step(&scene.sim));
     let bounds = StepBounds {
         dem,

@@ -21,13 +21,14 @@ pub mod contacts;
 pub mod discs;
 pub mod grid;
 pub mod integrate;
+pub mod lab;
 pub mod packing;
 pub mod pair_loads;
 pub mod run;
 pub mod simulation;
 pub mod tools;
 
-pub use build::{build, BuildPhases, PlaneScene};
+pub use build::{build, build_with_packing, BuildPhases, PlaneScene};
 pub use simulation::PlaneSimulation;
 
 use nalgebra::Vector2;

@@ -60,7 +60,7 @@ fn stepping_forty_thousand_discs_on_one_and_two_threads() {
     let json = serde_json::json!({
         "version": 1, "name": "bonded block (2D)", "seed": 1,
         "scene": {"kind": "generic", "dimension": 2,
-            "rock": {"region": {"shape": "box", "min_m": [0.0, 0.0, 0.0], "max_m": [0.4, 0.01, 0.2]},
+            "rock": {"region": {"shape": "box", "min_m": [0.0, 0.0, 0.0], "max_m": [0.676, 0.01, 0.338]},
                 "radius_min_m": 0.001, "radius_max_m": 0.0015, "density_kg_m3": 2700.0,
                 "bond": {"modulus_pa": 50e9, "shear_stiffness_ratio": 2.0 / 7.0,
                          "tensile_strength_pa": 1e30, "shear_strength_pa": 1e30},

@@ -197,24 +197,6 @@ fn platen_scene(
 ) -> Result<PlaneScene, EngineError> {
     let half = Vec2::new(hi.x - lo.x, rock.radius_max_m);
     let mid = 0.5 * (lo.x + hi.x);
-    let platen = |name: &str, z: f64, vz: f64| ToolSpec {
-        name: name.into(),
-        shape: ToolShape::Box {
-            half_extents_m: [half.x, half.x, half.y],
-        },
-        position_m: [mid, 0.0, z],
-        rotation_rad: [0.0; 3],
-        velocity_m_s: [0.0, 0.0, vz],
-        angular_velocity_rad_s: [0.0; 3],
-        // Frictionless: the specimen's ends expand freely (uniaxial stress).
-        contact: ToolContactSpec {
-            stiffness_modulus_pa: rock.bond.modulus_pa,
-            friction: 0.0,
-            restitution: 1.0,
-            shear_stiffness_ratio: rock.contact.shear_stiffness_ratio,
-            model: ContactModel::Linear,
-        },
-    };
     let g = GenericScene {
         rock: RockSpec {
             region: RegionSpec::Box {
@@ -229,8 +211,8 @@ fn platen_scene(
             joints: Vec::new(),
         },
         tools: vec![
-            platen("bottom", lo.y - half.y, 0.0),
-            platen("top", hi.y + half.y, -speed),
+            platen(rock, "bottom", half, [mid, lo.y - half.y], 0.0),
+            platen(rock, "top", half, [mid, hi.y + half.y], -speed),
         ],
         fixed_faces: Vec::new(),
         damping: DampingSpec {
@@ -244,10 +226,38 @@ fn platen_scene(
         particles: None,
         bonds: None,
     };
-    let scenario = Scenario {
+    let scenario = lab_scenario(g, load.seed);
+    build_with_packing(&scenario, packing)
+}
+
+/// A frictionless rigid platen of half extents `half` (x, z) at `at` (x, z),
+/// moving along z at `vz`: the specimen's ends expand freely (uniaxial stress).
+fn platen(rock: &PlaneRock, name: &str, half: Vec2, at: [f64; 2], vz: f64) -> ToolSpec {
+    ToolSpec {
+        name: name.into(),
+        shape: ToolShape::Box {
+            half_extents_m: [half.x, half.x, half.y],
+        },
+        position_m: [at[0], 0.0, at[1]],
+        rotation_rad: [0.0; 3],
+        velocity_m_s: [0.0, 0.0, vz],
+        angular_velocity_rad_s: [0.0; 3],
+        contact: ToolContactSpec {
+            stiffness_modulus_pa: rock.bond.modulus_pa,
+            friction: 0.0,
+            restitution: 1.0,
+            shear_stiffness_ratio: rock.contact.shear_stiffness_ratio,
+            model: ContactModel::Linear,
+        },
+    }
+}
+
+/// The lab scene as a scenario (the run is stepped by the test, not planned).
+fn lab_scenario(g: GenericScene, seed: u64) -> Scenario {
+    Scenario {
         version: SCENARIO_VERSION,
         name: "2D lab test".into(),
-        seed: load.seed,
+        seed,
         scene: Scene::Generic(g),
         run: RunSpec {
             duration_s: 1.0,
@@ -260,8 +270,7 @@ fn platen_scene(
             lab_sample_interval_s: None,
             replicates: Default::default(),
         },
-    };
-    build_with_packing(&scenario, packing)
+    }
 }
 
 /// Step until `max_steps` or until the load has fallen below half its peak

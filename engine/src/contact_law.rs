@@ -80,15 +80,24 @@ impl ContactLaw {
         let damping_j = -(f_n - f_el) * vn * dt;
         // Tangential spring, kept in the current plane, capped at μ Fn.
         let vt = g.vrel - n * vn;
-        let mut t = *ft - n * n.dot(ft);
+        // The part of the history along the new normal (the contact plane
+        // turned) leaves the spring unpaid: it is released, like the history of
+        // a contact that ends. A sphere whose tool contact jumps from one face to
+        // the next loses it all at once (issue 18, item 6).
+        let turned = n.dot(ft);
+        let mut friction_j = if k_t > 0.0 {
+            turned * turned / (2.0 * k_t)
+        } else {
+            0.0
+        };
+        let mut t = *ft - n * turned;
         t += vt * (k_t * dt);
         let limit = self.friction * f_n;
         let t2 = t.norm_squared();
-        let mut friction_j = 0.0;
         if t2 > limit * limit {
             let tn = t2.sqrt();
             // The spring holds `limit`; the rest of the trial stretch is slip, at force `limit`.
-            friction_j = if k_t > 0.0 {
+            friction_j += if k_t > 0.0 {
                 limit * (tn - limit) / k_t
             } else {
                 0.0
@@ -257,5 +266,42 @@ mod tests {
                 assert!((rebound(p, c) - e).abs() < 1e-6, "{model:?} e={e}");
             }
         }
+    }
+
+    #[test]
+    fn a_turned_contact_plane_books_the_history_it_drops() {
+        // A sticking contact whose normal turns by 90° at rest (the jump of a
+        // sphere's tool contact from one face of an edge to the other): the
+        // history's part along the new normal leaves the tangential spring;
+        // strain + released must equal the strain before (no work is done).
+        let law = ContactLaw {
+            model: ContactModel::Linear,
+            stiffness_modulus: 20e9,
+            shear_ratio: 0.25,
+            g_star: 0.0,
+            friction: 0.5,
+            damping: 0.0,
+        };
+        let mut g = ContactGeometry {
+            n: Vec3::x(),
+            overlap: 1e-4,
+            r_eff: 5e-4,
+            m_eff: 1e-5,
+            vrel: Vec3::zeros(),
+        };
+        let mut ft = Vec3::new(0.0, 300.0, 400.0); // below μ Fn = 1000 N at both normals
+        let before = law.apply(&g, &mut ft, 1e-8);
+        assert!(before.friction_j == 0.0 && ft.norm() > 499.0);
+        g.n = Vec3::z();
+        let after = law.apply(&g, &mut ft, 1e-8);
+        let kt = 0.25 * 20e9 * 2.0 * 5e-4;
+        assert!((after.friction_j - 400.0f64.powi(2) / (2.0 * kt)).abs() < 1e-12);
+        assert!(
+            (after.strain_j + after.friction_j - before.strain_j).abs() < 1e-12 * before.strain_j,
+            "strain {:.6e} + released {:.6e} against {:.6e} before",
+            after.strain_j,
+            after.friction_j,
+            before.strain_j
+        );
     }
 }

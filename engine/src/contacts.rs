@@ -18,9 +18,30 @@ pub struct ContactChunkSums {
     pub damping_j: f64,
 }
 
+/// Particles from `from` on are a tool's surface (the seed's particle ring):
+/// a pair with one of them meets through the tool's own contact law.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SurfaceLaw {
+    pub from: u32,
+    pub law: ContactLaw,
+}
+
+fn pair_law<'a>(
+    rock: &'a ContactLaw,
+    surface: &'a Option<SurfaceLaw>,
+    i: usize,
+    j: usize,
+) -> &'a ContactLaw {
+    match surface {
+        Some(s) if i.max(j) >= s.from as usize => &s.law,
+        _ => rock,
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct Contacts {
     pub law: ContactLaw,
+    pub surface: Option<SurfaceLaw>,
     pub pairs: Vec<(u32, u32)>,
     /// Tangential force on the pair's first particle, N.
     pub ft: Vec<Vec3>,
@@ -34,6 +55,7 @@ impl Contacts {
     pub fn new(law: ContactLaw) -> Contacts {
         Contacts {
             law,
+            surface: None,
             pairs: Vec::new(),
             ft: Vec::new(),
             slots: Vec::new(),
@@ -83,6 +105,12 @@ impl Contacts {
         self.adjacency_stale = true;
     }
 
+    /// The law of the pair (i, j): the tool's when either is a surface sphere.
+    #[inline]
+    pub fn law_of(&self, i: usize, j: usize) -> &ContactLaw {
+        pair_law(&self.law, &self.surface, i, j)
+    }
+
     /// Add pairs whose bond just broke (they start with no history).
     pub fn add_pairs(&mut self, pairs: &[(u32, u32)]) {
         for &p in pairs {
@@ -102,7 +130,7 @@ impl Contacts {
                 .resize(m.div_ceil(CHUNK), ContactChunkSums::default());
             self.adjacency_stale = false;
         }
-        let law = self.law;
+        let (rock_law, surface) = (self.law, self.surface);
         let pairs = &self.pairs;
         self.slots
             .par_chunks_mut(CHUNK)
@@ -115,6 +143,7 @@ impl Contacts {
                 for k in 0..slots.len() {
                     let (i, j) = pairs[c * CHUNK + k];
                     let (i, j) = (i as usize, j as usize);
+                    let law = *pair_law(&rock_law, &surface, i, j);
                     let d = p.pos[j] - p.pos[i];
                     let (ri, rj) = (p.radius[i], p.radius[j]);
                     let dist2 = d.norm_squared();
@@ -175,9 +204,8 @@ impl Contacts {
             let reach = p.radius[a] + p.radius[b];
             let overlap = reach - (p.pos[b] - p.pos[a]).norm();
             if overlap > 0.0 {
-                held +=
-                    self.law
-                        .stored_energy(overlap, p.radius[a] * p.radius[b] / reach, &self.ft[k]);
+                let r_eff = p.radius[a] * p.radius[b] / reach;
+                held += self.law_of(a, b).stored_energy(overlap, r_eff, &self.ft[k]);
             }
             self.ft[k] = Vec3::zeros();
         }

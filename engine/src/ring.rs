@@ -1,7 +1,7 @@
 //! A tool surface made of spheres that wear away: the seed paper's
 //! particle-discretised cutter ring. The ring's spheres are prescribed particles
 //! that follow the tool's rigid motion exactly; they meet the rock through the
-//! rock's own contact law. Each sphere accumulates Archard wear
+//! cutter's contact law (`contacts::SurfaceLaw`). Each sphere accumulates Archard wear
 //! dV = A · K · F_n · v_slip · dt / H from its contacts, and is removed once its
 //! worn volume reaches `limit_fraction` of its own volume. The tool's load is the
 //! sum of the contact forces on its spheres.

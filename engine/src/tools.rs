@@ -10,7 +10,7 @@ use crate::contact_law::{ContactGeometry, ContactLaw};
 use crate::geometry::{closest_point_on_triangle, point_aabb_dist2, Feature};
 use crate::mesh::TriMesh;
 use crate::neighbors::CellGrid;
-use crate::particles::{Particles, Vec3};
+use crate::particles::{Motion, Particles, Vec3};
 use nalgebra::UnitQuaternion;
 use rockcut_proto::ContactModel;
 
@@ -138,6 +138,17 @@ fn drop_coplanar_edges(
             *h = None;
         }
     }
+}
+
+/// Whether particle i's tool contacts enter the energy books: not for a
+/// prescribed (fixed) particle. Its contact with a prescribed tool is an exchange
+/// between two prescribed motions that moves nothing: the tool's work on it and
+/// its strain are equal and opposite only while the contact lasts, and a tool
+/// driven through fixed particles sinks their centres more than r behind every
+/// face, where the contact ends and its strain (½ k (2r)², 12–25 J each in
+/// `tiny-cut` at 0.5 m/s) would leave the books unpaid (issue 18, item 6).
+fn on_the_books(p: &Particles, i: usize) -> bool {
+    p.motion[i] == Motion::Free
 }
 
 /// Named unit axes in global coordinates (e.g. rolling, side, normal).
@@ -311,6 +322,7 @@ impl Tool {
             let r = p.radius[i];
             let xb = inv * (p.pos[i] - self.position);
             let group = end - start;
+            let kinematic = !on_the_books(p, i);
             self.select(start, end, &xb, r, &mut scratch);
             let accepted = &scratch.accepted;
             for a in accepted {
@@ -321,6 +333,10 @@ impl Tool {
             for k in 0..group {
                 let t = self.candidates[start + k].1;
                 let Some(a) = accepted.iter().find(|a| a.k == k) else {
+                    if kinematic {
+                        self.ft[start + k] = Vec3::zeros();
+                        continue;
+                    }
                     let r_eff = if self.law.model == ContactModel::Linear {
                         0.5 * r
                     } else {
@@ -370,11 +386,8 @@ impl Tool {
                 if self.absorbs && self.touching.last() != Some(&(i as u32)) {
                     self.touching.push(i as u32);
                 }
-                p.force[i] += out.force;
-                p.torque[i] += (n * r).cross(&out.force);
                 self.force -= out.force;
                 self.torque -= (cw - self.position).cross(&out.force);
-                sums.work_j += out.force.dot(&v_drive) * dt;
                 if let Some(rl) = &mut rollers {
                     rl.add_load(
                         t as usize,
@@ -385,6 +398,14 @@ impl Tool {
                         &self.rotation,
                     );
                 }
+                if kinematic {
+                    // Two prescribed motions: the tool feels the support, but
+                    // the contact is no part of the books (see `on_the_books`).
+                    continue;
+                }
+                p.force[i] += out.force;
+                p.torque[i] += (n * r).cross(&out.force);
+                sums.work_j += out.force.dot(&v_drive) * dt;
                 sums.strain_j += out.strain_j;
                 match self.held.last_mut() {
                     Some(h) if h.0 == i as u32 => h.1 += out.strain_j,
@@ -524,7 +545,7 @@ impl Tool {
         while start < self.candidates.len() {
             let i = self.candidates[start].0 as usize;
             let end = start + self.candidates[start..].partition_point(|c| c.0 as usize == i);
-            if p.is_active(i) {
+            if on_the_books(p, i) {
                 let r = p.radius[i];
                 let xb = inv * (p.pos[i] - self.position);
                 self.select(start, end, &xb, r, &mut scratch);

@@ -116,3 +116,57 @@ fn a_sphere_crushed_between_a_tool_edge_and_a_fixed_sphere_keeps_the_energy_bala
         sim.energy.last.tool_work_j
     );
 }
+
+#[test]
+fn a_tool_driven_through_a_fixed_sphere_keeps_the_books_and_feels_the_support() {
+    // The cause of the 41 ms stop: a prescribed tool driven through fixed
+    // particles sinks their centres more than r behind every face, where the
+    // contact ends; its strain (½ k (2r)² ≈ 17 J here) used to leave the books
+    // unpaid. A free sphere beside it, knocked ahead by the tool (restitution 1),
+    // is what the books hold; the fixed sphere on the tool's axis is passed
+    // through entirely.
+    let v = 20.0;
+    let mut p = Particles::default();
+    p.push(Vec3::new(H + 1.01 * R, 0.0, 0.0), R, 0, 2700.0);
+    p.prescribe(0, Vec3::zeros(), Vec3::zeros());
+    p.push(Vec3::new(H + 1.01 * R, 0.0, 0.6 * H + R), R, 0, 2700.0);
+    let dt = 2e-8;
+    let mut sim = Simulation::new(p, None, None, vec![box_tool(v)], settings(dt));
+    let steps = ((2.0 * H + 2.2 * R) / v / dt) as u64;
+    let (mut worst, mut support_checked) = (0.0f64, false);
+    for _ in 0..steps {
+        sim.step().unwrap();
+        let front = sim.tools[0].position.x + H;
+        // The load step k used the tool's position before its advance.
+        let overlap = front - v * dt - (sim.particles.pos[0].x - R);
+        let free_clear = (sim.particles.pos[1].x - R) > front;
+        if !support_checked && free_clear && overlap > 0.2 * R {
+            // Linear tool law on the fixed sphere alone: kn = E r, normal along −x.
+            let expected = -E * R * overlap;
+            let fx = sim.tools[0].force.x;
+            assert!(
+                (fx - expected).abs() <= 1e-6 * expected.abs(),
+                "tool load {fx:.6e} N, expected {expected:.6e} N from the fixed sphere"
+            );
+            support_checked = true;
+        }
+        // Once the free sphere has left the tool the books hold still: any
+        // imbalance after that is the fixed sphere's.
+        if free_clear {
+            worst = worst.max(sim.energy.last.error);
+        }
+    }
+    let back = sim.tools[0].position.x - H;
+    assert!(support_checked, "the fixed sphere was never pressed alone");
+    assert!(
+        back > sim.particles.pos[0].x + 0.2 * R,
+        "the tool must have passed the fixed sphere's centre"
+    );
+    let ke = 0.5 * sim.particles.mass[1] * sim.particles.vel[1].norm_squared();
+    assert!(ke > 0.0 && sim.energy.last.tool_work_j > 0.0);
+    assert!(
+        worst < 1e-3,
+        "energy balance error {worst:.3e} (tool work {:.3e} J, free sphere's kinetic energy {ke:.3e} J)",
+        sim.energy.last.tool_work_j
+    );
+}

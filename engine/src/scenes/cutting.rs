@@ -7,6 +7,7 @@
 use super::rock_spec;
 use super::BuildContext;
 use crate::cancel::Cancel;
+use crate::contacts::SurfaceLaw;
 use crate::error::EngineError;
 use crate::packing::{pack_cancellable, Packing, PackingSpec, Region};
 use crate::particles::{Motion, Vec3};
@@ -358,6 +359,14 @@ pub(crate) fn linear_with(
                 b.resize_particles(sim.particles.len());
             }
             let tool = &mut sim.tools[0];
+            // The ring is the cutter's surface: it meets the rock through the
+            // cutter's contact law (stiffness, friction, restitution), as in the seed.
+            if let Some(c) = &mut sim.contacts {
+                c.surface = Some(SurfaceLaw {
+                    from: first as u32,
+                    law: tool.law,
+                });
+            }
             tool.ring = Some(ParticleRing {
                 members: (first as u32..sim.particles.len() as u32).collect(),
                 worn_m3: vec![0.0; local.len()],

@@ -163,10 +163,10 @@ fn a_tool_driven_through_a_fixed_sphere_keeps_the_books_and_feels_the_support() 
         "the tool must have passed the fixed sphere's centre"
     );
     let ke = 0.5 * sim.particles.mass[1] * sim.particles.vel[1].norm_squared();
-    assert!(ke > 0.0 && sim.energy.last.tool_work_j > 0.0);
     assert!(
         worst < 1e-3,
         "energy balance error {worst:.3e} (tool work {:.3e} J, free sphere's kinetic energy {ke:.3e} J)",
         sim.energy.last.tool_work_j
     );
+    assert!(ke > 1e-3, "the free sphere was knocked ahead: {ke:.3e} J");
 }

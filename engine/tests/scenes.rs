@@ -478,3 +478,24 @@ fn graded_rock_is_fine_near_the_tool_and_coarse_below() {
     assert!(normal > 100.0, "normal {normal} N");
     assert_energy_closes(&sim);
 }
+
+#[test]
+fn a_particle_ring_meets_the_rock_through_the_cutter_contact_law() {
+    // Issue 18, item 5: the seed's ring meets the rock as the cutter would (its
+    // stiffness, friction and restitution), not through the rock's own law.
+    let built = rockcut_engine::build(&ring_cut(1e-6, 0.05)).unwrap();
+    let sim = &built.sim;
+    let ring = sim.tools[0].ring.as_ref().unwrap();
+    let first = ring.members[0] as usize;
+    let c = sim.contacts.as_ref().unwrap();
+    let surface = c.surface.expect("the ring's contact law");
+    assert_eq!(surface.from as usize, first);
+    assert_eq!(surface.law, sim.tools[0].law);
+    assert_ne!(c.law, sim.tools[0].law, "the test needs distinct laws");
+    let rock = (0..first)
+        .find(|&i| sim.particles.motion[i] == rockcut_engine::particles::Motion::Free)
+        .unwrap();
+    assert_eq!(*c.law_of(rock, first + 3), sim.tools[0].law);
+    assert_eq!(*c.law_of(first + 3, rock), sim.tools[0].law);
+    assert_eq!(*c.law_of(rock, rock + 1), c.law);
+}

@@ -73,8 +73,11 @@ fn ring_against_mesh() {
             let nat = sum.tools[0].natural.as_ref().unwrap();
             normal.push(nat.mean_force_n[2]);
             rolling.push(nat.mean_force_n[0]);
+            let worn_out = sim.tools[0].ring.as_ref().map_or(String::new(), |r| {
+                format!(", {} of {} spheres worn out", r.removed, r.members.len())
+            });
             eprintln!(
-                "{name} seed {seed}: normal {:.2} kN rolling {:.2} kN, energy error {:.2e}, {} steps, {:.0} s",
+                "{name} seed {seed}: normal {:.2} kN rolling {:.2} kN{worn_out}, energy error {:.2e}, {} steps, {:.0} s",
                 nat.mean_force_n[2] / 1e3,
                 nat.mean_force_n[0] / 1e3,
                 sum.energy_balance_error,

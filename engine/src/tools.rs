@@ -147,8 +147,10 @@ fn drop_coplanar_edges(
 /// driven through fixed particles sinks their centres more than r behind every
 /// face, where the contact ends and its strain (½ k (2r)², 12–25 J each in
 /// `tiny-cut` at 0.5 m/s) would leave the books unpaid (issue 18, item 6).
-fn on_the_books(p: &Particles, i: usize) -> bool {
-    p.motion[i] == Motion::Free
+/// A tool with rollers keeps them all: a free disc's spin is a state of its
+/// own that those contacts drive (a disc rolling on a fixed bed).
+fn on_the_books(p: &Particles, i: usize, rolls: bool) -> bool {
+    rolls || p.motion[i] == Motion::Free
 }
 
 /// Named unit axes in global coordinates (e.g. rolling, side, normal).
@@ -322,7 +324,7 @@ impl Tool {
             let r = p.radius[i];
             let xb = inv * (p.pos[i] - self.position);
             let group = end - start;
-            let kinematic = !on_the_books(p, i);
+            let kinematic = !on_the_books(p, i, rollers.is_some());
             self.select(start, end, &xb, r, &mut scratch);
             let accepted = &scratch.accepted;
             for a in accepted {
@@ -545,7 +547,7 @@ impl Tool {
         while start < self.candidates.len() {
             let i = self.candidates[start].0 as usize;
             let end = start + self.candidates[start..].partition_point(|c| c.0 as usize == i);
-            if on_the_books(p, i) {
+            if on_the_books(p, i, self.rollers.is_some()) {
                 let r = p.radius[i];
                 let xb = inv * (p.pos[i] - self.position);
                 self.select(start, end, &xb, r, &mut scratch);

@@ -4,13 +4,14 @@
 //! elastic–perfectly-brittle law (eq. 2–3).
 use crate::adjacency::{Adjacency, PairSlot};
 use crate::bond_laws::elastic_brittle::ElasticBrittle;
+use crate::bond_laws::flat_joint::FlatJoint;
 use crate::bond_laws::parallel::Parallel;
 use crate::bond_laws::smooth_joint::{JointStore, Jointed, SmoothJoint};
 use crate::bond_laws::strength::{Constant, MohrCoulomb};
 use crate::bond_laws::{BondLaw, LawState, Outcome};
 use crate::particles::{Particles, Vec3};
 use rayon::prelude::*;
-use rockcut_proto::{BondLaw as LawKind, BondSpec};
+use rockcut_proto::{BondLaw as LawKind, BondSpec, FlatJointSpec};
 use serde::{Deserialize, Serialize};
 
 /// Bonds are processed in chunks of this size. Fixed (not thread-dependent) so
@@ -61,6 +62,8 @@ pub struct LawChoice {
     pub friction_angle_deg: f64,
     /// Some bonds are smooth joints ([`crate::bond_laws::smooth_joint`]); set by [`Bonds::with_joints`].
     pub jointed: bool,
+    /// Flat-joint law: its sectors and unbonded-interface parameters.
+    pub flat_joint: FlatJointSpec,
 }
 
 impl Default for LawChoice {
@@ -70,6 +73,7 @@ impl Default for LawChoice {
             radius_factor: 1.0,
             friction_angle_deg: 0.0,
             jointed: false,
+            flat_joint: FlatJointSpec::default(),
         }
     }
 }
@@ -81,11 +85,12 @@ impl LawChoice {
             radius_factor: spec.radius_factor,
             friction_angle_deg: spec.friction_angle_deg,
             jointed: false,
+            flat_joint: spec.flat_joint,
         }
     }
 
     fn has_moments(&self) -> bool {
-        self.kind == LawKind::Parallel
+        matches!(self.kind, LawKind::Parallel | LawKind::FlatJoint)
     }
 }
 
@@ -95,20 +100,22 @@ impl LawChoice {
 macro_rules! with_law {
     ($choice:expr, $law:ident => $body:expr) => {{
         let c: LawChoice = $choice;
-        if c.jointed {
-            with_base_law!(c, base => {
+        // Validation refuses joint sets with the flat joint (it hosts no smooth joints).
+        if c.jointed && c.kind != LawKind::FlatJoint {
+            with_base_law!(c, jointable, base => {
                 let $law = Jointed { base };
                 $body
             })
         } else {
-            with_base_law!(c, $law => $body)
+            with_base_law!(c, all, $law => $body)
         }
     }};
 }
 
-/// [`with_law`] for the rock's own law.
+/// [`with_law`] for the rock's own law; `jointable` leaves out the laws that
+/// cannot host smooth joints (the caller has ruled them out).
 macro_rules! with_base_law {
-    ($choice:expr, $law:ident => $body:expr) => {{
+    ($choice:expr, $which:ident, $law:ident => $body:expr) => {{
         let c: LawChoice = $choice;
         let mohr_coulomb = c.friction_angle_deg > 0.0;
         let mc = MohrCoulomb::from_degrees(c.friction_angle_deg);
@@ -135,8 +142,25 @@ macro_rules! with_base_law {
                 };
                 $body
             }
+            (LawKind::FlatJoint, _) => with_flat_joint!($which, c, mohr_coulomb, mc, $law => $body),
         }
     }};
+}
+
+/// The flat-joint arm of [`with_base_law`].
+macro_rules! with_flat_joint {
+    (jointable, $c:expr, $mohr_coulomb:expr, $mc:expr, $law:ident => $body:expr) => {
+        unreachable!("the flat joint hosts no smooth joints")
+    };
+    (all, $c:expr, $mohr_coulomb:expr, $mc:expr, $law:ident => $body:expr) => {
+        if $mohr_coulomb {
+            let $law = FlatJoint::new($c.radius_factor, $mc, $c.flat_joint);
+            $body
+        } else {
+            let $law = FlatJoint::new($c.radius_factor, Constant, $c.flat_joint);
+            $body
+        }
+    };
 }
 
 /// Per-chunk sums of one pass, added in chunk order afterwards.
@@ -194,7 +218,11 @@ impl Bonds {
 
     /// These bonds follow `law` instead of the default, from zero state.
     pub fn with_law(mut self, law: LawChoice) -> Bonds {
-        self.state = LawState::new(self.len(), law.has_moments());
+        self.state = if law.kind == LawKind::FlatJoint {
+            LawState::flat_joint(self.len())
+        } else {
+            LawState::new(self.len(), law.has_moments())
+        };
         self.law = law;
         self
     }
@@ -203,7 +231,8 @@ impl Bonds {
     /// per bond; all None leaves the law as it was).
     pub fn with_joints(mut self, joints: &[Option<SmoothJoint>]) -> Bonds {
         assert_eq!(joints.len(), self.len(), "one joint entry per bond");
-        if joints.iter().all(Option::is_none) {
+        // The flat joint hosts no smooth joints (validation refuses the pair).
+        if joints.iter().all(Option::is_none) || self.law.kind == LawKind::FlatJoint {
             return self;
         }
         self.state.joints = JointStore::new(joints, self.law.has_moments());

@@ -1,6 +1,7 @@
 //! Exact checkpoints: every piece of mutable state, so that a run restored onto a
 //! freshly built copy of the same scene continues bit-identically. Encoding is
 //! the caller's business (use a binary serde format, or JSON with exact floats).
+use crate::bond_laws::flat_joint::FlatJointState;
 use crate::bond_laws::parallel::BondRotation;
 use crate::bond_laws::smooth_joint::JointStore;
 use crate::bonds::BreakEvent;
@@ -41,6 +42,9 @@ pub struct Checkpoint {
     /// A jointed rock's per-bond state (smooth joints; empty without joints).
     #[serde(default)]
     pub bond_joints: JointStore,
+    /// Each flat-joint interface's sectors (empty for the other laws).
+    #[serde(default)]
+    pub bond_flat_joint: Vec<FlatJointState>,
     pub bond_intact: Vec<bool>,
     pub bond_events: Vec<BreakEvent>,
     pub bonds_excluded: usize,
@@ -81,6 +85,10 @@ impl Simulation {
                 .bonds
                 .as_ref()
                 .map_or(JointStore::default(), |b| b.state.joints.clone()),
+            bond_flat_joint: self
+                .bonds
+                .as_ref()
+                .map_or(Vec::new(), |b| b.state.flat_joint.clone()),
             bond_intact: self.bonds.as_ref().map_or(Vec::new(), |b| b.intact.clone()),
             bond_events: self.bonds.as_ref().map_or(Vec::new(), |b| b.events.clone()),
             bonds_excluded: self.bonds.as_ref().map_or(0, |b| b.excluded),
@@ -147,6 +155,10 @@ impl Simulation {
         if c.bond_joints.plain.len() != np || c.bond_joints.rotation.len() != nr {
             return bad("bond law state (joint count)");
         }
+        let n_flat = self.bonds.as_ref().map_or(0, |b| b.state.flat_joint.len());
+        if c.bond_flat_joint.len() != n_flat {
+            return bad("bond law state (flat-joint count)");
+        }
         if c.contact_pairs.len() != c.contact_ft.len()
             || c.contact_pairs
                 .iter()
@@ -185,6 +197,7 @@ impl Simulation {
             b.ut = c.bond_ut;
             b.state.rotation = c.bond_rotation;
             b.state.joints = c.bond_joints;
+            b.state.flat_joint = c.bond_flat_joint;
             b.intact = c.bond_intact;
             b.intact_count = b.intact.iter().filter(|&&x| x).count();
             b.excluded = c.bonds_excluded;

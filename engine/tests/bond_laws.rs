@@ -74,6 +74,7 @@ impl Pair {
             radius_factor: 1.0,
             friction_angle_deg: self.friction_angle_deg,
             jointed: false,
+            ..Default::default()
         });
         let settings = Settings {
             dt: DT,

@@ -30,6 +30,7 @@ pub fn bonded_block(n: usize, strength_pa: f64, v0: f64) -> Scenario {
                     law: BondLaw::ElasticBrittle,
                     friction_angle_deg: 0.0,
                     range_factor: 1.0,
+                    flat_joint: Default::default(),
                 }),
                 contact: Some(ContactSpec {
                     model: ContactModel::Linear,

@@ -35,6 +35,7 @@ fn scb_scenario(law: BondLaw) -> Scenario {
                         law,
                         friction_angle_deg: 0.0,
                         range_factor: 1.0,
+                        flat_joint: Default::default(),
                     },
                     contact: ContactSpec {
                         model: ContactModel::Linear,

@@ -17,6 +17,7 @@ fn micro(e: f64, strength: f64) -> RockModel {
             law: BondLaw::ElasticBrittle,
             friction_angle_deg: 0.0,
             range_factor: 1.0,
+            flat_joint: Default::default(),
         },
         contact: ContactSpec {
             model: ContactModel::Linear,

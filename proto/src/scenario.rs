@@ -323,6 +323,47 @@ pub struct BondSpec {
     /// which sets the coordination number (Scholtès & Donzé 2013). 1 (default): touching neighbours only.
     #[serde(default = "one")]
     pub range_factor: f64,
+    /// Parameters of `law: "flat_joint"` (ignored by the other laws).
+    #[serde(default)]
+    pub flat_joint: FlatJointSpec,
+}
+
+/// The flat joint's own parameters (Potyondy 2012). The interface is a disc of
+/// radius r_b = radius_factor · min(r_i, r_j) cut into `elements` equal sectors;
+/// each sector carries normal and shear force from its own relative
+/// displacement (so the interface carries bending and twisting moment), and
+/// breaks on its own at `tensile_strength_pa` (tension) or at
+/// `shear_strength_pa` + σ tan `friction_angle_deg` (shear). A broken sector
+/// stays a frictional contact (no tension, sliding at `friction` × its
+/// compression). Interfaces are bonded, gapped or slit (unbonded, touching):
+/// each pair draws its kind from a fixed hash of its particle indices.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields, default)]
+pub struct FlatJointSpec {
+    /// Sectors of the interface, 2 … 8.
+    pub elements: u32,
+    /// φ_B: fraction of the interfaces that are bonded, 0 … 1.
+    pub bonded_fraction: f64,
+    /// φ_G: fraction that are gapped (unbonded, open by `gap_ratio` · min(r_i, r_j));
+    /// the rest, 1 − φ_B − φ_G, are slit (unbonded, touching).
+    pub gapped_fraction: f64,
+    /// Initial gap of a gapped interface / min(r_i, r_j), 0 … 0.5.
+    pub gap_ratio: f64,
+    /// Friction coefficient μ of unbonded and broken sectors, 0 … 10.
+    pub friction: f64,
+}
+
+impl Default for FlatJointSpec {
+    fn default() -> Self {
+        FlatJointSpec {
+            elements: 4,
+            bonded_fraction: 1.0,
+            gapped_fraction: 0.0,
+            gap_ratio: 0.0,
+            friction: 0.5,
+        }
+    }
 }
 
 /// The force law of an intact bond.
@@ -340,6 +381,9 @@ pub enum BondLaw {
     /// σ = F_n/A + |M_b| r_b/I > tensile_strength_pa (tension positive) or
     /// τ = |F_t|/A + |M_t| r_b/J > τ_c.
     Parallel,
+    /// Flat joint (Potyondy 2012; [`FlatJointSpec`]): the bond disc in sectors
+    /// that break one by one and stay frictional contacts after breaking.
+    FlatJoint,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]

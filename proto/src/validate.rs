@@ -400,6 +400,7 @@ impl RockSpec {
         if let Some(c) = &self.contact {
             contact_ok(&format!("{p}.contact"), c)?;
         }
+        joints_with_law_ok(p, self.bond.as_ref(), &self.joints)?;
         joints_ok(p, &self.joints)
     }
 }
@@ -626,7 +627,44 @@ fn bond_ok(q: &str, b: &BondSpec) -> Check {
         b.range_factor,
         1.0,
         MAX_BOND_RANGE_FACTOR,
-    )
+    )?;
+    if b.law == BondLaw::FlatJoint {
+        flat_joint_ok(&format!("{q}.flat_joint"), &b.flat_joint)?;
+    }
+    Ok(())
+}
+
+fn flat_joint_ok(q: &str, f: &FlatJointSpec) -> Check {
+    if !(2..=MAX_FLAT_JOINT_ELEMENTS).contains(&f.elements) {
+        return Err(FieldError::new(
+            format!("{q}.elements"),
+            format!("must be 2 … {MAX_FLAT_JOINT_ELEMENTS}"),
+        ));
+    }
+    in_range(&format!("{q}.bonded_fraction"), f.bonded_fraction, 0.0, 1.0)?;
+    in_range(
+        &format!("{q}.gapped_fraction"),
+        f.gapped_fraction,
+        0.0,
+        1.0 - f.bonded_fraction,
+    )?;
+    in_range(&format!("{q}.gap_ratio"), f.gap_ratio, 0.0, 0.5)?;
+    in_range(&format!("{q}.friction"), f.friction, 0.0, 10.0)
+}
+
+/// Most sectors of a flat joint's interface.
+pub const MAX_FLAT_JOINT_ELEMENTS: u32 = 8;
+
+/// Smooth joints replace the rock's own law on the bonds they cross; the flat
+/// joint has no such host (its per-sector state is its own).
+fn joints_with_law_ok(p: &str, bond: Option<&BondSpec>, joints: &[JointSet]) -> Check {
+    match bond {
+        Some(b) if b.law == BondLaw::FlatJoint && !joints.is_empty() => Err(FieldError::new(
+            format!("{p}.joints"),
+            "joint sets are not supported with bond law flat_joint",
+        )),
+        _ => Ok(()),
+    }
 }
 
 fn contact_ok(q: &str, c: &ContactSpec) -> Check {
@@ -662,6 +700,7 @@ impl RockMaterial {
         match &self.model {
             RockModel::Micro { bond, contact } => {
                 bond_ok(&format!("{p}.model.bond"), bond)?;
+                joints_with_law_ok(p, Some(bond), &self.joints)?;
                 contact_ok(&format!("{p}.model.contact"), contact)
             }
             RockModel::Macro(m) => {
@@ -670,6 +709,13 @@ impl RockMaterial {
                 in_range(&format!("{q}.poisson_ratio"), m.poisson_ratio, 0.0, 0.45)?;
                 positive(&format!("{q}.ucs_pa"), m.ucs_pa)?;
                 positive(&format!("{q}.tensile_strength_pa"), m.tensile_strength_pa)?;
+                if m.law == Some(BondLaw::FlatJoint) {
+                    // docs/rock-model.md, "Flat joint": its scan is not hooked into the search.
+                    return Err(FieldError::new(
+                        format!("{q}.law"),
+                        "flat_joint is not calibrated; use parallel or give the micro-parameters",
+                    ));
+                }
                 in_range(&format!("{q}.friction"), m.friction, 0.0, 10.0)
             }
         }

@@ -47,6 +47,7 @@ pub fn bonded_block_scenario(n: usize) -> Scenario {
                     law: BondLaw::ElasticBrittle,
                     friction_angle_deg: 0.0,
                     range_factor: 1.0,
+                    flat_joint: Default::default(),
                 }),
                 contact: Some(ContactSpec {
                     model: ContactModel::Linear,

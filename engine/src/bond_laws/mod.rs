@@ -4,6 +4,7 @@
 //! store and picks the law once per stage, so each law's loop is monomorphic
 //! (the default law's kernel carries no per-bond branch for the others).
 pub mod elastic_brittle;
+pub mod flat_joint;
 pub mod joints;
 pub mod pairs;
 pub mod parallel;
@@ -13,6 +14,7 @@ pub mod strength;
 use crate::adjacency::PairSlot;
 use crate::bonds::{BondParams, BreakMode};
 use crate::particles::{Particles, Vec3};
+use flat_joint::FlatJointState;
 use parallel::BondRotation;
 use smooth_joint::JointStore;
 
@@ -21,8 +23,10 @@ use smooth_joint::JointStore;
 pub struct LawState {
     /// Parallel law: the rotation each bond holds, rad.
     pub rotation: Vec<BondRotation>,
-    /// Parallel law: the moment on each bond's first particle, N·m (the second gets −).
+    /// Parallel and flat-joint laws: the moment on each bond's first particle, N·m (the second gets −).
     pub moments: Vec<Vec3>,
+    /// Flat-joint law: each interface's sectors.
+    pub flat_joint: Vec<FlatJointState>,
     /// `()` per bond for laws without such state (holds no memory).
     no_state: Vec<()>,
     no_moment: Vec<()>,
@@ -39,7 +43,17 @@ impl LawState {
             moments: vec![Vec3::zeros(); k],
             no_state: vec![(); m],
             no_moment: vec![(); m],
+            flat_joint: Vec::new(),
             joints: JointStore::default(),
+        }
+    }
+
+    /// Zeroed state for `m` flat-joint interfaces (moments, no rotation).
+    pub fn flat_joint(m: usize) -> LawState {
+        LawState {
+            moments: vec![Vec3::zeros(); m],
+            flat_joint: vec![FlatJointState::default(); m],
+            ..LawState::new(m, false)
         }
     }
 }

@@ -74,6 +74,8 @@ struct Micro {
     /// Bond friction angle φ_b, degrees.
     phi: f64,
     law: BondLaw,
+    /// The flat joint's sectors and unbonded interfaces (other laws ignore it).
+    flat_joint: FlatJointSpec,
 }
 
 impl Micro {
@@ -88,6 +90,7 @@ impl Micro {
             law: self.law,
             friction_angle_deg: self.phi,
             range_factor: self.range,
+            flat_joint: self.flat_joint,
         }
     }
 }
@@ -158,6 +161,7 @@ impl Guess {
             range: 1.0,
             phi: FRICTION_ANGLE_DEG,
             law: BondLaw::Parallel,
+            flat_joint: FlatJointSpec::default(),
         }
     }
 

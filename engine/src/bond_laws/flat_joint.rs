@@ -1,0 +1,462 @@
+//! The flat joint (Potyondy 2012; PFC's flat-joint model): the interface between
+//! two spheres is a notional disc of radius r_b = λ·min(r_i, r_j) cut into N equal
+//! sectors (elements). Each sector carries its own normal and shear force from the
+//! relative displacement of its own area, so the interface carries bending and
+//! twisting moment, and each breaks on its own. A broken sector stays a
+//! frictional contact: no tension, but under compression it still pushes back
+//! where it is pressed, so a broken interface keeps resisting rotation
+//! (interlocking, which is what raises UCS/σt over the parallel bond's).
+//!
+//! Kinematics, in the cross-section plane (normal n = (x_j − x_i)/d, basis e1,
+//! e2 = n × e1 co-rotating with the pair's mean spin): the opening at in-plane
+//! position ρ is δ(ρ) = u_n + ρ·w with u_n = d − d0 and w = n × θ_b (θ_b the
+//! bending rotation of j relative to i, incremental as in the parallel law).
+//! With k̂n = kn/A, k̂t = kt/A (per unit area; kn, kt the bond's N/m):
+//!
+//! - a bonded sector integrates σ = k̂n δ over its area exactly: force
+//!   k̂n (A_e u_n + S_e·w), moment k̂n (S_e u_n + I_e w) × n (S_e, I_e its first
+//!   and second area moments), so an all-bonded interface bends as the elastic
+//!   disc, M = kn I/A θ_b. It breaks in tension when its mean stress F_e/A_e
+//!   exceeds σ_t, in shear when |F_s,e| > c A_e − F_e tan φ_b (the rock's shear rule);
+//! - an unbonded sector (broken, slit, or gapped by g0) acts at its centroid ρ̄_e:
+//!   in contact when δ̄ = u_n + g + ρ̄_e·w < 0, force k̂n A_e δ̄ (compression only),
+//!   sliding when |F_s,e| > μ |F_e|;
+//! - each sector's shear displacement u_s,e (j relative to i) accumulates the
+//!   contact points' slip plus the twist Δθ_t n × ρ̄_e, F_s,e = k̂t A_e u_s,e; the
+//!   twisting moment is Σ ρ̄_e × F_s,e (so the twist stiffness is kt r_c², r_c the
+//!   sector centroid's radius, a little below the disc's kt r_b²/2).
+//!
+//! Energy: every state change (a sector breaking, sliding or losing contact)
+//! drops the strain energy from this step's trial state to the kept one; the
+//! drop is accumulated as `dissipated_j` and booked with the bond's energy (as
+//! the smooth joint books slip), so the ledger closes. An interface whose
+//! sectors are all unbonded and that has opened by more than
+//! [`SEPARATION_RATIO`]·min(r_i, r_j) leaves the bond store (a tension break,
+//! giving up what it booked) and the pair is handed to the contact law.
+use super::strength::ShearStrength;
+use super::{shear_after_step, BondLaw, LawState, Outcome};
+use crate::adjacency::PairSlot;
+use crate::bonds::{BondParams, BreakMode};
+use crate::particles::{Particles, Vec3};
+use rockcut_proto::FlatJointSpec;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Most sectors an interface may have (`rockcut_proto::MAX_FLAT_JOINT_ELEMENTS`).
+pub const MAX_ELEMENTS: usize = 8;
+/// An all-unbonded interface opened by more than this × min(r_i, r_j) is released.
+pub const SEPARATION_RATIO: f64 = 0.1;
+
+/// One interface's state.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FlatJointState {
+    /// In-plane basis vector e1 of the sectors; zero until the first evaluation.
+    pub frame: Vec3,
+    /// Bending rotation of j relative to i, rad, in the cross-section plane.
+    pub bend: Vec3,
+    /// Shear displacement of each sector, m (j relative to i).
+    pub shear: [Vec3; MAX_ELEMENTS],
+    /// Bit e set: sector e is bonded.
+    pub bonded: u8,
+    /// Initial gap of a gapped interface, m (0: slit or bonded).
+    pub gap_m: f64,
+    /// Strain energy dropped by breaks, slip and loss of contact so far, J.
+    pub dissipated_j: f64,
+}
+
+impl FlatJointState {
+    /// Sectors still bonded.
+    pub fn bonded_count(&self) -> u32 {
+        self.bonded.count_ones()
+    }
+}
+
+/// Area moments of one sector of a disc of unit radius (scaled by r_b², r_b³, r_b⁴).
+#[derive(Clone, Copy, Debug, Default)]
+struct Sector {
+    area: f64,
+    /// Centroid in the (e1, e2) basis.
+    centroid: [f64; 2],
+    /// ∫ρρᵀ dA: xx, yy, xy.
+    second: [f64; 3],
+}
+
+impl Sector {
+    /// Sector k of n, spanning angles [2πk/n, 2π(k+1)/n] from e1.
+    fn new(k: usize, n: usize) -> Sector {
+        let h = PI / n as f64; // half angle
+        let (a, b) = (2.0 * h * k as f64, 2.0 * h * (k + 1) as f64);
+        let mid = 0.5 * (a + b);
+        let r_c = 2.0 * h.sin() / (3.0 * h);
+        let area = h; // ½ r² Δφ with Δφ = 2h
+        let s2 = (2.0 * b).sin() - (2.0 * a).sin();
+        let c2 = (2.0 * b).cos() - (2.0 * a).cos();
+        Sector {
+            area,
+            centroid: [r_c * mid.cos(), r_c * mid.sin()],
+            second: [
+                (2.0 * h + 0.5 * s2) / 8.0,
+                (2.0 * h - 0.5 * s2) / 8.0,
+                -c2 / 16.0,
+            ],
+        }
+    }
+}
+
+/// The flat-joint law: its sectors and parameters; `shear` is the bonded
+/// sectors' shear rule (constant c or Mohr–Coulomb).
+#[derive(Clone, Copy, Debug)]
+pub struct FlatJoint<S> {
+    /// λ: r_b = λ·min(r_i, r_j).
+    pub radius_factor: f64,
+    pub shear: S,
+    spec: FlatJointSpec,
+    sectors: [Sector; MAX_ELEMENTS],
+}
+
+impl<S> FlatJoint<S> {
+    pub fn new(radius_factor: f64, shear: S, spec: FlatJointSpec) -> FlatJoint<S> {
+        let n = (spec.elements as usize).clamp(2, MAX_ELEMENTS);
+        let mut sectors = [Sector::default(); MAX_ELEMENTS];
+        for (k, s) in sectors.iter_mut().enumerate().take(n) {
+            *s = Sector::new(k, n);
+        }
+        FlatJoint {
+            radius_factor,
+            shear,
+            spec: FlatJointSpec {
+                elements: n as u32,
+                ..spec
+            },
+            sectors,
+        }
+    }
+
+    fn n(&self) -> usize {
+        self.spec.elements as usize
+    }
+
+    /// The state a new interface starts from: its kind (bonded, gapped, slit)
+    /// from a fixed hash of its pair, its frame from its axis.
+    fn initial(&self, b: &BondParams, p: &Particles, n: &Vec3) -> FlatJointState {
+        let u = unit_hash(b.i, b.j);
+        let all = ((1u32 << self.n()) - 1) as u8;
+        let r_min = p.radius[b.i as usize].min(p.radius[b.j as usize]);
+        let (bonded, gap_m) = if u < self.spec.bonded_fraction {
+            (all, 0.0)
+        } else if u < self.spec.bonded_fraction + self.spec.gapped_fraction {
+            (0, self.spec.gap_ratio * r_min)
+        } else {
+            (0, 0.0)
+        };
+        FlatJointState {
+            frame: perpendicular(n),
+            bonded,
+            gap_m,
+            ..Default::default()
+        }
+    }
+}
+
+/// A fixed hash of (i, j) in [0, 1) (splitmix64): the interface's kind without random state.
+fn unit_hash(i: u32, j: u32) -> f64 {
+    let mut z = ((i as u64) << 32 | j as u64) ^ 0x5f1a_7c0d_e11e_0001;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// A unit vector perpendicular to `n` (deterministic).
+fn perpendicular(n: &Vec3) -> Vec3 {
+    let a = if n.x.abs() < 0.9 {
+        Vec3::x()
+    } else {
+        Vec3::y()
+    };
+    let e = a - n * n.dot(&a);
+    e / e.norm()
+}
+
+/// The interface's geometry this step: axis, basis, radius, opening, w.
+struct Frame {
+    n: Vec3,
+    e1: Vec3,
+    e2: Vec3,
+    r_b: f64,
+    u_n: f64,
+    /// w = n × θ_b in the (e1, e2) basis.
+    w: [f64; 2],
+}
+
+impl Frame {
+    fn to_3d(&self, v: [f64; 2]) -> Vec3 {
+        self.e1 * v[0] + self.e2 * v[1]
+    }
+}
+
+/// What one sector gives after this step.
+#[derive(Clone, Copy, Default)]
+struct SectorOut {
+    /// Normal force, N (tension positive).
+    f_n: f64,
+    /// Shear force on i, N.
+    f_s: Vec3,
+    /// Moment on i of its normal stresses about the disc centre, N·m.
+    moment: Vec3,
+    /// Strain energy held, J.
+    energy: f64,
+}
+
+impl<S: ShearStrength> FlatJoint<S> {
+    /// Stiffness per unit area (normal, shear) and the sector's scaled moments.
+    fn scaled(&self, b: &BondParams, f: &Frame, e: usize) -> (f64, f64, f64, [f64; 2], [f64; 3]) {
+        let s = &self.sectors[e];
+        let a_disc = PI * f.r_b * f.r_b;
+        let (r, r2) = (f.r_b, f.r_b * f.r_b);
+        let c = [s.centroid[0] * r, s.centroid[1] * r];
+        let i = [
+            s.second[0] * r2 * r2,
+            s.second[1] * r2 * r2,
+            s.second[2] * r2 * r2,
+        ];
+        (b.kn / a_disc, b.kt / a_disc, s.area * r2, c, i)
+    }
+
+    /// Normal response of sector `e`, bonded (integrated over its area) or not
+    /// (at its centroid, compression only, gap `gap`).
+    fn normal(&self, b: &BondParams, f: &Frame, e: usize, bonded: bool, gap: f64) -> SectorOut {
+        let (kn, _, a, c, i) = self.scaled(b, f, e);
+        let sw = c[0] * f.w[0] + c[1] * f.w[1];
+        if bonded {
+            let s_w = a * sw; // S_e·w
+            let iw = [i[0] * f.w[0] + i[2] * f.w[1], i[2] * f.w[0] + i[1] * f.w[1]];
+            let m2 = [
+                kn * (a * c[0] * f.u_n + iw[0]),
+                kn * (a * c[1] * f.u_n + iw[1]),
+            ];
+            let wiw = f.w[0] * iw[0] + f.w[1] * iw[1];
+            return SectorOut {
+                f_n: kn * (a * f.u_n + s_w),
+                moment: f.to_3d(m2).cross(&f.n),
+                energy: 0.5 * kn * (a * f.u_n * f.u_n + 2.0 * f.u_n * s_w + wiw),
+                ..Default::default()
+            };
+        }
+        let delta = f.u_n + gap + sw;
+        if delta >= 0.0 {
+            return SectorOut::default();
+        }
+        let f_n = kn * a * delta;
+        SectorOut {
+            f_n,
+            moment: f.to_3d(c).cross(&f.n) * f_n,
+            energy: 0.5 * kn * a * delta * delta,
+            ..Default::default()
+        }
+    }
+}
+
+/// This step's totals over the sectors.
+#[derive(Default)]
+struct Totals {
+    f_n: f64,
+    f_s: Vec3,
+    moment: Vec3,
+}
+
+impl<S: ShearStrength> FlatJoint<S> {
+    /// The interface's frame and bending rotation after this step's motion.
+    fn frame_after_step(
+        &self,
+        b: &BondParams,
+        p: &Particles,
+        st: &FlatJointState,
+        dt: f64,
+    ) -> (Frame, Vec3, f64) {
+        let (i, j) = (b.i as usize, b.j as usize);
+        let d = p.pos[j] - p.pos[i];
+        let dist = d.norm();
+        let n = d / dist;
+        let spin = (p.omega[i] + p.omega[j]) * 0.5;
+        let e1 = st.frame + spin.cross(&st.frame) * dt;
+        let e1 = e1 - n * n.dot(&e1);
+        let e1 = e1 / e1.norm();
+        let rot = (p.omega[j] - p.omega[i]) * dt;
+        let twist = n.dot(&rot);
+        let bend = (st.bend - n * n.dot(&st.bend)) + (rot - n * twist);
+        let frame = self.frame_at(b, p, n, e1, dist, &bend);
+        (frame, bend, twist)
+    }
+
+    fn frame_at(
+        &self,
+        b: &BondParams,
+        p: &Particles,
+        n: Vec3,
+        e1: Vec3,
+        dist: f64,
+        bend: &Vec3,
+    ) -> Frame {
+        let e2 = n.cross(&e1);
+        let w3 = n.cross(bend);
+        Frame {
+            n,
+            e1,
+            e2,
+            r_b: self.radius_factor * p.radius[b.i as usize].min(p.radius[b.j as usize]),
+            u_n: dist - b.d0,
+            w: [w3.dot(&e1), w3.dot(&e2)],
+        }
+    }
+
+    /// Sector `e` after this step: breaks, slip and loss of contact applied to
+    /// its trial shear displacement `us`; returns what it carries and the
+    /// strain energy the changes dropped.
+    fn sector_step(
+        &self,
+        b: &BondParams,
+        f: &Frame,
+        e: usize,
+        st: &mut FlatJointState,
+        mut us: Vec3,
+    ) -> (SectorOut, f64) {
+        let (_, kt, a, _, _) = self.scaled(b, f, e);
+        let bit = 1u8 << e;
+        let bonded = st.bonded & bit != 0;
+        let mut out = self.normal(b, f, e, bonded, if bonded { 0.0 } else { st.gap_m });
+        let shear_energy = |u: &Vec3| 0.5 * kt * a * u.norm_squared();
+        let trial = out.energy + shear_energy(&us);
+        let share = 1.0 / self.n() as f64;
+        if bonded {
+            let fs = (us * (kt * a)).norm();
+            let broken = out.f_n > b.rn * share || fs > self.shear.limit(b.rt * share, out.f_n);
+            if broken {
+                st.bonded &= !bit;
+                out = self.normal(b, f, e, false, st.gap_m);
+            }
+        }
+        if st.bonded & bit == 0 {
+            let limit = self.spec.friction * (-out.f_n).max(0.0);
+            let fs = kt * a * us.norm();
+            if fs > limit {
+                us *= if fs > 0.0 { limit / fs } else { 0.0 };
+            }
+        }
+        st.shear[e] = us;
+        out.f_s = us * (kt * a);
+        out.energy += shear_energy(&us);
+        (out, trial - out.energy)
+    }
+
+    /// The interface after this step (None: it is released).
+    fn advance(
+        &self,
+        b: &BondParams,
+        p: &Particles,
+        st: &FlatJointState,
+        dt: f64,
+    ) -> Option<(FlatJointState, Totals)> {
+        let (frame, bend, twist) = self.frame_after_step(b, p, st, dt);
+        let slip = shear_after_step(b, p, &frame.n, &Vec3::zeros(), dt);
+        let (i, j) = (b.i as usize, b.j as usize);
+        let spin = (p.omega[i] + p.omega[j]) * 0.5;
+        let mut next = FlatJointState {
+            frame: frame.e1,
+            bend,
+            ..*st
+        };
+        let mut t = Totals::default();
+        for e in 0..self.n() {
+            let c = frame.to_3d(self.scaled(b, &frame, e).3);
+            let old = st.shear[e] + spin.cross(&st.shear[e]) * dt;
+            let us = old - frame.n * frame.n.dot(&old) + slip + frame.n.cross(&c) * twist;
+            let (out, dropped) = self.sector_step(b, &frame, e, &mut next, us);
+            next.dissipated_j += dropped;
+            t.f_n += out.f_n;
+            t.f_s += out.f_s;
+            t.moment += out.moment + c.cross(&out.f_s);
+        }
+        let r_min = p.radius[i].min(p.radius[j]);
+        if next.bonded == 0 && frame.u_n - st.gap_m > SEPARATION_RATIO * r_min {
+            return None;
+        }
+        Some((next, t))
+    }
+
+    /// Strain energy the interface holds in state `st` at the particles' positions, J.
+    fn held(&self, b: &BondParams, p: &Particles, st: &FlatJointState) -> f64 {
+        if st.frame == Vec3::zeros() {
+            return 0.0;
+        }
+        let d = p.pos[b.j as usize] - p.pos[b.i as usize];
+        let dist = d.norm();
+        let n = d / dist;
+        let e1 = st.frame - n * n.dot(&st.frame);
+        let f = self.frame_at(b, p, n, e1 / e1.norm(), dist, &st.bend);
+        (0..self.n())
+            .map(|e| {
+                let bonded = st.bonded & (1 << e) != 0;
+                let gap = if bonded { 0.0 } else { st.gap_m };
+                let (_, kt, a, _, _) = self.scaled(b, &f, e);
+                self.normal(b, &f, e, bonded, gap).energy
+                    + 0.5 * kt * a * st.shear[e].norm_squared()
+            })
+            .sum()
+    }
+}
+
+impl<S: ShearStrength> BondLaw for FlatJoint<S> {
+    type State = FlatJointState;
+    type Moment = Vec3;
+
+    fn slices(s: &mut LawState) -> (&mut [FlatJointState], &mut [Vec3]) {
+        (&mut s.flat_joint, &mut s.moments)
+    }
+
+    fn state(s: &LawState, b: usize) -> FlatJointState {
+        s.flat_joint[b]
+    }
+
+    #[inline(always)]
+    fn eval(
+        &self,
+        b: &BondParams,
+        p: &Particles,
+        _ut: &mut Vec3,
+        st: &mut FlatJointState,
+        dt: f64,
+    ) -> Outcome<Vec3> {
+        if st.frame == Vec3::zeros() {
+            let d = p.pos[b.j as usize] - p.pos[b.i as usize];
+            *st = self.initial(b, p, &(d / d.norm()));
+        }
+        let Some((next, t)) = self.advance(b, p, st, dt) else {
+            return Outcome::Broken(BreakMode::Tension);
+        };
+        *st = next;
+        let n = (p.pos[b.j as usize] - p.pos[b.i as usize]).normalize();
+        let slot = PairSlot {
+            force: n * t.f_n + t.f_s,
+            n_cross_ft: n.cross(&t.f_s),
+        };
+        Outcome::Intact(slot, t.moment)
+    }
+
+    /// Held strain energy plus what breaks, slip and loss of contact dropped.
+    fn strain_energy(&self, b: &BondParams, p: &Particles, _: &Vec3, st: &FlatJointState) -> f64 {
+        self.held(b, p, st) + st.dissipated_j
+    }
+
+    /// A released interface gives up all it booked (it is open: little is held).
+    fn released_energy(
+        &self,
+        b: &BondParams,
+        p: &Particles,
+        _: &Vec3,
+        st: &FlatJointState,
+        _dt: f64,
+    ) -> f64 {
+        self.held(b, p, st) + st.dissipated_j
+    }
+}

@@ -26,10 +26,14 @@
 //!   twisting moment is Σ ρ̄_e × F_s,e (so the twist stiffness is kt r_c², r_c the
 //!   sector centroid's radius, a little below the disc's kt r_b²/2).
 //!
-//! Energy: every state change (a sector breaking, sliding or losing contact)
-//! drops the strain energy from this step's trial state to the kept one; the
-//! drop is accumulated as `dissipated_j` and booked with the bond's energy (as
-//! the smooth joint books slip), so the ledger closes. An interface whose
+//! Energy: a sector that breaks gives up the drop of its strain energy from
+//! this step's trial state to the kept one, a sliding one the friction force
+//! times the slip, one that loses contact what its shear spring held; the sum
+//! is accumulated as `dissipated_j` and booked with the bond's energy (as the
+//! smooth joint books slip). Bonded interfaces close the ledger as the
+//! parallel bond does; with frictional sectors the booking is first-order
+//! (friction force × slip), and the measured imbalance is larger
+//! (docs/rock-model.md, "Flat joint"). An interface whose
 //! sectors are all unbonded and that has opened by more than
 //! [`SEPARATION_RATIO`]·min(r_i, r_j) leaves the bond store (a tension break,
 //! giving up what it booked) and the pair is handed to the contact law.
@@ -284,7 +288,10 @@ impl<S: ShearStrength> FlatJoint<S> {
         let e1 = e1 / e1.norm();
         let rot = (p.omega[j] - p.omega[i]) * dt;
         let twist = n.dot(&rot);
-        let bend = (st.bend - n * n.dot(&st.bend)) + (rot - n * twist);
+        // θ_b turns with the pair (as the sectors do), so a rigid spin leaves
+        // the opening pattern on the sectors unchanged.
+        let held = st.bend + spin.cross(&st.bend) * dt;
+        let bend = (held - n * n.dot(&held)) + (rot - n * twist);
         let frame = self.frame_at(b, p, n, e1, dist, &bend);
         (frame, bend, twist)
     }
@@ -311,42 +318,56 @@ impl<S: ShearStrength> FlatJoint<S> {
     }
 
     /// Sector `e` after this step: breaks, slip and loss of contact applied to
-    /// its trial shear displacement `us`; returns what it carries and the
-    /// strain energy the changes dropped.
+    /// its shear displacement `us_old` (carried into this step's plane) plus
+    /// this step's increment `dus`; returns what it carries and the energy the
+    /// changes dissipated: a break gives up the drop of the strain energy from
+    /// the trial state, slip the friction force times the slip, and loss of
+    /// contact what the shear spring held.
     fn sector_step(
         &self,
         b: &BondParams,
         f: &Frame,
         e: usize,
         st: &mut FlatJointState,
-        mut us: Vec3,
+        us_old: Vec3,
+        dus: Vec3,
     ) -> (SectorOut, f64) {
         let (_, kt, a, _, _) = self.scaled(b, f, e);
         let bit = 1u8 << e;
         let bonded = st.bonded & bit != 0;
         let mut out = self.normal(b, f, e, bonded, if bonded { 0.0 } else { st.gap_m });
         let shear_energy = |u: &Vec3| 0.5 * kt * a * u.norm_squared();
+        let mut us = us_old + dus;
         let trial = out.energy + shear_energy(&us);
         let share = 1.0 / self.n() as f64;
+        let mut broke = false;
         if bonded {
             let fs = (us * (kt * a)).norm();
-            let broken = out.f_n > b.rn * share || fs > self.shear.limit(b.rt * share, out.f_n);
-            if broken {
+            broke = out.f_n > b.rn * share || fs > self.shear.limit(b.rt * share, out.f_n);
+            if broke {
                 st.bonded &= !bit;
                 out = self.normal(b, f, e, false, st.gap_m);
             }
         }
+        let mut slip_work = 0.0;
         if st.bonded & bit == 0 {
             let limit = self.spec.friction * (-out.f_n).max(0.0);
             let fs = kt * a * us.norm();
             if fs > limit {
-                us *= if fs > 0.0 { limit / fs } else { 0.0 };
+                let keep = limit / fs;
+                slip_work = if limit > 0.0 {
+                    limit * (1.0 - keep) * us.norm()
+                } else {
+                    shear_energy(&us_old)
+                };
+                us *= keep;
             }
         }
         st.shear[e] = us;
         out.f_s = us * (kt * a);
         out.energy += shear_energy(&us);
-        (out, trial - out.energy)
+        let dissipated = if broke { trial - out.energy } else { slip_work };
+        (out, dissipated)
     }
 
     /// The interface after this step (None: it is released).
@@ -370,8 +391,9 @@ impl<S: ShearStrength> FlatJoint<S> {
         for e in 0..self.n() {
             let c = frame.to_3d(self.scaled(b, &frame, e).3);
             let old = st.shear[e] + spin.cross(&st.shear[e]) * dt;
-            let us = old - frame.n * frame.n.dot(&old) + slip + frame.n.cross(&c) * twist;
-            let (out, dropped) = self.sector_step(b, &frame, e, &mut next, us);
+            let old = old - frame.n * frame.n.dot(&old);
+            let dus = slip + frame.n.cross(&c) * twist;
+            let (out, dropped) = self.sector_step(b, &frame, e, &mut next, old, dus);
             next.dissipated_j += dropped;
             t.f_n += out.f_n;
             t.f_s += out.f_s;

@@ -9,6 +9,8 @@
 //! with comma-separated lists (defaults 1,1.2,1.4,1.6 0.5,0.3 30,45 0.15
 //! parallel 2; LAW `elastic_brittle` for the seed's law with the same shear
 //! rule; C/σ_c a list of cohesion ratios, the stage's is 2).
+//! LAW `flat_joint` takes five more lists: sectors N, bonded fraction φ_B,
+//! gapped fraction φ_G, gap / min radius, friction μ (defaults 4 1 0 0 0.5).
 use rockcut_engine::calibrate::{ratio_scan, ScanPoint};
 
 fn list(arg: Option<&String>, default: &str) -> Vec<f64> {
@@ -31,36 +33,28 @@ fn main() {
     let law = match args.get(6).map(String::as_str) {
         None | Some("parallel") => rockcut_proto::BondLaw::Parallel,
         Some("elastic_brittle") => rockcut_proto::BondLaw::ElasticBrittle,
-        Some(x) => panic!("LAW: parallel or elastic_brittle, not {x}"),
+        Some("flat_joint") => rockcut_proto::BondLaw::FlatJoint,
+        Some(x) => panic!("LAW: parallel, elastic_brittle or flat_joint, not {x}"),
     };
     let cohesions = list(args.get(7), "2");
-    let mut points = Vec::new();
-    for &range_factor in &ranges {
-        for &radius_factor in &lambdas {
-            for &friction_angle_deg in &phis {
-                for &cohesion_ratio in &cohesions {
-                    points.push(ScanPoint {
-                        law,
-                        range_factor,
-                        radius_factor,
-                        friction_angle_deg,
-                        cohesion_ratio,
-                    });
-                }
-            }
-        }
-    }
+    let points = points(&args, law, [&ranges, &lambdas, &phis, &cohesions]);
     println!(
-        "| range | λ | φ_b | c/σ_c | bonds/sphere | E GPa | ν | UCS MPa | σt MPa | UCS/σt | E/E_bond | wall s |"
+        "| range | λ | φ_b | c/σ_c | N | φ_B | φ_G | gap/r | μ | bonds/sphere | E GPa | ν | UCS MPa | σt MPa | UCS/σt | E/E_bond | wall s |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     ratio_scan(&input, &points, alpha, &mut |r| {
+        let f = &r.point.flat_joint;
         println!(
-            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.3} | {:.1} | {:.2} | {:.1} | {:.3} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.3} | {:.1} | {:.2} | {:.1} | {:.3} | {:.0} |",
             r.point.range_factor,
             r.point.radius_factor,
             r.point.friction_angle_deg,
             r.point.cohesion_ratio,
+            f.elements,
+            f.bonded_fraction,
+            f.gapped_fraction,
+            f.gap_ratio,
+            f.friction,
             r.coordination,
             r.young_modulus_pa / 1e9,
             r.poisson_ratio,
@@ -72,4 +66,55 @@ fn main() {
         )
     })
     .expect("scan");
+}
+
+/// Every combination of the lists (flat-joint lists from arguments 8–12).
+fn points(
+    args: &[String],
+    law: rockcut_proto::BondLaw,
+    [ranges, lambdas, phis, cohesions]: [&Vec<f64>; 4],
+) -> Vec<ScanPoint> {
+    let sectors = list(args.get(8), "4");
+    let bonded = list(args.get(9), "1");
+    let gapped = list(args.get(10), "0");
+    let gaps = list(args.get(11), "0");
+    let frictions = list(args.get(12), "0.5");
+    let mut flat = Vec::new();
+    for &n in &sectors {
+        for &bonded_fraction in &bonded {
+            for &gapped_fraction in &gapped {
+                for &gap_ratio in &gaps {
+                    for &friction in &frictions {
+                        flat.push(rockcut_proto::FlatJointSpec {
+                            elements: n as u32,
+                            bonded_fraction,
+                            gapped_fraction,
+                            gap_ratio,
+                            friction,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    let mut points = Vec::new();
+    for &range_factor in ranges {
+        for &radius_factor in lambdas {
+            for &friction_angle_deg in phis {
+                for &cohesion_ratio in cohesions {
+                    for &flat_joint in &flat {
+                        points.push(ScanPoint {
+                            law,
+                            range_factor,
+                            radius_factor,
+                            friction_angle_deg,
+                            cohesion_ratio,
+                            flat_joint,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    points
 }

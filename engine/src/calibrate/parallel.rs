@@ -455,6 +455,9 @@ pub struct ScanPoint {
     pub friction_angle_deg: f64,
     /// Cohesion / tensile strength c/σ_c (the calibration's stage 1: [`COHESION_RATIO_MAX`]).
     pub cohesion_ratio: f64,
+    /// The flat joint's sectors and interface kinds (law `flat_joint` only).
+    #[serde(default)]
+    pub flat_joint: FlatJointSpec,
 }
 
 /// What one UCS + Brazilian pair of [`ratio_scan`] measured.
@@ -509,6 +512,7 @@ pub fn ratio_scan(
             range: p.range_factor,
             phi: p.friction_angle_deg,
             law: p.law,
+            flat_joint: p.flat_joint,
             ..guess.at(t, p.radius_factor, alpha, p.cohesion_ratio)
         };
         let x = strength_tests(&mut lab, &m)?;

@@ -74,6 +74,8 @@ struct Micro {
     /// Bond friction angle φ_b, degrees.
     phi: f64,
     law: BondLaw,
+    /// The flat joint's sectors and unbonded interfaces (other laws ignore it).
+    flat_joint: FlatJointSpec,
 }
 
 impl Micro {
@@ -88,6 +90,7 @@ impl Micro {
             law: self.law,
             friction_angle_deg: self.phi,
             range_factor: self.range,
+            flat_joint: self.flat_joint,
         }
     }
 }
@@ -158,6 +161,7 @@ impl Guess {
             range: 1.0,
             phi: FRICTION_ANGLE_DEG,
             law: BondLaw::Parallel,
+            flat_joint: FlatJointSpec::default(),
         }
     }
 
@@ -451,6 +455,9 @@ pub struct ScanPoint {
     pub friction_angle_deg: f64,
     /// Cohesion / tensile strength c/σ_c (the calibration's stage 1: [`COHESION_RATIO_MAX`]).
     pub cohesion_ratio: f64,
+    /// The flat joint's sectors and interface kinds (law `flat_joint` only).
+    #[serde(default)]
+    pub flat_joint: FlatJointSpec,
 }
 
 /// What one UCS + Brazilian pair of [`ratio_scan`] measured.
@@ -505,6 +512,7 @@ pub fn ratio_scan(
             range: p.range_factor,
             phi: p.friction_angle_deg,
             law: p.law,
+            flat_joint: p.flat_joint,
             ..guess.at(t, p.radius_factor, alpha, p.cohesion_ratio)
         };
         let x = strength_tests(&mut lab, &m)?;

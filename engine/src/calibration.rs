@@ -55,6 +55,8 @@ impl CalibrationInput {
             radius_max_m: self.radius_max_m,
             model: RockModel::Macro(self.target.clone()),
             joints: Vec::new(),
+            materials: Vec::new(),
+            layers: Vec::new(),
         }
     }
 }

@@ -6,6 +6,7 @@
 use crate::adjacency::{Adjacency, PairSlot};
 use crate::bonds::Bonds;
 use crate::contact_law::{ContactGeometry, ContactLaw};
+use crate::materials::PairLaws;
 use crate::particles::{Particles, Vec3};
 use rayon::prelude::*;
 
@@ -20,7 +21,10 @@ pub struct ContactChunkSums {
 
 #[derive(Clone, Debug)]
 pub struct Contacts {
+    /// The rock's law (material 0 with itself); every pair's when `mixing` is None.
     pub law: ContactLaw,
+    /// Several materials: the law of each pair of materials.
+    pub mixing: Option<PairLaws>,
     pub pairs: Vec<(u32, u32)>,
     /// Tangential force on the pair's first particle, N.
     pub ft: Vec<Vec3>,
@@ -34,6 +38,7 @@ impl Contacts {
     pub fn new(law: ContactLaw) -> Contacts {
         Contacts {
             law,
+            mixing: None,
             pairs: Vec::new(),
             ft: Vec::new(),
             slots: Vec::new(),
@@ -92,6 +97,21 @@ impl Contacts {
         self.adjacency_stale = !pairs.is_empty() || self.adjacency_stale;
     }
 
+    /// With several materials: the law between the materials of particles i and j.
+    pub fn with_mixing(mut self, mixing: Option<PairLaws>) -> Contacts {
+        self.mixing = mixing;
+        self
+    }
+
+    /// The law between particles i and j.
+    #[inline]
+    pub fn law_between(&self, p: &Particles, i: usize, j: usize) -> &ContactLaw {
+        match &self.mixing {
+            None => &self.law,
+            Some(m) => m.between(p.material[i], p.material[j]),
+        }
+    }
+
     /// Evaluate every listed pair into its slot. Returns the chunk sums, added in order.
     pub fn compute(&mut self, p: &Particles, dt: f64) -> ContactChunkSums {
         let m = self.pairs.len();
@@ -102,7 +122,34 @@ impl Contacts {
                 .resize(m.div_ceil(CHUNK), ContactChunkSums::default());
             self.adjacency_stale = false;
         }
-        let law = self.law;
+        // The loop is monomorphic in the lookup: one material never looks up.
+        match self.mixing.take() {
+            None => {
+                let law = self.law;
+                self.evaluate(p, dt, |_, _| law);
+            }
+            Some(mixing) => {
+                let (ma, table) = (&p.material, &mixing);
+                self.evaluate(p, dt, |i, j| *table.between(ma[i], ma[j]));
+                self.mixing = Some(mixing);
+            }
+        }
+        let mut total = ContactChunkSums::default();
+        for s in &self.sums {
+            total.strain_j += s.strain_j;
+            total.friction_j += s.friction_j;
+            total.damping_j += s.damping_j;
+        }
+        total
+    }
+
+    /// Every pair's law into its slot and the chunk sums, `law_of(i, j)` its constants.
+    fn evaluate(
+        &mut self,
+        p: &Particles,
+        dt: f64,
+        law_of: impl Fn(usize, usize) -> ContactLaw + Sync,
+    ) {
         let pairs = &self.pairs;
         self.slots
             .par_chunks_mut(CHUNK)
@@ -115,6 +162,7 @@ impl Contacts {
                 for k in 0..slots.len() {
                     let (i, j) = pairs[c * CHUNK + k];
                     let (i, j) = (i as usize, j as usize);
+                    let law = law_of(i, j);
                     let d = p.pos[j] - p.pos[i];
                     let (ri, rj) = (p.radius[i], p.radius[j]);
                     let dist2 = d.norm_squared();
@@ -149,13 +197,6 @@ impl Contacts {
                 }
                 *chunk_out = local;
             });
-        let mut total = ContactChunkSums::default();
-        for s in &self.sums {
-            total.strain_j += s.strain_j;
-            total.friction_j += s.friction_j;
-            total.damping_j += s.damping_j;
-        }
-        total
     }
 
     /// Sum of this particle's contact contributions, in ascending list order.
@@ -175,9 +216,8 @@ impl Contacts {
             let reach = p.radius[a] + p.radius[b];
             let overlap = reach - (p.pos[b] - p.pos[a]).norm();
             if overlap > 0.0 {
-                held +=
-                    self.law
-                        .stored_energy(overlap, p.radius[a] * p.radius[b] / reach, &self.ft[k]);
+                let law = self.law_between(p, a, b);
+                held += law.stored_energy(overlap, p.radius[a] * p.radius[b] / reach, &self.ft[k]);
             }
             self.ft[k] = Vec3::zeros();
         }

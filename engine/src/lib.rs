@@ -39,6 +39,7 @@ pub mod error;
 pub mod fem;
 pub mod geometry;
 pub mod integrate;
+pub mod materials;
 pub mod mesh;
 pub mod neighbors;
 pub mod observer;

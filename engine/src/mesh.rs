@@ -308,6 +308,27 @@ impl TriMesh {
         })
     }
 
+    /// Flat square wall of side 2 `half` through the origin, perpendicular to
+    /// `normal` (non-zero; its triangles face that way): two triangles, open.
+    pub fn square(normal: Vector3<f64>, half: f64) -> Result<TriMesh, MeshError> {
+        check(&[pos("half", half)])?;
+        let Some(n) = normal.try_normalize(1e-300) else {
+            return Err(invalid("normal", "must be a non-zero direction".into()));
+        };
+        // Any unit vector not along n gives the square's in-plane axes.
+        let helper = if n.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let u = n.cross(&helper).normalize() * half;
+        let v = n.cross(&u);
+        Ok(TriMesh {
+            vertices: vec![-u - v, u - v, u + v, -u + v],
+            triangles: vec![[0, 1, 2], [0, 2, 3]],
+        })
+    }
+
     /// Closed cylinder of `radius` about local z from z = 0 to z = `length`, as a prism
     /// on a regular `segments`-gon inscribed in the circle.
     pub fn cylinder(radius: f64, length: f64, segments: u32) -> Result<TriMesh, MeshError> {

@@ -124,6 +124,10 @@ fn tool_mesh(shape: &ToolShape, field: &str) -> Result<TriMesh, EngineError> {
             height_m,
             segments,
         } => TriMesh::cone(*half_angle_rad, *height_m, *segments).map_err(err),
+        ToolShape::Plane {
+            normal,
+            half_extent_m,
+        } => TriMesh::square(v3(normal), *half_extent_m).map_err(err),
         ToolShape::Stl { data_base64, scale } => {
             use base64::Engine;
             let bytes = base64::engine::general_purpose::STANDARD
@@ -222,9 +226,11 @@ pub fn build_generic(
     };
     let centers: Vec<Vec3> = order.iter().map(|&i| packing.centers[i as usize]).collect();
     let radii: Vec<f64> = order.iter().map(|&i| packing.radii[i as usize]).collect();
+    let materials = materials_of(g, &centers, &order);
+    let densities = crate::materials::densities(rock);
     let mut particles = Particles::default();
-    for (c, r) in centers.iter().zip(&radii) {
-        particles.push(*c, *r, 0, rock.density_kg_m3);
+    for ((c, r), &m) in centers.iter().zip(&radii).zip(&materials) {
+        particles.push(*c, *r, m, densities[m as usize]);
     }
     let r_mean = radii.iter().sum::<f64>() / radii.len().max(1) as f64;
     let mut info = SceneInfo {
@@ -234,13 +240,12 @@ pub fn build_generic(
         ..Default::default()
     };
 
-    let bonds = bonds_of(g, &centers, &radii, r_mean);
+    let bonds = bonds_of(g, &centers, &radii, &materials, r_mean);
     info.bonds = bonds.as_ref().map_or(0, |b| b.len());
     info.mean_coordination = crate::packing::mean_coordination(&centers, &radii, 0.1 * r_mean);
-    let contacts = rock
-        .contact
-        .as_ref()
-        .map(|c| Contacts::new(rock_contact_law(c)));
+    let contacts = rock.contact.as_ref().map(|c| {
+        Contacts::new(rock_contact_law(c)).with_mixing(crate::materials::PairLaws::of(rock))
+    });
 
     fix_faces(&mut particles, &g.fixed_faces, &region, rock.radius_max_m);
     if let Some(list) = listed {
@@ -259,11 +264,15 @@ pub fn build_generic(
         )?);
     }
 
+    hertz_tools_need_one_material(g)?;
     let tool_laws: Vec<ContactLaw> = tools.iter().map(|t| t.law).collect();
+    let contact_bound = contacts
+        .as_ref()
+        .map(|c| c.mixing.as_ref().map_or(c.law, |m| m.envelope()));
     let crit = critical_step(
         &particles,
         bonds.as_ref(),
-        contacts.as_ref().map(|c| &c.law),
+        contact_bound.as_ref(),
         &tool_laws,
     );
     // dt is decided once the whole scene is assembled (`build`): NaN until then.
@@ -314,9 +323,45 @@ fn packing_of(
     Ok(packing)
 }
 
+/// Each particle's material: listed, or by layer (in the particles' `order`).
+fn materials_of(g: &GenericScene, centers: &[Vec3], order: &[u32]) -> Vec<u16> {
+    if let Some(list) = g.particles.as_deref() {
+        return order.iter().map(|&i| list[i as usize].material).collect();
+    }
+    match crate::materials::Layers::of(&g.rock) {
+        Some(layers) => centers.iter().map(|c| layers.material_at(c)).collect(),
+        None => vec![0; centers.len()],
+    }
+}
+
+/// A Hertz tool's stiffness is from the rock's E and ν: one material only.
+fn hertz_tools_need_one_material(g: &GenericScene) -> Result<(), EngineError> {
+    if g.rock.materials.is_empty() {
+        return Ok(());
+    }
+    match g
+        .tools
+        .iter()
+        .position(|t| t.contact.model == ContactModel::HertzMindlin)
+    {
+        Some(k) => Err(EngineError::invalid(
+            format!("scene.tools[{k}].contact.model"),
+            "hertz_mindlin tool contact takes the rock's E and ν: not available with rock.materials (use linear)",
+        )),
+        None => Ok(()),
+    }
+}
+
 /// The rock's bonds (listed pairs or the pairing rule), with their law and joints.
-fn bonds_of(g: &GenericScene, centers: &[Vec3], radii: &[f64], r_mean: f64) -> Option<Bonds> {
+fn bonds_of(
+    g: &GenericScene,
+    centers: &[Vec3],
+    radii: &[f64],
+    materials: &[u16],
+    r_mean: f64,
+) -> Option<Bonds> {
     let rock = &g.rock;
+    let per_material = crate::materials::bond_materials(rock)?;
     rock.bond.as_ref().map(|b| {
         let pairs = match &g.bonds {
             Some(listed) => listed.iter().map(|&[i, j]| (i.min(j), i.max(j))).collect(),
@@ -328,14 +373,21 @@ fn bonds_of(g: &GenericScene, centers: &[Vec3], radii: &[f64], r_mean: f64) -> O
                 let (ri, rj) = (radii[i as usize], radii[j as usize]);
                 let rb = b.radius_factor * ri.min(rj);
                 let area = std::f64::consts::PI * rb * rb;
-                let kn = b.modulus_pa * area / (ri + rj);
+                let (mi, mj) = (materials[i as usize], materials[j as usize]);
+                let (kn, rn, rt) = crate::materials::bond_constants(
+                    &per_material[mi as usize],
+                    &per_material[mj as usize],
+                    ri,
+                    rj,
+                    area,
+                );
                 BondParams {
                     i,
                     j,
                     kn,
                     kt: b.shear_stiffness_ratio * kn,
-                    rn: b.tensile_strength_pa * area,
-                    rt: b.shear_strength_pa * area,
+                    rn,
+                    rt,
                     d0: (centers[j as usize] - centers[i as usize]).norm(),
                 }
             })
@@ -403,13 +455,22 @@ fn settings_of(
 ) -> Settings {
     let rock = &g.rock;
     let (lo, hi) = region.bounds();
+    let further = rock.materials.iter().flat_map(|m| {
+        let bond = m.bond.as_ref().map(|b| b.modulus_pa);
+        bond.into_iter()
+            .chain(m.contact.as_ref().map(|c| c.young_modulus_pa))
+    });
     let e_max = rock
         .bond
         .as_ref()
         .map(|b| b.modulus_pa)
         .into_iter()
         .chain(rock.contact.as_ref().map(|c| c.young_modulus_pa))
+        .chain(further)
         .fold(0.0, f64::max);
+    let rho_min = crate::materials::densities(rock)
+        .into_iter()
+        .fold(f64::INFINITY, f64::min);
     let domain = match &g.domain {
         Some(d) => (v3(&d.min_m), v3(&d.max_m)),
         None => {
@@ -424,7 +485,7 @@ fn settings_of(
         skin,
         energy_interval: scenario.run.energy_interval_steps,
         energy_error_limit: scenario.run.energy_error_limit,
-        max_speed: (e_max / rock.density_kg_m3).sqrt().max(1.0),
+        max_speed: (e_max / rho_min).sqrt().max(1.0),
         domain: Some(domain),
     }
 }

@@ -119,7 +119,8 @@ pub fn bond_forces(
             let overlap = reach - (p.pos[j] - p.pos[i]).norm();
             if overlap > 0.0 {
                 let r_eff = p.radius[i] * p.radius[j] / reach;
-                out.flows.break_released_j -= c.law.stored_energy(overlap, r_eff, &Vec3::zeros());
+                let law = c.law_between(p, i, j);
+                out.flows.break_released_j -= law.stored_energy(overlap, r_eff, &Vec3::zeros());
             }
         }
         c.add_pairs(&pairs);

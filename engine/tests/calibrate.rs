@@ -15,6 +15,8 @@ fn granite(target: MacroProperties) -> RockMaterial {
         radius_max_m: 1.5e-3,
         model: RockModel::Macro(target),
         joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
     }
 }
 

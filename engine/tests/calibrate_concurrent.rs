@@ -12,6 +12,8 @@ fn rock(target: &MacroProperties) -> RockMaterial {
         radius_max_m: 1.5e-3,
         model: RockModel::Macro(target.clone()),
         joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
     }
 }
 

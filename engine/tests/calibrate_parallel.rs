@@ -14,6 +14,8 @@ fn rock(target: MacroProperties) -> RockMaterial {
         radius_max_m: 1.5e-3,
         model: RockModel::Macro(target),
         joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
     }
 }
 

@@ -51,6 +51,8 @@ fn a_calibration_stops_when_cancelled() {
             law: None,
         }),
         joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
     };
     let input = CalibrationInput::of(&rock).unwrap();
     let calls = Cell::new(0);

@@ -40,6 +40,8 @@ pub fn bonded_block(n: usize, strength_pa: f64, v0: f64) -> Scenario {
                     shear_stiffness_ratio: 0.3,
                 }),
                 joints: Vec::new(),
+                materials: Vec::new(),
+                layers: Vec::new(),
             },
             tools: vec![],
             fixed_faces: vec![],

@@ -46,6 +46,8 @@ fn scb_scenario(law: BondLaw) -> Scenario {
                     },
                 },
                 joints: Vec::new(),
+                materials: Vec::new(),
+                layers: Vec::new(),
             },
             radius_m: r,
             thickness_m: 0.4 * r,

@@ -57,6 +57,8 @@ fn worn_cut(force_interval_s: f64) -> Scenario {
                 radius_max_m: 0.003,
                 model: micro(1e11, 4e7),
                 joints: Vec::new(),
+                materials: Vec::new(),
+                layers: Vec::new(),
             },
             block_m: [0.06, 0.03, 0.02],
             cutter: DiscCutterSpec {
@@ -170,6 +172,8 @@ fn ucs() -> Scenario {
                 radius_max_m: 1.5e-3,
                 model: micro(e, 5e7),
                 joints: Vec::new(),
+                materials: Vec::new(),
+                layers: Vec::new(),
             },
             specimen_radius_m: r,
             specimen_height_m: 2.0 * r,

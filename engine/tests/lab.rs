@@ -38,6 +38,8 @@ fn rock(e: f64, alpha: f64, strength: f64) -> RockMaterial {
             },
         },
         joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
     }
 }
 

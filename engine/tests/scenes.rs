@@ -36,6 +36,8 @@ fn rock(r: f64) -> RockMaterial {
         radius_max_m: 1.5 * r,
         model: micro(),
         joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
     }
 }
 

@@ -174,7 +174,7 @@ pub struct ParticleSpec {
     /// Centre, m.
     pub position_m: [f64; 3],
     pub radius_m: f64,
-    /// Material index; 0 (the scene's `rock`) is the only one a scene has.
+    /// Material index: 0 the scene's `rock`, k the entry k − 1 of `rock.materials`.
     #[serde(default)]
     pub material: u16,
     /// Initial velocity, m/s, and spin, rad/s.
@@ -244,6 +244,93 @@ pub struct RockSpec {
     /// Joint sets: bonds crossing a joint plane follow the joint's smooth-joint law.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub joints: Vec<JointSet>,
+    /// Further materials besides the rock itself (see [`MaterialSpec`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub materials: Vec<MaterialSpec>,
+    /// Regions of the rock made of another material (see [`LayerSpec`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub layers: Vec<LayerSpec>,
+}
+
+/// Name of material 0, the rock's own properties (`density_kg_m3`, `bond`, `contact`).
+pub const ROCK_MATERIAL: &str = "rock";
+
+/// A further material of the rock. Material 0 is the rock itself (named
+/// `"rock"`); `materials[k]` is material k + 1 (the index listed particles'
+/// `material` and snapshots' `material` channel use). A material states the
+/// properties that differ between rock types; the law, the pairing rule, the
+/// stiffness ratios and the contact model stay the rock's. Between two
+/// materials (docs/materials.md): contact moduli are the harmonic means of the
+/// two (Hertz's 1/E* rule; for the linear law and equal radii, the two
+/// particles' springs in series, as PFC and LAMMPS do), friction and
+/// restitution the smaller; a bond's stiffness is the two halves in series and
+/// its strengths the smaller.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct MaterialSpec {
+    /// Unique name (1 to 64 characters, not `"rock"`), as `layers[].material` names it.
+    pub name: String,
+    pub density_kg_m3: f64,
+    /// Bond micro-parameters; required when the rock has `bond`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bond: Option<MaterialBond>,
+    /// Contact properties; required when the rock has `contact`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub contact: Option<MaterialContact>,
+}
+
+/// A material's bond micro-parameters (the meaning of [`BondSpec`]'s fields of the same name).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct MaterialBond {
+    pub modulus_pa: f64,
+    pub tensile_strength_pa: f64,
+    pub shear_strength_pa: f64,
+}
+
+/// A material's contact properties (the meaning of [`ContactSpec`]'s fields of the same name).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct MaterialContact {
+    pub young_modulus_pa: f64,
+    /// Default: the rock's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub poisson_ratio: Option<f64>,
+    pub friction: f64,
+    /// Default: the rock's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restitution: Option<f64>,
+}
+
+/// A bed of another material: the packed particles whose centre x lies in the
+/// slab `from_m` ≤ n·x < `to_m` (n: `normal` made unit; an absent bound is
+/// open) are of `material`; particles in no layer are the rock (material 0).
+/// E.g. `{"material": "shale", "from_m": 0.02}` makes everything above z = 2 cm
+/// shale. Layers must not overlap: all share one normal (bedding is parallel;
+/// slabs of two directions always cross) and their ranges are disjoint.
+/// A scene that lists its `particles` gives each its `material` instead.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct LayerSpec {
+    /// A name of `materials`, or `"rock"`.
+    pub material: String,
+    /// Normal of the bedding planes (non-zero; default +z, up).
+    #[serde(default = "up")]
+    pub normal: [f64; 3],
+    /// Lower bound of n·x, m; absent: −∞.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub from_m: Option<f64>,
+    /// Upper bound of n·x, m (exclusive); absent: +∞.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to_m: Option<f64>,
+}
+
+fn up() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
 }
 
 /// A set of parallel joint planes through the rock (Mas Ivars et al. 2011).
@@ -411,6 +498,15 @@ pub enum ToolShape {
         height_m: f64,
         #[serde(default = "default_segments")]
         segments: u32,
+    },
+    /// A flat wall: the square of side 2 `half_extent_m` through the tool
+    /// origin, perpendicular to `normal` (tool frame, non-zero), which points
+    /// to the side whose particles it pushes. Within the square it acts as the
+    /// half-space behind it (a particle whose centre went behind it is pushed
+    /// back out through it).
+    Plane {
+        normal: [f64; 3],
+        half_extent_m: f64,
     },
     /// Binary or ASCII STL, base64-encoded, coordinates multiplied by `scale` to get metres.
     Stl {

@@ -1,6 +1,8 @@
 //! The paper's scenes and the virtual laboratory tests, as named scenario kinds.
 //! Each is built by the engine from the generic parts (packing, bonds, tools).
-use crate::scenario::{BondLaw, BondSpec, ContactSpec, DampingSpec, JointSet, ToolContactSpec};
+use crate::scenario::{
+    BondLaw, BondSpec, ContactSpec, DampingSpec, JointSet, LayerSpec, MaterialSpec, ToolContactSpec,
+};
 use serde::{Deserialize, Serialize};
 
 /// The rock of a named scene: sizes, density, and its micro-parameters, given
@@ -17,6 +19,12 @@ pub struct RockMaterial {
     /// is of the intact rock.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub joints: Vec<JointSet>,
+    /// Further materials (see [`MaterialSpec`]); the calibration, if any, is of material 0.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub materials: Vec<MaterialSpec>,
+    /// Beds of those materials (see [`LayerSpec`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub layers: Vec<LayerSpec>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

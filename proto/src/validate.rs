@@ -4,7 +4,10 @@ use crate::error::FieldError;
 use crate::scenario::*;
 use crate::scenes::*;
 
+mod materials;
 mod plane;
+use materials::{materials_ok, RockHas};
+pub use materials::{unit_normal, MAX_LAYERS, MAX_MATERIALS};
 use plane::plane_ok;
 
 /// Largest supported r_max / r_min (the neighbour search is verified up to this).
@@ -327,6 +330,12 @@ impl GenericScene {
         if list.is_empty() {
             return Err(FieldError::new(format!("{p}.particles"), "is empty"));
         }
+        if !self.rock.layers.is_empty() {
+            return Err(FieldError::new(
+                format!("{p}.rock.layers"),
+                "is for packed rock: listed particles give each its `material`",
+            ));
+        }
         bounded_list(&format!("{p}.particles"), list.len(), MAX_LISTED_PARTICLES)?;
         let (mut r_min, mut r_max) = (f64::INFINITY, 0.0f64);
         for (k, q) in list.iter().enumerate() {
@@ -335,10 +344,13 @@ impl GenericScene {
             positive(&format!("{at}.radius_m"), q.radius_m)?;
             vec3(&format!("{at}.velocity_m_s"), &q.velocity_m_s)?;
             vec3(&format!("{at}.spin_rad_s"), &q.spin_rad_s)?;
-            if q.material != 0 {
+            if q.material as usize > self.rock.materials.len() {
                 return Err(FieldError::new(
                     format!("{at}.material"),
-                    "must be 0: a scene has one material (scene.rock)",
+                    format!(
+                        "must be at most {}: 0 is scene.rock, k is rock.materials[k - 1]",
+                        self.rock.materials.len()
+                    ),
                 ));
             }
             (r_min, r_max) = (r_min.min(q.radius_m), r_max.max(q.radius_m));
@@ -400,7 +412,12 @@ impl RockSpec {
         if let Some(c) = &self.contact {
             contact_ok(&format!("{p}.contact"), c)?;
         }
-        joints_ok(p, &self.joints)
+        joints_ok(p, &self.joints)?;
+        let has = RockHas {
+            bond: self.bond.is_some(),
+            contact: self.contact.is_some(),
+        };
+        materials_ok(p, &self.materials, &self.layers, has)
     }
 }
 
@@ -506,6 +523,13 @@ impl ToolSpec {
                 in_range(&format!("{s}.half_angle_rad"), *half_angle_rad, 0.01, 1.55)?;
                 positive(&format!("{s}.height_m"), *height_m)?;
                 segments_ok(&format!("{s}.segments"), *segments)?;
+            }
+            ToolShape::Plane {
+                normal,
+                half_extent_m,
+            } => {
+                unit_axis(&format!("{s}.normal"), normal)?;
+                positive(&format!("{s}.half_extent_m"), *half_extent_m)?;
             }
             ToolShape::Stl { data_base64, scale } => {
                 if data_base64.is_empty() {
@@ -659,6 +683,11 @@ impl RockMaterial {
         positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
         radii_ok(p, self.radius_min_m, self.radius_max_m)?;
         joints_ok(p, &self.joints)?;
+        let has = RockHas {
+            bond: true,
+            contact: true,
+        };
+        materials_ok(p, &self.materials, &self.layers, has)?;
         match &self.model {
             RockModel::Micro { bond, contact } => {
                 bond_ok(&format!("{p}.model.bond"), bond)?;
@@ -854,6 +883,12 @@ fn hybrid_ok(
         return Err(FieldError::new(
             format!("{p}.hybrid"),
             "is only read when model is \"hybrid\"",
+        ));
+    }
+    if !rock.materials.is_empty() || !rock.layers.is_empty() {
+        return Err(FieldError::new(
+            format!("{p}.rock.materials"),
+            "a hybrid model's finite elements have one material: use model \"dem\"",
         ));
     }
     let q = format!("{p}.hybrid");

@@ -57,6 +57,8 @@ pub fn bonded_block_scenario(n: usize) -> Scenario {
                     shear_stiffness_ratio: 2.0 / 7.0,
                 }),
                 joints: Vec::new(),
+                materials: Vec::new(),
+                layers: Vec::new(),
             },
             tools: vec![],
             fixed_faces: vec![],

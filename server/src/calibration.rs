@@ -229,6 +229,8 @@ mod tests {
             radius_max_m: 0.003,
             model: RockModel::Macro(MacroProperties::default()),
             joints: Vec::new(),
+            materials: Vec::new(),
+            layers: Vec::new(),
         })
         .unwrap()
     }

@@ -219,6 +219,7 @@ pub fn estimated_fe_elements(s: &Scenario) -> Option<(f64, String)> {
 fn shape_triangles(shape: &ToolShape) -> f64 {
     match shape {
         ToolShape::Box { .. } => 12.0,
+        ToolShape::Plane { .. } => 2.0,
         ToolShape::Cylinder { segments, .. }
         | ToolShape::Cone { segments, .. }
         | ToolShape::DiscCutter { segments, .. } => 8.0 * *segments as f64,

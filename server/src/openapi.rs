@@ -627,6 +627,10 @@ mod tests {
                 height_m: 1.0,
                 segments: 8,
             },
+            ToolShape::Plane {
+                normal: [0.0, 0.0, 1.0],
+                half_extent_m: 1.0,
+            },
             ToolShape::Stl {
                 data_base64: "AA==".into(),
                 scale: 1.0,

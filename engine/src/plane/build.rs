@@ -164,6 +164,8 @@ fn linear(
         bond: Some(bond.clone()),
         contact: Some(contact.clone()),
         joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
     };
     let (r, p) = (s.cutter.radius_m, s.penetration_m);
     let half_chord = (2.0 * r * p - p * p).sqrt();
@@ -284,7 +286,9 @@ pub fn tool_of(spec: &ToolSpec, thickness: f64) -> PlaneTool {
             radius_m, segments, ..
         } => (circle(*radius_m, *segments), true),
         // Refused by validation (`Scenario::validate`).
-        ToolShape::Cone { .. } | ToolShape::Stl { .. } => (rectangle(0.0, 0.0), true),
+        ToolShape::Cone { .. } | ToolShape::Stl { .. } | ToolShape::Plane { .. } => {
+            (rectangle(0.0, 0.0), true)
+        }
     };
     let c = &spec.contact;
     let law = ContactLaw {

@@ -75,6 +75,8 @@ pub fn rock_spec(
         bond: Some(bond),
         contact: Some(contact),
         joints: rock.joints.clone(),
+        materials: rock.materials.clone(),
+        layers: rock.layers.clone(),
     })
 }
 

@@ -104,6 +104,8 @@ fn plane_generic_ok(p: &str, g: &GenericScene) -> Check {
         ("particles", g.particles.is_some(), "a listed particle set"),
         ("bonds", g.bonds.is_some(), "listed bonds"),
         ("rock.joints", !g.rock.joints.is_empty(), "joint sets"),
+        ("rock.materials", !g.rock.materials.is_empty(), "materials"),
+        ("rock.layers", !g.rock.layers.is_empty(), "layers"),
     ];
     for (field, given, what) in unsupported {
         if given {
@@ -112,8 +114,11 @@ fn plane_generic_ok(p: &str, g: &GenericScene) -> Check {
     }
     for (k, t) in g.tools.iter().enumerate() {
         let q = format!("{p}.tools[{k}]");
-        if matches!(t.shape, ToolShape::Stl { .. } | ToolShape::Cone { .. }) {
-            return not_in_2d(format!("{q}.shape.shape"), "an stl or cone tool");
+        if matches!(
+            t.shape,
+            ToolShape::Stl { .. } | ToolShape::Cone { .. } | ToolShape::Plane { .. }
+        ) {
+            return not_in_2d(format!("{q}.shape.shape"), "an stl, cone or plane tool");
         }
         in_plane(format!("{q}.velocity_m_s"), &t.velocity_m_s)?;
         about_y(format!("{q}.rotation_rad"), &t.rotation_rad)?;
@@ -152,6 +157,8 @@ fn plane_linear_ok(p: &str, s: &LinearCuttingScene) -> Check {
         ("absorbing_sides", s.absorbing_sides, "absorbing sides"),
         ("hybrid", s.hybrid.is_some(), "the hybrid model"),
         ("rock.joints", !s.rock.joints.is_empty(), "joint sets"),
+        ("rock.materials", !s.rock.materials.is_empty(), "materials"),
+        ("rock.layers", !s.rock.layers.is_empty(), "layers"),
         (
             "cutter.rolling",
             s.cutter.rolling.is_some(),

@@ -214,3 +214,40 @@ impl PairLaws {
         e
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact_law::damping_for_restitution;
+    use rockcut_proto::ContactModel;
+
+    fn spec(model: ContactModel, e: f64, nu: f64, mu: f64, rest: f64) -> ContactSpec {
+        ContactSpec {
+            model,
+            young_modulus_pa: e,
+            poisson_ratio: nu,
+            friction: mu,
+            restitution: rest,
+            shear_stiffness_ratio: 0.25,
+        }
+    }
+
+    #[test]
+    fn hertz_mixing_is_the_one_over_e_star_rule() {
+        let (e1, nu1, e2, nu2) = (70e9, 0.3, 200e9, 0.2);
+        let a = rock_contact_law(&spec(ContactModel::HertzMindlin, e1, nu1, 0.5, 0.9));
+        let b = rock_contact_law(&spec(ContactModel::HertzMindlin, e2, nu2, 0.2, 0.4));
+        let m = mixed_law(&a, &b);
+        let e_star = 1.0 / ((1.0 - nu1 * nu1) / e1 + (1.0 - nu2 * nu2) / e2);
+        let g = |e: f64, nu: f64| e / (2.0 * (1.0 + nu));
+        let g_star = 1.0 / ((2.0 - nu1) / g(e1, nu1) + (2.0 - nu2) / g(e2, nu2));
+        assert!((m.stiffness_modulus / e_star - 1.0).abs() < 1e-12);
+        assert!((m.g_star / g_star - 1.0).abs() < 1e-12);
+        assert_eq!(m.friction, 0.2);
+        assert_eq!(
+            m.damping,
+            damping_for_restitution(ContactModel::HertzMindlin, 0.4)
+        );
+        assert_eq!(mixed_law(&a, &a), a);
+    }
+}

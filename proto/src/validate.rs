@@ -292,6 +292,8 @@ impl GenericScene {
         )?;
         for (k, t) in self.tools.iter().enumerate() {
             t.validate(&format!("{p}.tools[{k}]"))?;
+            let c = format!("{p}.tools[{k}].contact");
+            one_material_for_hertz(&c, &t.contact, &self.rock.materials)?;
         }
         // One pass with a set (was a pairwise scan: O(n²) on a list of tools).
         let mut seen = std::collections::HashSet::with_capacity(self.tools.len());
@@ -666,6 +668,17 @@ fn contact_ok(q: &str, c: &ContactSpec) -> Check {
     )
 }
 
+/// A Hertz tool contact takes its stiffness from the rock's E and ν: one material only.
+fn one_material_for_hertz(c: &str, t: &ToolContactSpec, materials: &[MaterialSpec]) -> Check {
+    if t.model == ContactModel::HertzMindlin && !materials.is_empty() {
+        return Err(FieldError::new(
+            format!("{c}.model"),
+            "hertz_mindlin tool contact takes the rock's E and ν: not available with rock.materials (use linear)",
+        ));
+    }
+    Ok(())
+}
+
 fn tool_contact_ok(c: &str, t: &ToolContactSpec) -> Check {
     positive(&format!("{c}.stiffness_modulus_pa"), t.stiffness_modulus_pa)?;
     in_range(&format!("{c}.friction"), t.friction, 0.0, 10.0)?;
@@ -800,6 +813,7 @@ impl LinearCuttingScene {
         positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
         positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        one_material_for_hertz(&format!("{p}.contact"), &self.contact, &self.rock.materials)?;
         if let Some(w) = &self.wear {
             in_range(
                 &format!("{p}.wear.wear_constant"),
@@ -956,6 +970,7 @@ impl PickCuttingScene {
         positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
         positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        one_material_for_hertz(&format!("{p}.contact"), &self.contact, &self.rock.materials)?;
         if let Some(g) = &self.graded {
             graded_ok(
                 &format!("{p}.graded"),
@@ -1017,6 +1032,7 @@ impl TbmScene {
         in_range(&format!("{p}.time_scaling"), self.time_scaling, 1.0, 1e9)?;
         positive(&format!("{p}.advance_m"), self.advance_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        one_material_for_hertz(&format!("{p}.contact"), &self.contact, &self.rock.materials)?;
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
     }
 }

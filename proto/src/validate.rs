@@ -4,7 +4,10 @@ use crate::error::FieldError;
 use crate::scenario::*;
 use crate::scenes::*;
 
+mod materials;
 mod plane;
+use materials::{materials_ok, RockHas};
+pub use materials::{unit_normal, MAX_LAYERS, MAX_MATERIALS};
 use plane::plane_ok;
 
 /// Largest supported r_max / r_min (the neighbour search is verified up to this).
@@ -289,6 +292,8 @@ impl GenericScene {
         )?;
         for (k, t) in self.tools.iter().enumerate() {
             t.validate(&format!("{p}.tools[{k}]"))?;
+            let c = format!("{p}.tools[{k}].contact");
+            one_material_for_hertz(&c, &t.contact, &self.rock.materials)?;
         }
         // One pass with a set (was a pairwise scan: O(n²) on a list of tools).
         let mut seen = std::collections::HashSet::with_capacity(self.tools.len());
@@ -327,6 +332,12 @@ impl GenericScene {
         if list.is_empty() {
             return Err(FieldError::new(format!("{p}.particles"), "is empty"));
         }
+        if !self.rock.layers.is_empty() {
+            return Err(FieldError::new(
+                format!("{p}.rock.layers"),
+                "is for packed rock: listed particles give each its `material`",
+            ));
+        }
         bounded_list(&format!("{p}.particles"), list.len(), MAX_LISTED_PARTICLES)?;
         let (mut r_min, mut r_max) = (f64::INFINITY, 0.0f64);
         for (k, q) in list.iter().enumerate() {
@@ -335,10 +346,13 @@ impl GenericScene {
             positive(&format!("{at}.radius_m"), q.radius_m)?;
             vec3(&format!("{at}.velocity_m_s"), &q.velocity_m_s)?;
             vec3(&format!("{at}.spin_rad_s"), &q.spin_rad_s)?;
-            if q.material != 0 {
+            if q.material as usize > self.rock.materials.len() {
                 return Err(FieldError::new(
                     format!("{at}.material"),
-                    "must be 0: a scene has one material (scene.rock)",
+                    format!(
+                        "must be at most {}: 0 is scene.rock, k is rock.materials[k - 1]",
+                        self.rock.materials.len()
+                    ),
                 ));
             }
             (r_min, r_max) = (r_min.min(q.radius_m), r_max.max(q.radius_m));
@@ -401,7 +415,12 @@ impl RockSpec {
             contact_ok(&format!("{p}.contact"), c)?;
         }
         joints_with_law_ok(p, self.bond.as_ref(), &self.joints)?;
-        joints_ok(p, &self.joints)
+        joints_ok(p, &self.joints)?;
+        let has = RockHas {
+            bond: self.bond.is_some(),
+            contact: self.contact.is_some(),
+        };
+        materials_ok(p, &self.materials, &self.layers, has)
     }
 }
 
@@ -507,6 +526,13 @@ impl ToolSpec {
                 in_range(&format!("{s}.half_angle_rad"), *half_angle_rad, 0.01, 1.55)?;
                 positive(&format!("{s}.height_m"), *height_m)?;
                 segments_ok(&format!("{s}.segments"), *segments)?;
+            }
+            ToolShape::Plane {
+                normal,
+                half_extent_m,
+            } => {
+                unit_axis(&format!("{s}.normal"), normal)?;
+                positive(&format!("{s}.half_extent_m"), *half_extent_m)?;
             }
             ToolShape::Stl { data_base64, scale } => {
                 if data_base64.is_empty() {
@@ -680,6 +706,17 @@ fn contact_ok(q: &str, c: &ContactSpec) -> Check {
     )
 }
 
+/// A Hertz tool contact takes its stiffness from the rock's E and ν: one material only.
+fn one_material_for_hertz(c: &str, t: &ToolContactSpec, materials: &[MaterialSpec]) -> Check {
+    if t.model == ContactModel::HertzMindlin && !materials.is_empty() {
+        return Err(FieldError::new(
+            format!("{c}.model"),
+            "hertz_mindlin tool contact takes the rock's E and ν: not available with rock.materials (use linear)",
+        ));
+    }
+    Ok(())
+}
+
 fn tool_contact_ok(c: &str, t: &ToolContactSpec) -> Check {
     positive(&format!("{c}.stiffness_modulus_pa"), t.stiffness_modulus_pa)?;
     in_range(&format!("{c}.friction"), t.friction, 0.0, 10.0)?;
@@ -697,6 +734,11 @@ impl RockMaterial {
         positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
         radii_ok(p, self.radius_min_m, self.radius_max_m)?;
         joints_ok(p, &self.joints)?;
+        let has = RockHas {
+            bond: true,
+            contact: true,
+        };
+        materials_ok(p, &self.materials, &self.layers, has)?;
         match &self.model {
             RockModel::Micro { bond, contact } => {
                 bond_ok(&format!("{p}.model.bond"), bond)?;
@@ -817,6 +859,7 @@ impl LinearCuttingScene {
         positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
         positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        one_material_for_hertz(&format!("{p}.contact"), &self.contact, &self.rock.materials)?;
         if let Some(w) = &self.wear {
             in_range(
                 &format!("{p}.wear.wear_constant"),
@@ -902,6 +945,12 @@ fn hybrid_ok(
             "is only read when model is \"hybrid\"",
         ));
     }
+    if !rock.materials.is_empty() || !rock.layers.is_empty() {
+        return Err(FieldError::new(
+            format!("{p}.rock.materials"),
+            "a hybrid model's finite elements have one material: use model \"dem\"",
+        ));
+    }
     let q = format!("{p}.hybrid");
     positive(&format!("{q}.element_size_m"), h.element_size_m)?;
     let smallest = block.iter().cloned().fold(f64::INFINITY, f64::min);
@@ -967,6 +1016,7 @@ impl PickCuttingScene {
         positive(&format!("{p}.speed_m_s"), self.speed_m_s)?;
         positive(&format!("{p}.cutting_length_m"), self.cutting_length_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        one_material_for_hertz(&format!("{p}.contact"), &self.contact, &self.rock.materials)?;
         if let Some(g) = &self.graded {
             graded_ok(
                 &format!("{p}.graded"),
@@ -1028,6 +1078,7 @@ impl TbmScene {
         in_range(&format!("{p}.time_scaling"), self.time_scaling, 1.0, 1e9)?;
         positive(&format!("{p}.advance_m"), self.advance_m)?;
         tool_contact_ok(&format!("{p}.contact"), &self.contact)?;
+        one_material_for_hertz(&format!("{p}.contact"), &self.contact, &self.rock.materials)?;
         in_range(&format!("{p}.damping.local"), self.damping.local, 0.0, 0.99)
     }
 }

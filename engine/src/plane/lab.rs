@@ -209,6 +209,8 @@ fn platen_scene(
             bond: Some(rock.bond.clone()),
             contact: Some(rock.contact.clone()),
             joints: Vec::new(),
+            materials: Vec::new(),
+            layers: Vec::new(),
         },
         tools: vec![
             platen(rock, "bottom", half, [mid, lo.y - half.y], 0.0),

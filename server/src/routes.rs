@@ -75,6 +75,6 @@ mod tests {
                 assert!((a.method, a.path) != (b.method, b.path), "{a:?} twice");
             }
         }
-        assert_eq!(paths().len(), 19);
+        assert_eq!(paths().len(), 20);
     }
 }

@@ -5,6 +5,7 @@
 //! bit for bit whatever the thread count (as [`crate::bonds`] in 3D).
 use super::discs::Discs;
 use super::Vec2;
+use crate::adjacency::Adjacency;
 use rayon::prelude::*;
 
 /// Pairs per parallel chunk (fixed: the chunk sums do not depend on the threads).
@@ -22,39 +23,20 @@ pub struct PairLoad {
     pub active: bool,
 }
 
-/// Each disc's pairs, ascending: `entries[start[i]..start[i + 1]]` holds
-/// 2·pair + (1 if the disc is the pair's second).
+/// Each disc's pairs, ascending, as `pair << 1 | side` (1 if the disc is the
+/// pair's second): the 3D mode's [`Adjacency`] over the pair list.
 #[derive(Clone, Debug, Default)]
-pub struct PairIndex {
-    start: Vec<u32>,
-    entries: Vec<u32>,
-}
+pub struct PairIndex(Adjacency);
 
 impl PairIndex {
     /// The index of `pairs` over `n` discs (counting sort: linear time).
     pub fn build(n: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> PairIndex {
-        let mut start = vec![0u32; n + 1];
-        for (i, j) in pairs.clone() {
-            start[i as usize + 1] += 1;
-            start[j as usize + 1] += 1;
-        }
-        for k in 0..n {
-            start[k + 1] += start[k];
-        }
-        let mut fill = start.clone();
-        let mut entries = vec![0u32; start[n] as usize];
-        for (k, (i, j)) in pairs.enumerate() {
-            for (disc, side) in [(i, 0), (j, 1)] {
-                entries[fill[disc as usize] as usize] = 2 * k as u32 + side;
-                fill[disc as usize] += 1;
-            }
-        }
-        PairIndex { start, entries }
+        PairIndex(Adjacency::build(n, pairs))
     }
 
     /// Built for `n` discs (a restored or new index is empty).
     pub fn covers(&self, n: usize) -> bool {
-        self.start.len() == n + 1
+        self.0.start.len() == n + 1
     }
 
     /// Every disc adds its active pairs' loads, in ascending pair order.
@@ -66,8 +48,7 @@ impl PairIndex {
             .for_each(|(c, (force, torque))| {
                 for k in 0..force.len() {
                     let i = c * DISC_CHUNK + k;
-                    let list = &self.entries[self.start[i] as usize..self.start[i + 1] as usize];
-                    for &e in list {
+                    for &e in self.0.row(i) {
                         let load = &loads[(e >> 1) as usize];
                         if !load.active {
                             continue;

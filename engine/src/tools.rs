@@ -170,6 +170,17 @@ impl NaturalFrame {
     }
 }
 
+/// What one `compute` pass threads through its per-contact steps.
+struct Pass<'a> {
+    p: &'a mut Particles,
+    rollers: &'a mut Option<crate::rolling::Rollers>,
+    scratch: &'a mut Scratch,
+    sums: &'a mut ToolSums,
+    /// Global to tool frame.
+    inv: UnitQuaternion<f64>,
+    dt: f64,
+}
+
 /// Energy terms of one tool pass, J.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ToolSums {
@@ -300,8 +311,6 @@ impl Tool {
         self.force = Vec3::zeros();
         self.torque = Vec3::zeros();
         self.touching.clear();
-        let inv = self.rotation.inverse();
-        let mut start = 0;
         self.held.clear();
         self.dashpots.clear();
         let mut scratch = std::mem::take(&mut self.scratch);
@@ -310,119 +319,25 @@ impl Tool {
             let (x, q) = (self.position, self.rotation);
             r.begin_step(&x, &q, &self.velocity, &self.angular_velocity);
         }
+        let mut pass = Pass {
+            p,
+            rollers: &mut rollers,
+            scratch: &mut scratch,
+            sums: &mut sums,
+            inv: self.rotation.inverse(),
+            dt,
+        };
+        let mut start = 0;
         while start < self.candidates.len() {
             let i = self.candidates[start].0 as usize;
             let mut end = start;
             while end < self.candidates.len() && self.candidates[end].0 as usize == i {
                 end += 1;
             }
-            if !p.is_active(i) {
+            if pass.p.is_active(i) {
+                self.particle_contacts(&mut pass, i, start, end);
+            } else {
                 self.ft[start..end].fill(Vec3::zeros());
-                start = end;
-                continue;
-            }
-            let r = p.radius[i];
-            let xb = inv * (p.pos[i] - self.position);
-            let group = end - start;
-            let kinematic = !on_the_books(p, i, rollers.is_some());
-            self.select(start, end, &xb, r, &mut scratch);
-            let accepted = &scratch.accepted;
-            for a in accepted {
-                if a.history != a.k {
-                    self.ft[start + a.k] = std::mem::take(&mut self.ft[start + a.history]);
-                }
-            }
-            for k in 0..group {
-                let t = self.candidates[start + k].1;
-                let Some(a) = accepted.iter().find(|a| a.k == k) else {
-                    if kinematic {
-                        self.ft[start + k] = Vec3::zeros();
-                        continue;
-                    }
-                    let r_eff = if self.law.model == ContactModel::Linear {
-                        0.5 * r
-                    } else {
-                        r
-                    };
-                    sums.friction_j += self
-                        .law
-                        .released_tangential_energy(&self.ft[start + k], r_eff);
-                    self.ft[start + k] = Vec3::zeros();
-                    continue;
-                };
-                let (c, nb, overlap) = (a.c, a.nb, a.depth);
-                let n = -(self.rotation * nb);
-                let cw = self.rotation * c + self.position;
-                let mut v_tool = self.velocity + self.angular_velocity.cross(&(cw - self.position));
-                // Work counts the drive: a free roller's spin is the tool's own state.
-                let mut v_drive = v_tool;
-                if let Some(rl) = &rollers {
-                    let spin =
-                        rl.surface_velocity(t as usize, &cw, &n, &self.position, &self.rotation);
-                    if let Some((v_spin, free)) = spin {
-                        v_tool += v_spin;
-                        if !free {
-                            v_drive = v_tool;
-                        }
-                    }
-                }
-                let v_part = p.vel[i] + p.omega[i].cross(&(n * r));
-                let r_eff = match self.law.model {
-                    ContactModel::Linear => 0.5 * r, // kn = modulus · r
-                    ContactModel::HertzMindlin => r, // sphere on a rigid half-space
-                };
-                let g = ContactGeometry {
-                    n,
-                    overlap,
-                    r_eff,
-                    m_eff: p.mass[i],
-                    vrel: v_tool - v_part,
-                };
-                let out = self.law.apply(&g, &mut self.ft[start + k], dt);
-                if let Some(w) = &mut self.wear {
-                    // Archard: the normal load times the slip speed of this contact.
-                    let vrel = v_tool - v_part;
-                    let slip = (vrel - n * n.dot(&vrel)).norm();
-                    w.add(t as usize, (-out.force.dot(&n)).max(0.0), slip, dt);
-                }
-                if self.absorbs && self.touching.last() != Some(&(i as u32)) {
-                    self.touching.push(i as u32);
-                }
-                self.force -= out.force;
-                self.torque -= (cw - self.position).cross(&out.force);
-                if let Some(rl) = &mut rollers {
-                    rl.add_load(
-                        t as usize,
-                        &cw,
-                        &n,
-                        &-out.force,
-                        &self.position,
-                        &self.rotation,
-                    );
-                }
-                if kinematic {
-                    // Two prescribed motions: the tool feels the support, but
-                    // the contact is no part of the books (see `on_the_books`).
-                    continue;
-                }
-                p.force[i] += out.force;
-                p.torque[i] += (n * r).cross(&out.force);
-                sums.work_j += out.force.dot(&v_drive) * dt;
-                sums.strain_j += out.strain_j;
-                match self.held.last_mut() {
-                    Some(h) if h.0 == i as u32 => h.1 += out.strain_j,
-                    _ => self.held.push((i as u32, out.strain_j)),
-                }
-                sums.friction_j += out.friction_j;
-                sums.damping_j += out.damping_j;
-                if out.dashpot_n != 0.0 {
-                    self.dashpots.push(Dashpot {
-                        particle: i as u32,
-                        force: -n * out.dashpot_n,
-                        arm: n * r,
-                        v_before: v_part,
-                    });
-                }
             }
             start = end;
         }
@@ -434,6 +349,132 @@ impl Tool {
         self.rollers = rollers;
         self.scratch = scratch;
         sums
+    }
+
+    /// Particle i's contacts with its candidates `start..end`: the accepted
+    /// ones apply their force, the others let their tangential history go.
+    fn particle_contacts(&mut self, pass: &mut Pass, i: usize, start: usize, end: usize) {
+        let r = pass.p.radius[i];
+        let xb = pass.inv * (pass.p.pos[i] - self.position);
+        let kinematic = !on_the_books(pass.p, i, pass.rollers.is_some());
+        self.select(start, end, &xb, r, pass.scratch);
+        for a in &pass.scratch.accepted {
+            if a.history != a.k {
+                self.ft[start + a.k] = std::mem::take(&mut self.ft[start + a.history]);
+            }
+        }
+        for k in 0..end - start {
+            let accepted = pass.scratch.accepted.iter().find(|a| a.k == k);
+            match accepted.map(|a| (a.c, a.nb, a.depth)) {
+                Some(hit) => self.apply_contact(pass, i, start + k, hit, kinematic),
+                None => {
+                    if !kinematic {
+                        let r_eff = self.r_eff(r);
+                        pass.sums.friction_j += self
+                            .law
+                            .released_tangential_energy(&self.ft[start + k], r_eff);
+                    }
+                    self.ft[start + k] = Vec3::zeros();
+                }
+            }
+        }
+    }
+
+    /// Candidate `slot`'s contact of particle i at (tool-frame point c, normal
+    /// nb, depth): the law's force on both sides, wear, rollers, the books.
+    fn apply_contact(
+        &mut self,
+        pass: &mut Pass,
+        i: usize,
+        slot: usize,
+        (c, nb, overlap): (Vec3, Vec3, f64),
+        kinematic: bool,
+    ) {
+        let (p, dt) = (&mut *pass.p, pass.dt);
+        let t = self.candidates[slot].1 as usize;
+        let r = p.radius[i];
+        let n = -(self.rotation * nb);
+        let cw = self.rotation * c + self.position;
+        let (v_tool, v_drive) = self.surface_velocity(pass.rollers, t, &cw, &n);
+        let v_part = p.vel[i] + p.omega[i].cross(&(n * r));
+        let g = ContactGeometry {
+            n,
+            overlap,
+            r_eff: self.r_eff(r),
+            m_eff: p.mass[i],
+            vrel: v_tool - v_part,
+        };
+        let out = self.law.apply(&g, &mut self.ft[slot], dt);
+        if let Some(w) = &mut self.wear {
+            // Archard: the normal load times the slip speed of this contact.
+            let vrel = v_tool - v_part;
+            let slip = (vrel - n * n.dot(&vrel)).norm();
+            w.add(t, (-out.force.dot(&n)).max(0.0), slip, dt);
+        }
+        if self.absorbs && self.touching.last() != Some(&(i as u32)) {
+            self.touching.push(i as u32);
+        }
+        self.force -= out.force;
+        self.torque -= (cw - self.position).cross(&out.force);
+        if let Some(rl) = pass.rollers.as_mut() {
+            rl.add_load(t, &cw, &n, &-out.force, &self.position, &self.rotation);
+        }
+        if kinematic {
+            // Two prescribed motions: the tool feels the support, but
+            // the contact is no part of the books (see `on_the_books`).
+            return;
+        }
+        p.force[i] += out.force;
+        p.torque[i] += (n * r).cross(&out.force);
+        let sums = &mut *pass.sums;
+        sums.work_j += out.force.dot(&v_drive) * dt;
+        sums.strain_j += out.strain_j;
+        match self.held.last_mut() {
+            Some(h) if h.0 == i as u32 => h.1 += out.strain_j,
+            _ => self.held.push((i as u32, out.strain_j)),
+        }
+        sums.friction_j += out.friction_j;
+        sums.damping_j += out.damping_j;
+        if out.dashpot_n != 0.0 {
+            self.dashpots.push(Dashpot {
+                particle: i as u32,
+                force: -n * out.dashpot_n,
+                arm: n * r,
+                v_before: v_part,
+            });
+        }
+    }
+
+    /// The tool surface's velocity at cw (with a roller's spin) and the part
+    /// of it that counts as drive work: a free roller's spin is the tool's own state.
+    fn surface_velocity(
+        &self,
+        rollers: &Option<crate::rolling::Rollers>,
+        t: usize,
+        cw: &Vec3,
+        n: &Vec3,
+    ) -> (Vec3, Vec3) {
+        let mut v_tool = self.velocity + self.angular_velocity.cross(&(cw - self.position));
+        let mut v_drive = v_tool;
+        if let Some(rl) = rollers {
+            if let Some((v_spin, free)) =
+                rl.surface_velocity(t, cw, n, &self.position, &self.rotation)
+            {
+                v_tool += v_spin;
+                if !free {
+                    v_drive = v_tool;
+                }
+            }
+        }
+        (v_tool, v_drive)
+    }
+
+    /// Effective radius of a sphere of radius r on the tool's rigid surface.
+    fn r_eff(&self, r: f64) -> f64 {
+        match self.law.model {
+            ContactModel::Linear => 0.5 * r, // kn = modulus · r
+            ContactModel::HertzMindlin => r, // sphere on a rigid half-space
+        }
     }
 
     /// The contacts sphere (centre `xb` in the tool frame, radius r) makes with

@@ -433,75 +433,14 @@ fn run_in_pool(
     if scenario.scene.dimension() == 2 {
         return crate::plane_run::run(scenario, files, cfg, hooks, t0);
     }
-    hooks.phase(JobPhase::Building);
-    let stop_build = || hooks.cancel_requested() || hooks.shutdown_requested();
-    let built = rockcut_engine::build_cancellable(scenario, calibration.as_ref(), &stop_build);
-    let mut built = match built {
+    let mut built = match build_phase(scenario, calibration.as_ref(), cfg, hooks) {
         Ok(b) => b,
-        Err(rockcut_engine::EngineError::Cancelled) => return Ok(stopped_while_building(&*hooks)),
-        Err(e) => return Ok(Outcome::Failed(format!("cannot build the scene: {e}"))),
+        Err(outcome) => return Ok(*outcome),
     };
-    if let Some(limits) = &cfg.limits {
-        if let Err(e) = limits.check_built(&built) {
-            return Ok(Outcome::Failed(e.message));
-        }
-    }
     let meta = RunMeta::of(scenario, &built);
-    let saved = if resume && files.checkpoint().exists() {
-        match std::fs::read(files.checkpoint())
-            .map_err(Error::from)
-            .and_then(|b| decode_checkpoint(&b))
-        {
-            Ok(c) => Some(c),
-            Err(e) => {
-                tracing::warn!(
-                    "{}: unreadable checkpoint ({e}); starting over",
-                    files.checkpoint().display()
-                );
-                None
-            }
-        }
-    } else {
-        None
-    };
-    let (csv, mcap, forces_count, forces_bytes, snapshots, wall_base, resumed) = match saved {
-        Some(c) => {
-            let (count, bytes, snaps, wall) =
-                (c.forces_count, c.forces_bytes, c.snapshots, c.wall_time_s);
-            let step = c.sim.step;
-            built.sim.restore(c.sim)?;
-            if !files.mcap_partial().exists() && files.mcap().exists() {
-                // Stopped after the MCAP was sealed and before finishing wrote
-                // its result (an older build's order): it still holds everything.
-                at(
-                    &files.mcap(),
-                    std::fs::rename(files.mcap(), files.mcap_partial()),
-                )?;
-            }
-            let csv = files.forces_csv();
-            let mut f = at(&csv, OpenOptions::new().write(true).open(&csv))?;
-            at(&csv, f.set_len(bytes))?;
-            at(&csv, f.seek(SeekFrom::End(0)))?;
-            let mcap = at(
-                &files.mcap_partial(),
-                McapSink::recover(&files.mcap_partial(), &meta, step, c.mcap_sequence),
-            )?;
-            (f, mcap, count, bytes, snaps, wall, Some(count))
-        }
-        None => {
-            for p in [files.checkpoint(), files.result(), files.mcap()] {
-                let _ = std::fs::remove_file(p);
-            }
-            let csv = files.forces_csv();
-            let mut f = at(&csv, File::create(&csv))?;
-            at(&csv, f.write_all(FORCES_CSV_HEADER.as_bytes()))?;
-            let mcap = at(
-                &files.mcap_partial(),
-                McapSink::create(&files.mcap_partial(), &meta),
-            )?;
-            (f, mcap, 0, FORCES_CSV_HEADER.len() as u64, 0, 0.0, None)
-        }
-    };
+    let saved = saved_checkpoint(files, resume);
+    let opened = open_outputs(saved, &mut built, files, &meta)?;
+    let (csv, mcap, forces_count, forces_bytes, snapshots, wall_base, resumed) = opened;
     hooks.resumed_step(resumed.map(|_| built.sim.step));
     hooks.started(built.plan.total_steps, resumed);
     hooks.phase(JobPhase::Stepping);
@@ -562,6 +501,122 @@ fn run_in_pool(
         sim.run(&built.plan, &mut rec)
     };
     rec.flush_pending(sim.step);
+    finish_run(rec, &sim, end, scenario, kind)
+}
+
+/// The scene built and checked against this server's limits, or the outcome
+/// that ends the run (cancelled, stopped, or a scene that cannot be built).
+fn build_phase(
+    scenario: &Scenario,
+    calibration: Option<&rockcut_engine::Calibration>,
+    cfg: &ExecConfig,
+    hooks: &mut (dyn Hooks + Send),
+) -> Result<rockcut_engine::BuiltScene, Box<Outcome>> {
+    hooks.phase(JobPhase::Building);
+    let stop_build = || hooks.cancel_requested() || hooks.shutdown_requested();
+    let built = match rockcut_engine::build_cancellable(scenario, calibration, &stop_build) {
+        Ok(b) => b,
+        Err(rockcut_engine::EngineError::Cancelled) => {
+            return Err(Box::new(stopped_while_building(&*hooks)))
+        }
+        Err(e) => {
+            return Err(Box::new(Outcome::Failed(format!(
+                "cannot build the scene: {e}"
+            ))))
+        }
+    };
+    if let Some(limits) = &cfg.limits {
+        if let Err(e) = limits.check_built(&built) {
+            return Err(Box::new(Outcome::Failed(e.message)));
+        }
+    }
+    Ok(built)
+}
+
+/// The checkpoint to resume from, if resuming and one can be read (an
+/// unreadable one is logged and the run starts over).
+fn saved_checkpoint(files: &RunFiles, resume: bool) -> Option<CheckpointFile> {
+    if !resume || !files.checkpoint().exists() {
+        return None;
+    }
+    match std::fs::read(files.checkpoint())
+        .map_err(Error::from)
+        .and_then(|b| decode_checkpoint(&b))
+    {
+        Ok(c) => Some(c),
+        Err(e) => {
+            tracing::warn!(
+                "{}: unreadable checkpoint ({e}); starting over",
+                files.checkpoint().display()
+            );
+            None
+        }
+    }
+}
+
+/// `forces.csv` and the MCAP open for appending: cut back to the checkpoint
+/// (restored into `built`) when resuming, fresh otherwise. Also the counts
+/// the recorder continues from: forces samples and bytes, snapshots, wall
+/// time so far, and the resumed sample count (None for a fresh run).
+type Opened = (File, McapSink, u64, u64, u64, f64, Option<u64>);
+
+fn open_outputs(
+    saved: Option<CheckpointFile>,
+    built: &mut rockcut_engine::BuiltScene,
+    files: &RunFiles,
+    meta: &RunMeta,
+) -> Result<Opened, Error> {
+    Ok(match saved {
+        Some(c) => {
+            let (count, bytes, snaps, wall) =
+                (c.forces_count, c.forces_bytes, c.snapshots, c.wall_time_s);
+            let step = c.sim.step;
+            built.sim.restore(c.sim)?;
+            if !files.mcap_partial().exists() && files.mcap().exists() {
+                // Stopped after the MCAP was sealed and before finishing wrote
+                // its result (an older build's order): it still holds everything.
+                at(
+                    &files.mcap(),
+                    std::fs::rename(files.mcap(), files.mcap_partial()),
+                )?;
+            }
+            let csv = files.forces_csv();
+            let mut f = at(&csv, OpenOptions::new().write(true).open(&csv))?;
+            at(&csv, f.set_len(bytes))?;
+            at(&csv, f.seek(SeekFrom::End(0)))?;
+            let mcap = at(
+                &files.mcap_partial(),
+                McapSink::recover(&files.mcap_partial(), meta, step, c.mcap_sequence),
+            )?;
+            (f, mcap, count, bytes, snaps, wall, Some(count))
+        }
+        None => {
+            for p in [files.checkpoint(), files.result(), files.mcap()] {
+                let _ = std::fs::remove_file(p);
+            }
+            let csv = files.forces_csv();
+            let mut f = at(&csv, File::create(&csv))?;
+            at(&csv, f.write_all(FORCES_CSV_HEADER.as_bytes()))?;
+            let mcap = at(
+                &files.mcap_partial(),
+                McapSink::create(&files.mcap_partial(), meta),
+            )?;
+            (f, mcap, 0, FORCES_CSV_HEADER.len() as u64, 0, 0.0, None)
+        }
+    })
+}
+
+/// After the last step: the histories flushed and synced, then the final
+/// files (maps, breaks, result, the sealed MCAP) written and the checkpoint
+/// removed, each step only while this node still holds the job.
+fn finish_run(
+    mut rec: Recorder,
+    sim: &Simulation,
+    end: Result<RunEnd, rockcut_engine::EngineError>,
+    scenario: &Scenario,
+    kind: &str,
+) -> Result<Outcome, Error> {
+    let files = rec.files;
     if let Some(e) = rec.err.take() {
         return Err(e);
     }
@@ -605,11 +660,11 @@ fn run_in_pool(
     };
     at(&files.mcap_partial(), mcap.sync())?;
     let summary = sim.summary(kind, wall);
-    at(&files.dir, crate::maps::write(&sim, scenario, &files.dir))?;
+    at(&files.dir, crate::maps::write(sim, scenario, &files.dir))?;
     let breaks = files.breaks_csv();
     at(
         &breaks,
-        write_atomic(&breaks, crate::exports::breaks_csv(&sim).as_bytes()),
+        write_atomic(&breaks, crate::exports::breaks_csv(sim).as_bytes()),
     )?;
     at(
         &files.result(),

@@ -14,7 +14,10 @@
 //! A gap written with a trailing `s` (e.g. `6s`) is that multiple of the
 //! bond's tensile strain σ_c/E_bond (the gap scales with the rock's strains;
 //! `ScanPoint::gap_per_strain`); the row then gives the gap/r it came to.
-use rockcut_engine::calibrate::{ratio_scan, ScanPoint};
+//! `ROCKCUT_SCAN_GUESS=F,T` seeds the first point's guess with E/E_bond = F and
+//! σt/σ_c = T at λ = 1 (a previous row's last two columns), so that a one-point
+//! command lands near the targets' E and σt.
+use rockcut_engine::calibrate::{ratio_scan_from, ScanPoint};
 
 fn list(arg: Option<&String>, default: &str) -> Vec<f64> {
     arg.map_or(default, |s| s.as_str())
@@ -41,14 +44,18 @@ fn main() {
     };
     let cohesions = list(args.get(7), "2");
     let points = points(&args, law, [&ranges, &lambdas, &phis, &cohesions]);
+    let first_guess = std::env::var("ROCKCUT_SCAN_GUESS").ok().map(|g| {
+        let v = list(Some(&g), "");
+        (v[0], v[1])
+    });
     println!(
-        "| range | λ | φ_b | c/σ_c | N | φ_B | φ_G | gap/r | μ | bonds/sphere | E GPa | ν | UCS MPa | σt MPa | UCS/σt | E/E_bond | wall s |"
+        "| range | λ | φ_b | c/σ_c | N | φ_B | φ_G | gap/r | μ | bonds/sphere | E GPa | ν | UCS MPa | σt MPa | UCS/σt | E/E_bond | σt/σ_c | wall s |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    ratio_scan(&input, &points, alpha, &mut |r| {
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    ratio_scan_from(&input, &points, alpha, first_guess, &mut |r| {
         let f = &r.point.flat_joint;
         println!(
-            "| {} | {} | {} | {} | {} | {} | {} | {:.2e} | {} | {:.1} | {:.1} | {:.3} | {:.1} | {:.2} | {:.1} | {:.3} | {:.0} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {:.2e} | {} | {:.1} | {:.1} | {:.3} | {:.1} | {:.2} | {:.1} | {:.3} | {:.3} | {:.0} |",
             r.point.range_factor,
             r.point.radius_factor,
             r.point.friction_angle_deg,
@@ -65,6 +72,7 @@ fn main() {
             r.tensile_strength_pa / 1e6,
             r.ucs_tensile_ratio,
             r.modulus_fraction,
+            r.tensile_fraction,
             r.wall_time_s
         )
     })

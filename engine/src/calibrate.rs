@@ -40,7 +40,9 @@ use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 mod parallel;
-pub use parallel::{ratio_scan, ScanPoint, ScanRow};
+mod toughness;
+pub use parallel::{ratio_scan, ratio_scan_from, ScanPoint, ScanRow};
+pub use toughness::{radius_for_toughness, SCB_RADII};
 
 /// Seed of the calibration specimens' packings.
 pub const CALIBRATION_SEED: u64 = 1;
@@ -132,10 +134,21 @@ pub fn estimate_cost(input: &CalibrationInput) -> CalibrationCost {
             + ucs_run(ucs_strain(10.0 * t.tensile_strength_pa));
         (iterations * each, 4 + 16)
     };
-    let lab_steps = (elastic + strength).ceil();
+    let slow = if t.law == Some(BondLaw::Parallel) {
+        2.0 / parallel::SPEED_SCALE_MIN
+    } else {
+        1.0
+    };
+    let toughness = toughness::cost_steps(input, dt, slow, &ucs_run, &brazilian_run);
+    let lab_steps = (elastic + strength + toughness).ceil();
+    let toughness_runs = if toughness > 0.0 {
+        toughness::TRIES as u64 + 2
+    } else {
+        0
+    };
     CalibrationCost {
         particles: particles.ceil() as u64,
-        lab_runs: runs,
+        lab_runs: runs + toughness_runs,
         lab_steps: lab_steps.min(u64::MAX as f64) as u64,
         particle_steps: particles.ceil() * lab_steps,
     }
@@ -446,7 +459,21 @@ fn new_lab<'a>(
 /// One calibration: micro-parameters for the input's rock matched to its
 /// target by virtual tests (see the module doc), each reported to `progress` as
 /// it ends; abandoned with [`EngineError::Cancelled`] once `cancel` answers true.
+/// A K_IC target is met last, by scaling the strengths (`calibrate/toughness.rs`).
 pub fn calibrate(
+    input: &CalibrationInput,
+    cancel: Cancel,
+    progress: &mut dyn FnMut(&CalibrationStep),
+) -> Result<Calibration, EngineError> {
+    let c = calibrate_four(input, cancel, progress)?;
+    match input.target.fracture_toughness_pa_m05 {
+        Some(k) => toughness::fit_toughness(c, k, cancel, progress),
+        None => Ok(c),
+    }
+}
+
+/// [`calibrate`] on E, ν and the strengths (the seed's law or the parallel law).
+fn calibrate_four(
     input: &CalibrationInput,
     cancel: Cancel,
     progress: &mut dyn FnMut(&CalibrationStep),
@@ -577,6 +604,7 @@ pub fn calibrate(
         brazilian_particles: lab.disc_packing.centers.len(),
         iterations: lab.log,
         wall_time_s: t_start.elapsed().as_secs_f64(),
+        toughness: None,
     })
 }
 

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 /// One virtual test of the calibration.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationStep {
-    /// `elastic`, `ucs` or `brazilian`.
+    /// `elastic`, `ucs`, `brazilian` or `scb` (the K_IC stage).
     pub stage: String,
     pub bond: BondSpec,
     pub young_modulus_pa: Option<f64>,
@@ -93,6 +93,8 @@ pub const YOUNG_MODULUS: &str = "young_modulus_pa";
 pub const POISSON_RATIO: &str = "poisson_ratio";
 pub const UCS: &str = "ucs_pa";
 pub const TENSILE_STRENGTH: &str = "tensile_strength_pa";
+/// The optional fifth property (K_IC, Pa·√m).
+pub const FRACTURE_TOUGHNESS: &str = "fracture_toughness_pa_m05";
 
 /// The result of a calibration: the micro-parameters found and, per named macro
 /// property, target / achieved / relative error. Serde, so it can be stored.
@@ -114,6 +116,25 @@ pub struct Calibration {
     pub iterations: Vec<CalibrationStep>,
     /// Wall time of the calibration when it was computed, s.
     pub wall_time_s: f64,
+    /// How the optional K_IC target was met (None: not a target).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub toughness: Option<ToughnessFit>,
+}
+
+/// How K_IC (`MacroProperties::fracture_toughness_pa_m05`) was met: a
+/// bonded-particle rock's K_IC grows as σt·√r̄, the radii are the scenario's,
+/// so the bond strengths were scaled (docs/rock-model.md, "K_IC as a target").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ToughnessFit {
+    /// K_IC of the rock matched on E, ν, UCS and σt, before scaling, Pa·√m.
+    pub unscaled_pa_m05: f64,
+    /// Factor on both bond strengths (tensile and cohesion) that met K_IC.
+    pub strength_scale: f64,
+    /// Mean particle radius at which the unscaled rock meets all five
+    /// targets together: r̄ (K_IC target / K_IC unscaled)², m.
+    pub radius_for_all_five_m: f64,
+    /// Radius of the SCB specimens, m.
+    pub scb_radius_m: f64,
 }
 
 impl Calibration {

@@ -231,6 +231,7 @@ fn a_macro_rock_does_not_build_without_its_own_calibration() {
         brazilian_particles: 0,
         iterations: vec![],
         wall_time_s: 0.0,
+        toughness: None,
     };
     let r = build_cancellable(&sc, Some(&other), &never);
     assert_eq!(field(r), "scene.rock.model");

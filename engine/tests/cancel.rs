@@ -49,6 +49,7 @@ fn a_calibration_stops_when_cancelled() {
             friction: 0.5,
             match_strength: Default::default(),
             law: None,
+            fracture_toughness_pa_m05: None,
         }),
         joints: Vec::new(),
         materials: Vec::new(),

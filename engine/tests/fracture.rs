@@ -157,3 +157,42 @@ fn scb_outside_the_formula_range_is_refused_naming_the_field() {
     let e = sc.validate().unwrap_err();
     assert_eq!(e.field, "scene.notch_length_m", "{e:?}");
 }
+
+/// The same specimen, every length × `k` (particles, specimen, notch, span,
+/// travel; the loader speed is a fraction of the wave speed, so it stays).
+fn scaled_scb(law: BondLaw, k: f64) -> Scenario {
+    let mut sc = scb_scenario(law);
+    let Scene::Scb(s) = &mut sc.scene else {
+        unreachable!()
+    };
+    s.rock.radius_min_m *= k;
+    s.rock.radius_max_m *= k;
+    s.radius_m *= k;
+    s.thickness_m *= k;
+    s.notch_length_m *= k;
+    s.half_span_m *= k;
+    s.max_displacement_m *= k;
+    sc.run.duration_s *= k;
+    sc.run.force_interval_s *= k;
+    sc
+}
+
+/// The premise of the K_IC calibration's size rule
+/// (`calibrate::radius_for_toughness`): at fixed micro-parameters (Pa) and
+/// geometry in particle radii the model is scale free, so K_IC grows as
+/// σt √r̄: particles twice as large give √2 × K_IC (to 2 %).
+#[test]
+fn k_ic_grows_as_the_square_root_of_the_particle_radius() {
+    let k_of = |k: f64| {
+        let mut built = build(&scaled_scb(BondLaw::ElasticBrittle, k)).expect("scene builds");
+        let res = run_lab(&mut built).expect("run is stable");
+        res.fracture_toughness_pa_m05.expect("K_IC reported")
+    };
+    let (k1, k2) = (k_of(1.0), k_of(2.0));
+    let ratio = k2 / k1;
+    println!("K_IC {k1:.4e} and {k2:.4e} Pa√m at radii ×1, ×2: ratio {ratio:.5}");
+    assert!(
+        (ratio / 2f64.sqrt() - 1.0).abs() < 0.02,
+        "ratio {ratio} against √2"
+    );
+}

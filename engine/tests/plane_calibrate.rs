@@ -47,6 +47,7 @@ fn given(input: CalibrationInput) -> Calibration {
         brazilian_particles: 0,
         iterations: Vec::new(),
         wall_time_s: 0.0,
+        toughness: None,
     }
 }
 

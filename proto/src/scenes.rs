@@ -73,6 +73,14 @@ pub struct MacroProperties {
     /// refused naming the property and how close it came.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub law: Option<BondLaw>,
+    /// Optional fifth target: mode-I fracture toughness K_IC, Pa·√m (as the
+    /// SCB test measures it). A bonded-particle rock's K_IC grows as σt·√r̄,
+    /// and the radii are the scenario's, so the calibration meets it by
+    /// scaling the bond strengths (UCS and σt move with them) and reports
+    /// the mean radius at which all five are met together
+    /// (docs/rock-model.md, "K_IC as a target"). Absent: not a target.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fracture_toughness_pa_m05: Option<f64>,
 }
 
 impl Default for MacroProperties {
@@ -85,6 +93,7 @@ impl Default for MacroProperties {
             match_strength: StrengthTarget::Ucs,
             friction: 0.5,
             law: None,
+            fracture_toughness_pa_m05: None,
         }
     }
 }

@@ -751,6 +751,9 @@ impl RockMaterial {
                 in_range(&format!("{q}.poisson_ratio"), m.poisson_ratio, 0.0, 0.45)?;
                 positive(&format!("{q}.ucs_pa"), m.ucs_pa)?;
                 positive(&format!("{q}.tensile_strength_pa"), m.tensile_strength_pa)?;
+                if let Some(k) = m.fracture_toughness_pa_m05 {
+                    positive(&format!("{q}.fracture_toughness_pa_m05"), k)?;
+                }
                 if m.law == Some(BondLaw::FlatJoint) {
                     // docs/rock-model.md, "Flat joint": its scan is not hooked into the search.
                     return Err(FieldError::new(

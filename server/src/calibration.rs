@@ -194,6 +194,11 @@ pub fn summary_line(c: &Calibration, wall_time_s: f64) -> Value {
     for (name, f) in &c.properties {
         line.entry(name.clone()).or_insert_with(|| json!(f));
     }
+    // With a K_IC target: the strength scale that met it and the mean radius
+    // at which all five targets hold together.
+    if let Some(t) = &c.toughness {
+        line.insert("toughness".into(), json!(t));
+    }
     line.insert("micro_parameters".into(), json!(c.micro_parameters));
     line.insert("converged".into(), json!(c.converged));
     line.insert("wall_time_s".into(), json!(wall_time_s));

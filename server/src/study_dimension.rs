@@ -544,6 +544,7 @@ mod tests {
                 brazilian_particles: 0,
                 iterations: Vec::new(),
                 wall_time_s: 0.0,
+                toughness: None,
             })
         };
         let got = plane_counterparts(&small(), &calibrated).unwrap();

@@ -120,10 +120,15 @@ pub(super) fn brazilian_travel(st: f64, e: f64, r: f64) -> f64 {
     (40.0 * st / e * 2.0 * r).clamp(1e-3 * r, 0.2 * r)
 }
 
+/// Platen speed factor for a rock with f = E_macro / E_bond (module doc).
+pub(super) fn speed_scale(f: f64) -> f64 {
+    (f / F_REFERENCE).sqrt().clamp(SPEED_SCALE_MIN, 1.0)
+}
+
 fn strength_tests(lab: &mut Lab, m: &Micro) -> Result<Measured, EngineError> {
     let t = lab.target;
     let b = m.bond();
-    lab.speed_scale = (m.f / F_REFERENCE).sqrt().clamp(SPEED_SCALE_MIN, 1.0);
+    lab.speed_scale = speed_scale(m.f);
     let u = lab.ucs("ucs", &b, ucs_strain(2.0 * t.ucs_pa, t.young_modulus_pa))?;
     let e = measured(u.young_modulus_pa, "Young's modulus")?;
     let travel = brazilian_travel(t.tensile_strength_pa, t.young_modulus_pa, lab.r);
@@ -441,6 +446,7 @@ pub(super) fn calibrate_parallel(
         brazilian_particles: lab.disc_packing.centers.len(),
         iterations: lab.log,
         wall_time_s: t_start.elapsed().as_secs_f64(),
+        toughness: None,
     })
 }
 
@@ -476,6 +482,9 @@ pub struct ScanRow {
     pub ucs_tensile_ratio: f64,
     /// E_macro / E_bond.
     pub modulus_fraction: f64,
+    /// σt / σ_c (the Brazilian strength over the bond's tensile strength).
+    #[serde(default)]
+    pub tensile_fraction: f64,
     /// Bonds per sphere of the UCS specimen.
     pub coordination: f64,
     pub wall_time_s: f64,
@@ -493,6 +502,19 @@ pub fn ratio_scan(
     alpha: f64,
     progress: &mut dyn FnMut(&ScanRow),
 ) -> Result<Vec<ScanRow>, EngineError> {
+    ratio_scan_from(input, points, alpha, None, progress)
+}
+
+/// [`ratio_scan`] with the first point's guess given as (E / E_bond, σt / σ_c)
+/// at λ = 1 (e.g. a previous scan's E/E_bond column and σt/σ_c), so that a
+/// one-point command lands near the targets' E and σt.
+pub fn ratio_scan_from(
+    input: &CalibrationInput,
+    points: &[ScanPoint],
+    alpha: f64,
+    first_guess: Option<(f64, f64)>,
+    progress: &mut dyn FnMut(&ScanRow),
+) -> Result<Vec<ScanRow>, EngineError> {
     let rock = &input.rock();
     let t = &input.target;
     let mut no_steps = |_: &CalibrationStep| {};
@@ -507,10 +529,16 @@ pub fn ratio_scan(
             .find(|(r, _)| *r == p.range_factor)
             .or(guesses.last())
             .map_or(
-                Guess {
-                    e_per_lambda: 0.45,
-                    st_per_lambda: 0.19,
-                },
+                first_guess.map_or(
+                    Guess {
+                        e_per_lambda: 0.45,
+                        st_per_lambda: 0.19,
+                    },
+                    |(e, st)| Guess {
+                        e_per_lambda: e,
+                        st_per_lambda: st,
+                    },
+                ),
                 |g| g.1,
             );
         let mut m = Micro {
@@ -549,6 +577,7 @@ pub fn ratio_scan(
             tensile_strength_pa: x.st,
             ucs_tensile_ratio: x.ratio(),
             modulus_fraction: x.e / m.e_b,
+            tensile_fraction: x.st / (m.s * m.e_b),
             coordination,
             wall_time_s: t0.elapsed().as_secs_f64(),
         };

@@ -381,6 +381,7 @@ pub fn calibrate_plane(
         brazilian_particles: lab.disc.centers.len(),
         iterations: std::mem::take(&mut lab.log),
         wall_time_s: t_start.elapsed().as_secs_f64(),
+        toughness: None,
     })
 }
 

@@ -242,6 +242,8 @@ fn pick_forces_resist_the_cut() {
             damping: DampingSpec { local: 0.05 },
             model: Default::default(),
             hybrid: None,
+            dimension: 3,
+            thickness_m: None,
         }),
         run: run_spec(),
     };
@@ -278,6 +280,9 @@ fn tbm(time_scaling: f64) -> Scenario {
             advance_m: 0.004,
             contact: tool_contact(),
             damping: DampingSpec { local: 0.05 },
+            dimension: 3,
+            thickness_m: None,
+            indentation_speed_m_s: None,
         }),
         run: run_spec(),
     }

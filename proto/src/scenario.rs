@@ -85,6 +85,8 @@ impl Scene {
         match self {
             Scene::Generic(g) => g.dimension,
             Scene::LinearCutting(s) => s.dimension,
+            Scene::PickCutting(s) => s.dimension,
+            Scene::Tbm(s) => s.dimension,
             _ => DEFAULT_DIMENSION,
         }
     }
@@ -94,6 +96,8 @@ impl Scene {
         let t = match self {
             Scene::Generic(g) => g.thickness_m,
             Scene::LinearCutting(s) => s.thickness_m,
+            Scene::PickCutting(s) => s.thickness_m,
+            Scene::Tbm(s) => s.thickness_m,
             _ => None,
         };
         (self.dimension() == 2).then(|| t.unwrap_or(DEFAULT_THICKNESS_M))

@@ -334,6 +334,18 @@ pub struct PickCuttingScene {
     pub model: RockDiscretisation,
     #[serde(default)]
     pub hybrid: Option<HybridSpec>,
+    /// 3 (default): spheres. 2: the cut in plane strain, discs in the x–z
+    /// plane and the pick as its axial section, a triangle (the block's width
+    /// `block_m[1]` is then unused; see `thickness_m`).
+    #[serde(
+        default = "crate::scenario::three",
+        skip_serializing_if = "crate::scenario::is_three"
+    )]
+    pub dimension: u8,
+    /// Dimension 2 only: disc thickness, m; the forces are those on this width
+    /// of the cut. Default 1 m (forces per metre of cut width).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thickness_m: Option<f64>,
 }
 
 /// TBM advance into a rock cylinder along −z, rotating about its axis.
@@ -363,6 +375,27 @@ pub struct TbmScene {
     pub contact: ToolContactSpec,
     #[serde(default)]
     pub damping: DampingSpec,
+    /// 3 (default): the rock cylinder and the turning head. 2: a face section,
+    /// the plane through the tunnel axis (x radial, z along the axis): the
+    /// cutters' V profiles pressed into the face at their radii by the
+    /// penetration per revolution (docs/plane-2d.md; `advance_m` is the 3D
+    /// run's and is not used).
+    #[serde(
+        default = "crate::scenario::three",
+        skip_serializing_if = "crate::scenario::is_three"
+    )]
+    pub dimension: u8,
+    /// Dimension 2 only: disc thickness (along the cutters' tracks), m; forces
+    /// are those on this length of track. Default 1 m (per metre of track).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub thickness_m: Option<f64>,
+    /// Dimension 2 only: the speed at which the cutters are pressed into the
+    /// face, m/s. Default: the speed at which a cutter's edge sinks through the
+    /// section in 3D, p v_t / √(2 R p − p²) at the cutters' mean radius
+    /// (v_t the time-scaled rim speed of the head there, R the cutter radius,
+    /// p the penetration per revolution).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub indentation_speed_m_s: Option<f64>,
 }
 
 /// Virtual uniaxial compression: a cylinder between two platens closing at a

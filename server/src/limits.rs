@@ -187,6 +187,19 @@ fn estimated_discs(s: &Scenario) -> Option<f64> {
             c.rock.radius_min_m,
             c.rock.radius_max_m,
         ),
+        Scene::PickCutting(c) => (
+            [0.0; 3],
+            c.block_m,
+            c.rock.radius_min_m,
+            c.rock.radius_max_m,
+        ),
+        // The face section (rockcut_engine::plane::cutting::tbm).
+        Scene::Tbm(t) => (
+            [-t.rock_radius_m, 0.0, -t.rock_length_m],
+            [t.rock_radius_m, 0.0, 0.0],
+            t.rock.radius_min_m,
+            t.rock.radius_max_m,
+        ),
         _ => return None,
     };
     let (lo, hi) = (Vec2::new(lo[0], lo[2]), Vec2::new(hi[0], hi[2]));

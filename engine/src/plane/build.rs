@@ -9,7 +9,7 @@ use super::discs::Discs;
 use super::grid::cell_order;
 use super::packing::{pack_rectangle, PlanePacking};
 use super::simulation::{PlaneSettings, PlaneSimulation};
-use super::tools::{circle, rectangle, PlaneTool};
+use super::tools::{circle, cone_section, rectangle, PlaneTool};
 use super::{lift, Vec2};
 use crate::calibration::{Calibration, CalibrationInput};
 use crate::cancel::{never, Cancel};
@@ -70,10 +70,12 @@ pub fn build_calibrated(
     let scene = match &scenario.scene {
         Scene::Generic(g) => generic(g, scenario, thickness, None, cancel)?,
         Scene::LinearCutting(s) => linear(s, scenario, thickness, calibration, cancel)?,
+        Scene::PickCutting(s) => super::cutting::pick(s, scenario, thickness, calibration, cancel)?,
+        Scene::Tbm(s) => super::cutting::tbm(s, scenario, thickness, calibration, cancel)?,
         _ => {
             return Err(EngineError::invalid(
                 "scene.kind",
-                "2D scenes are generic or linear_cutting",
+                "2D scenes are generic, linear_cutting, pick_cutting or tbm",
             ))
         }
     };
@@ -217,22 +219,8 @@ fn linear(
     calibration: Option<&Calibration>,
     cancel: Cancel,
 ) -> Result<PlaneScene, EngineError> {
-    let (bond, contact) = micro_of(&s.rock, calibration)?;
     let b = s.block_m;
-    let rock = RockSpec {
-        region: RegionSpec::Box {
-            min_m: [0.0; 3],
-            max_m: b,
-        },
-        radius_min_m: s.rock.radius_min_m,
-        radius_max_m: s.rock.radius_max_m,
-        density_kg_m3: s.rock.density_kg_m3,
-        bond: Some(bond.clone()),
-        contact: Some(contact.clone()),
-        joints: Vec::new(),
-        materials: Vec::new(),
-        layers: Vec::new(),
-    };
+    let rock = box_rock(&s.rock, [0.0; 3], b, calibration)?;
     let (r, p) = (s.cutter.radius_m, s.penetration_m);
     let half_chord = (2.0 * r * p - p * p).sqrt();
     let x0 = -half_chord - rock.radius_max_m;
@@ -252,11 +240,58 @@ fn linear(
         angular_velocity_rad_s: [0.0, s.speed_m_s / r, 0.0],
         contact: s.contact.clone(),
     };
-    let g = GenericScene {
+    let g = plane_scene(
         rock,
-        tools: vec![cutter],
-        fixed_faces: vec![Face::ZMin, Face::XMax],
-        damping: s.damping.clone(),
+        vec![cutter],
+        vec![Face::ZMin, Face::XMax],
+        &s.damping,
+        thickness,
+    );
+    let mut sc = scenario.clone();
+    sc.run.duration_s = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
+    let mut scene = generic(&g, &sc, thickness, None, cancel)?;
+    record_calibration(&mut scene, &s.rock, calibration);
+    Ok(scene)
+}
+
+/// A named scene's rock packed in the box [lo, hi] (its x–z rectangle), with
+/// its micro-parameters or its 2D calibration's.
+pub(super) fn box_rock(
+    rock: &RockMaterial,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    calibration: Option<&Calibration>,
+) -> Result<RockSpec, EngineError> {
+    let (bond, contact) = micro_of(rock, calibration)?;
+    Ok(RockSpec {
+        region: RegionSpec::Box {
+            min_m: lo,
+            max_m: hi,
+        },
+        radius_min_m: rock.radius_min_m,
+        radius_max_m: rock.radius_max_m,
+        density_kg_m3: rock.density_kg_m3,
+        bond: Some(bond.clone()),
+        contact: Some(contact.clone()),
+        joints: Vec::new(),
+        materials: Vec::new(),
+        layers: Vec::new(),
+    })
+}
+
+/// The generic 2D scene of a named scene: its rock, tools and fixed faces.
+pub(super) fn plane_scene(
+    rock: RockSpec,
+    tools: Vec<ToolSpec>,
+    fixed_faces: Vec<Face>,
+    damping: &DampingSpec,
+    thickness: f64,
+) -> GenericScene {
+    GenericScene {
+        rock,
+        tools,
+        fixed_faces,
+        damping: damping.clone(),
         gravity_m_s2: [0.0; 3],
         initial_velocity_m_s: 0.0,
         domain: None,
@@ -264,12 +299,17 @@ fn linear(
         thickness_m: Some(thickness),
         particles: None,
         bonds: None,
-    };
-    let mut sc = scenario.clone();
-    sc.run.duration_s = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
-    let mut scene = generic(&g, &sc, thickness, None, cancel)?;
-    if let (RockModel::Macro(_), Some(c)) = (&s.rock.model, calibration) {
-        // The 2D calibration's target / achieved / error, into result.json.
+    }
+}
+
+/// A macro rock's 2D calibration (target, achieved, error of each property)
+/// into `scene_outputs`, so result.json states it.
+pub(super) fn record_calibration(
+    scene: &mut PlaneScene,
+    rock: &RockMaterial,
+    calibration: Option<&Calibration>,
+) {
+    if let (RockModel::Macro(_), Some(c)) = (&rock.model, calibration) {
         let out = &mut scene.sim.scene_outputs;
         for (name, fit) in &c.properties {
             out.insert(format!("calibration_{name}_target"), fit.target);
@@ -277,11 +317,10 @@ fn linear(
             out.insert(format!("calibration_{name}_rel_error"), fit.rel_error);
         }
     }
-    Ok(scene)
 }
 
 /// The rock's micro-parameters: its own, or its 2D calibration's.
-fn micro_of<'a>(
+pub(super) fn micro_of<'a>(
     rock: &'a RockMaterial,
     calibration: Option<&'a Calibration>,
 ) -> Result<(&'a BondSpec, &'a ContactSpec), EngineError> {
@@ -382,10 +421,13 @@ pub fn tool_of(spec: &ToolSpec, thickness: f64) -> PlaneTool {
         | ToolShape::DiscCutter {
             radius_m, segments, ..
         } => (circle(*radius_m, *segments), true),
+        ToolShape::Cone {
+            half_angle_rad,
+            height_m,
+            ..
+        } => (cone_section(*half_angle_rad, *height_m), true),
         // Refused by validation (`Scenario::validate`).
-        ToolShape::Cone { .. } | ToolShape::Stl { .. } | ToolShape::Plane { .. } => {
-            (rectangle(0.0, 0.0), true)
-        }
+        ToolShape::Stl { .. } | ToolShape::Plane { .. } => (rectangle(0.0, 0.0), true),
     };
     let c = &spec.contact;
     let law = ContactLaw {

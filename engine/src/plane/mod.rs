@@ -19,6 +19,7 @@ pub mod build;
 pub mod calibrate;
 pub mod checkpoint;
 pub mod contacts;
+pub mod cutting;
 pub mod discs;
 pub mod grid;
 pub mod integrate;

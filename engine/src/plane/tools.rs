@@ -209,3 +209,26 @@ pub fn circle(r: f64, segments: u32) -> Vec<Vec2> {
         })
         .collect()
 }
+
+/// A cone's axial section (tip at the origin, axis +z, the 3D cone's frame):
+/// the triangle of the tip and the base's two ends at ±height·tan(half angle).
+pub fn cone_section(half_angle_rad: f64, height: f64) -> Vec<Vec2> {
+    let r = height * half_angle_rad.tan();
+    vec![Vec2::zeros(), Vec2::new(r, height), Vec2::new(-r, height)]
+}
+
+/// A disc cutter's edge as a plane through its axle cuts it: the flat tip of
+/// `tip_width` at z = 0 (the rim), the flanks widening at the half-angle up to
+/// `height` (a rectangle when the half-angle is 0).
+pub fn v_profile(tip_width: f64, flank_half_angle_rad: f64, height: f64) -> Vec<Vec2> {
+    let (w, top) = (
+        0.5 * tip_width,
+        0.5 * tip_width + height * flank_half_angle_rad.tan(),
+    );
+    vec![
+        Vec2::new(-w, 0.0),
+        Vec2::new(w, 0.0),
+        Vec2::new(top, height),
+        Vec2::new(-top, height),
+    ]
+}

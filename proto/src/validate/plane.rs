@@ -11,6 +11,8 @@ pub(super) fn plane_ok(p: &str, scene: &Scene) -> Check {
     let (dimension, thickness) = match scene {
         Scene::Generic(g) => (g.dimension, g.thickness_m),
         Scene::LinearCutting(s) => (s.dimension, s.thickness_m),
+        Scene::PickCutting(s) => (s.dimension, s.thickness_m),
+        Scene::Tbm(s) => (s.dimension, s.thickness_m),
         _ => return Ok(()),
     };
     if dimension != 2 && dimension != 3 {
@@ -18,6 +20,14 @@ pub(super) fn plane_ok(p: &str, scene: &Scene) -> Check {
             format!("{p}.dimension"),
             format!("must be 2 (discs in the x–z plane) or 3 (spheres), got {dimension}"),
         ));
+    }
+    if let (3, Scene::Tbm(t)) = (dimension, scene) {
+        if t.indentation_speed_m_s.is_some() {
+            return Err(FieldError::new(
+                format!("{p}.indentation_speed_m_s"),
+                "is for 2D scenes only (dimension 2)",
+            ));
+        }
     }
     if dimension == 3 {
         return match thickness {
@@ -34,6 +44,8 @@ pub(super) fn plane_ok(p: &str, scene: &Scene) -> Check {
     match scene {
         Scene::Generic(g) => plane_generic_ok(p, g),
         Scene::LinearCutting(s) => plane_linear_ok(p, s),
+        Scene::PickCutting(s) => plane_pick_ok(p, s),
+        Scene::Tbm(s) => plane_tbm_ok(p, s),
         _ => Ok(()),
     }
 }
@@ -114,11 +126,8 @@ fn plane_generic_ok(p: &str, g: &GenericScene) -> Check {
     }
     for (k, t) in g.tools.iter().enumerate() {
         let q = format!("{p}.tools[{k}]");
-        if matches!(
-            t.shape,
-            ToolShape::Stl { .. } | ToolShape::Cone { .. } | ToolShape::Plane { .. }
-        ) {
-            return not_in_2d(format!("{q}.shape.shape"), "an stl, cone or plane tool");
+        if matches!(t.shape, ToolShape::Stl { .. } | ToolShape::Plane { .. }) {
+            return not_in_2d(format!("{q}.shape.shape"), "an stl or plane tool");
         }
         in_plane(format!("{q}.velocity_m_s"), &t.velocity_m_s)?;
         about_y(format!("{q}.rotation_rad"), &t.rotation_rad)?;
@@ -144,9 +153,6 @@ fn plane_linear_ok(p: &str, s: &LinearCuttingScene) -> Check {
         ("graded", s.graded.is_some(), "graded resolution"),
         ("absorbing_sides", s.absorbing_sides, "absorbing sides"),
         ("hybrid", s.hybrid.is_some(), "the hybrid model"),
-        ("rock.joints", !s.rock.joints.is_empty(), "joint sets"),
-        ("rock.materials", !s.rock.materials.is_empty(), "materials"),
-        ("rock.layers", !s.rock.layers.is_empty(), "layers"),
         (
             "cutter.rolling",
             s.cutter.rolling.is_some(),
@@ -158,13 +164,73 @@ fn plane_linear_ok(p: &str, s: &LinearCuttingScene) -> Check {
             "the hybrid model",
         ),
     ];
-    for (field, given, what) in unsupported {
+    refuse_given(p, &unsupported)?;
+    plane_rock_ok(p, &s.rock)
+}
+
+/// The first of (field, given, what) that is given, refused.
+fn refuse_given(p: &str, fields: &[(&str, bool, &str)]) -> Check {
+    for &(field, given, what) in fields {
         if given {
             return not_in_2d(format!("{p}.{field}"), what);
         }
     }
-    // The rock last, so that its refusal names the rock alone.
-    match &s.rock.model {
+    Ok(())
+}
+
+fn plane_pick_ok(p: &str, s: &PickCuttingScene) -> Check {
+    plane_contact_ok(&format!("{p}.contact"), s.contact.model)?;
+    let unsupported = [
+        ("graded", s.graded.is_some(), "graded resolution"),
+        ("hybrid", s.hybrid.is_some(), "the hybrid model"),
+        (
+            "model",
+            s.model != RockDiscretisation::Dem,
+            "the hybrid model",
+        ),
+    ];
+    refuse_given(p, &unsupported)?;
+    plane_rock_ok(p, &s.rock)
+}
+
+fn plane_tbm_ok(p: &str, s: &TbmScene) -> Check {
+    plane_contact_ok(&format!("{p}.contact"), s.contact.model)?;
+    let unsupported = [(
+        "cutter.rolling",
+        s.cutter.rolling.is_some(),
+        "a rolling cutter",
+    )];
+    refuse_given(p, &unsupported)?;
+    if let Some(v) = s.indentation_speed_m_s {
+        positive(&format!("{p}.indentation_speed_m_s"), v)?;
+    }
+    // The section's indentation depth is the penetration per revolution.
+    let depth = s.advance_rate_m_h / 60.0 / s.rotation_rpm;
+    if depth >= s.cutter_protrusion_m {
+        return Err(FieldError::new(
+            format!("{p}.cutter_protrusion_m"),
+            format!("must exceed the penetration per revolution ({depth} m) in 2D: the face would touch the rock"),
+        ));
+    }
+    if depth >= s.rock_length_m {
+        return Err(FieldError::new(
+            format!("{p}.rock_length_m"),
+            format!("must exceed the penetration per revolution ({depth} m)"),
+        ));
+    }
+    plane_rock_ok(p, &s.rock)
+}
+
+/// A cutting scene's rock in 2D: the seed's law, micro or calibrated in the
+/// plane; no joints, materials or layers.
+fn plane_rock_ok(p: &str, rock: &RockMaterial) -> Check {
+    let unsupported = [
+        ("rock.joints", !rock.joints.is_empty(), "joint sets"),
+        ("rock.materials", !rock.materials.is_empty(), "materials"),
+        ("rock.layers", !rock.layers.is_empty(), "layers"),
+    ];
+    refuse_given(p, &unsupported)?;
+    match &rock.model {
         // Calibrated in the plane (`plane::calibrate`): the seed's law only.
         RockModel::Macro(m) => {
             if m.law.is_some_and(|l| l != BondLaw::ElasticBrittle) {

@@ -110,11 +110,13 @@ pub struct Hybrid {
     v_before: Vec<Vec3>,
     /// Particle velocities before the DEM step, per link (Lagrange), m/s.
     vp_before: Vec<Vec3>,
-    /// 1/m per FE node and component (0 where prescribed), for the Lagrange solve.
-    inv_mf: Vec<Vec3>,
+    /// The FE nodes of the links, for the Lagrange solve.
+    tie: TieNodes,
     /// The last step's multipliers, N: the next solve starts from them (they are
     /// state: checkpointed, so a restart continues bit-identically).
     pub lambda: Vec<Vec3>,
+    /// Penalty force on each link's particle this step, N (empty for Lagrange).
+    pub link_force: Vec<Vec3>,
     cg: CgBuffers,
 }
 
@@ -136,10 +138,87 @@ struct CgBuffers {
 pub const TOL: f64 = 1e-8;
 const MAX_ITER: u32 = 200;
 
-/// Component k of the residual still above tolerance.
-fn cg_active(r: &[Vec3], k: usize, tol2: f64) -> bool {
-    let rr: f64 = r.iter().map(|x| x[k] * x[k]).sum();
-    rr > tol2 && rr > 0.0
+/// Σ_i a_i ∘ b_i in index order (per component).
+fn dot(a: &[Vec3], b: &[Vec3]) -> Vec3 {
+    a.iter().zip(b).map(|(x, y)| x.component_mul(y)).sum()
+}
+
+/// The FE nodes the links name, in the order they first name them, with each
+/// node's (link, corner) slots in link order: Nᵀx is then one pass over the
+/// slots and N y one pass over the links, with no full-mesh scratch to clear.
+#[derive(Clone, Debug, Default)]
+struct TieNodes {
+    nodes: Vec<u32>,
+    /// 1/m per tie node and component (0 where prescribed), 1/kg.
+    inv_mf: Vec<Vec3>,
+    slot_start: Vec<u32>,
+    /// 4 · link + corner.
+    slots: Vec<u32>,
+    /// Tie-node index of each link's corners.
+    corner: Vec<[u32; 4]>,
+}
+
+impl TieNodes {
+    fn new(links: &[Link], inv_mf_of: impl Fn(usize) -> Vec3) -> TieNodes {
+        let mut t = TieNodes::default();
+        let mut index = std::collections::HashMap::new();
+        let mut slots_of: Vec<Vec<u32>> = Vec::new();
+        for (k, l) in links.iter().enumerate() {
+            let mut corner = [0u32; 4];
+            for a in 0..4 {
+                let c = *index.entry(l.nodes[a]).or_insert_with(|| {
+                    t.nodes.push(l.nodes[a]);
+                    t.inv_mf.push(inv_mf_of(l.nodes[a] as usize));
+                    slots_of.push(Vec::new());
+                    t.nodes.len() as u32 - 1
+                });
+                slots_of[c as usize].push((4 * k + a) as u32);
+                corner[a] = c;
+            }
+            t.corner.push(corner);
+        }
+        t.slot_start.push(0);
+        for s in slots_of {
+            t.slots.extend(s);
+            t.slot_start.push(t.slots.len() as u32);
+        }
+        t
+    }
+
+    /// nodes = Nᵀ x (each tie node's slots summed in link order).
+    fn scatter(&self, links: &[Link], x: &[Vec3], nodes: &mut [Vec3]) {
+        for (c, out) in nodes.iter_mut().enumerate() {
+            let mut s = Vec3::zeros();
+            for &slot in &self.slots[self.slot_start[c] as usize..self.slot_start[c + 1] as usize] {
+                let (k, a) = ((slot >> 2) as usize, (slot & 3) as usize);
+                s += x[k] * links[k].n[a];
+            }
+            *out = s;
+        }
+    }
+
+    /// out = A x with A = diag(1/m_p) + G M_F⁻¹ Gᵀ; returns x · out per component.
+    fn apply(
+        &self,
+        links: &[Link],
+        x: &[Vec3],
+        out: &mut [Vec3],
+        nodes: &mut [Vec3],
+        inv_mp: &[f64],
+    ) -> Vec3 {
+        self.scatter(links, x, nodes);
+        let mut xy = Vec3::zeros();
+        for (k, l) in links.iter().enumerate() {
+            let mut y = x[k] * inv_mp[k];
+            for a in 0..4 {
+                let c = self.corner[k][a] as usize;
+                y += nodes[c].component_mul(&self.inv_mf[c]) * l.n[a];
+            }
+            out[k] = y;
+            xy += x[k].component_mul(&y);
+        }
+        xy
+    }
 }
 
 impl Hybrid {
@@ -173,17 +252,15 @@ impl Hybrid {
                 offset: x - xf,
             });
         }
-        let inv_mf = (0..fem.nodes())
-            .map(|a| {
-                Vec3::from_fn(|k, _| {
-                    if fem.prescribed[a][k] || fem.mass[a] <= 0.0 {
-                        0.0
-                    } else {
-                        1.0 / fem.mass[a]
-                    }
-                })
+        let tie = TieNodes::new(&links, |a| {
+            Vec3::from_fn(|k, _| {
+                if fem.prescribed[a][k] || fem.mass[a] <= 0.0 {
+                    0.0
+                } else {
+                    1.0 / fem.mass[a]
+                }
             })
-            .collect();
+        });
         let mut h = Hybrid {
             fem,
             method,
@@ -192,8 +269,9 @@ impl Hybrid {
             last: HybridSums::default(),
             v_before: Vec::new(),
             vp_before: Vec::new(),
-            inv_mf,
+            tie,
             lambda: Vec::new(),
+            link_force: Vec::new(),
             cg: CgBuffers::default(),
         };
         h.set_method(method);
@@ -238,11 +316,14 @@ impl Hybrid {
             .fold(0.0, f64::max)
     }
 
-    /// Stage 1 (before the particles move): penalty forces at x(t), u(t) into the
-    /// particles' external force and the FE nodes' `ext`; for Lagrange, remember
-    /// the particle velocities v(t − dt/2).
-    pub fn apply_constraint_forces(&mut self, p: &mut Particles, measure: bool) {
+    /// Stage 1 (before the particles move), the tie's side that reads only the
+    /// state at t: penalty forces at x(t), u(t) into the FE nodes' `ext` and
+    /// [`Self::link_force`] (the particles get them in [`add_link_forces`]);
+    /// for Lagrange, remember the particle velocities v(t − dt/2). Run before
+    /// the DEM stages, so the FE forces can be computed beside them.
+    pub fn prepare(&mut self, p: &Particles, measure: bool) {
         self.last = HybridSums::default();
+        self.link_force.clear();
         match self.method {
             Method::Penalty { .. } => {
                 let (mut e, mut gmax) = (0.0, 0.0f64);
@@ -250,7 +331,7 @@ impl Hybrid {
                     let l = self.links[k];
                     let chi = self.gap(&l, p);
                     let f = chi * (-l.k);
-                    p.force[l.particle as usize] += f;
+                    self.link_force.push(f);
                     for a in 0..4 {
                         self.fem.ext[l.nodes[a] as usize] -= f * l.n[a];
                     }
@@ -270,10 +351,29 @@ impl Hybrid {
         }
     }
 
-    /// Stage 2 (after the particles moved): step the FE model with the forces at
-    /// u(t); for Lagrange, correct both sides so the velocity constraint holds.
-    pub fn step_fem(&mut self, p: &mut Particles, dt: f64, measure: bool) -> HybridSums {
-        let strain = self.fem.compute_forces(measure);
+    /// Stage 1 as one call: [`Self::prepare`], then the penalty forces onto the particles.
+    pub fn apply_constraint_forces(&mut self, p: &mut Particles, measure: bool) {
+        self.prepare(p, measure);
+        add_link_forces(&self.links, &self.link_force, p);
+    }
+
+    /// The FE internal forces at u(t) (element slots gathered per node), J of
+    /// strain energy if `measure`: needs only the FE state and [`Self::prepare`]'s
+    /// `ext`, so it may run beside the DEM stages.
+    pub fn fe_forces(&mut self, measure: bool) -> f64 {
+        self.fem.compute_forces(measure)
+    }
+
+    /// Stage 2 (after the particles moved): step the FE model with the forces of
+    /// [`Self::fe_forces`] (`strain`: its energy); for Lagrange, correct both
+    /// sides so the velocity constraint holds.
+    pub fn finish_step(
+        &mut self,
+        p: &mut Particles,
+        dt: f64,
+        strain: f64,
+        measure: bool,
+    ) -> HybridSums {
         let lagrange = self.method == Method::Lagrange;
         if lagrange && measure {
             self.v_before.clone_from(&self.fem.v);
@@ -287,6 +387,12 @@ impl Hybrid {
         self.last
     }
 
+    /// Stage 2 as one call: FE forces, then [`Self::finish_step`].
+    pub fn step_fem(&mut self, p: &mut Particles, dt: f64, measure: bool) -> HybridSums {
+        let strain = self.fe_forces(measure);
+        self.finish_step(p, dt, strain, measure)
+    }
+
     /// Solve for the multipliers and apply v += dt λ / m (particle), v −= dt Nᵀλ / m (nodes).
     fn lagrange_correct(&mut self, p: &mut Particles, dt: f64, measure: bool) {
         let nl = self.links.len();
@@ -294,7 +400,7 @@ impl Hybrid {
             return;
         }
         let mut cg = std::mem::take(&mut self.cg);
-        let (links, fem, inv_mf) = (&self.links, &self.fem, &self.inv_mf);
+        let (links, fem, tie) = (&self.links, &self.fem, &self.tie);
         cg.inv_mp.clear();
         cg.inv_mp
             .extend(links.iter().map(|l| p.inv_mass[l.particle as usize]));
@@ -304,40 +410,22 @@ impl Hybrid {
             let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
             -(p.vel[l.particle as usize] - vf) / dt
         }));
-        cg.nodes.resize(fem.nodes(), Vec3::zeros());
-        // y = A x with A = diag(1/m_p) + G M_F⁻¹ Gᵀ.
-        let apply = |x: &[Vec3], out: &mut [Vec3], nodes: &mut [Vec3], inv_mp: &[f64]| {
-            for l in links {
-                for a in 0..4 {
-                    nodes[l.nodes[a] as usize] = Vec3::zeros();
-                }
-            }
-            for (l, xl) in links.iter().zip(x) {
-                for a in 0..4 {
-                    nodes[l.nodes[a] as usize] += xl * l.n[a];
-                }
-            }
-            for (k, l) in links.iter().enumerate() {
-                let mut y = x[k] * inv_mp[k];
-                for a in 0..4 {
-                    let i = l.nodes[a] as usize;
-                    y += nodes[i].component_mul(&inv_mf[i]) * l.n[a];
-                }
-                out[k] = y;
-            }
-        };
-        let dot = |a: &[Vec3], b: &[Vec3]| -> Vec3 {
-            a.iter().zip(b).map(|(x, y)| x.component_mul(y)).sum()
-        };
+        cg.nodes.resize(tie.nodes.len(), Vec3::zeros());
         // Jacobi preconditioner: 1 / diag(A), diag = 1/m_p + Σ_a N_a² / m_a.
         cg.pre.clear();
-        cg.pre.extend(links.iter().zip(&cg.inv_mp).map(|(l, &im)| {
-            let mut d = Vec3::repeat(im);
-            for a in 0..4 {
-                d += inv_mf[l.nodes[a] as usize] * (l.n[a] * l.n[a]);
-            }
-            d.map(|x| if x > 0.0 { 1.0 / x } else { 0.0 })
-        }));
+        cg.pre.extend(
+            links
+                .iter()
+                .zip(&cg.inv_mp)
+                .zip(&tie.corner)
+                .map(|((l, &im), corner)| {
+                    let mut d = Vec3::repeat(im);
+                    for a in 0..4 {
+                        d += tie.inv_mf[corner[a] as usize] * (l.n[a] * l.n[a]);
+                    }
+                    d.map(|x| if x > 0.0 { 1.0 / x } else { 0.0 })
+                }),
+        );
         // Warm start from the last step's multipliers: r = b − A λ₀.
         if self.lambda.len() == nl {
             cg.lam.clone_from(&self.lambda);
@@ -346,43 +434,36 @@ impl Hybrid {
             cg.lam.resize(nl, Vec3::zeros());
         }
         cg.ad.resize(nl, Vec3::zeros());
-        apply(&cg.lam, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
+        tie.apply(links, &cg.lam, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
         cg.r.clear();
         cg.r.extend(cg.b.iter().zip(&cg.ad).map(|(b, a)| b - a));
         cg.z.clear();
         cg.z.extend(cg.r.iter().zip(&cg.pre).map(|(r, m)| r.component_mul(m)));
         cg.d.clone_from(&cg.z);
         let mut rz = dot(&cg.r, &cg.z);
+        let mut rr = dot(&cg.r, &cg.r);
         let tol = dot(&cg.b, &cg.b).map(|x| x * TOL * TOL);
         let mut it = 0;
-        while it < MAX_ITER && (0..3).any(|k| cg_active(&cg.r, k, tol[k])) {
-            apply(&cg.d, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
-            let dad = dot(&cg.d, &cg.ad);
+        while it < MAX_ITER && (0..3).any(|k| rr[k] > tol[k] && rr[k] > 0.0) {
+            let dad = tie.apply(links, &cg.d, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
             let alpha = Vec3::from_fn(|k, _| if dad[k] > 0.0 { rz[k] / dad[k] } else { 0.0 });
+            let (mut rz_new, mut rr_new) = (Vec3::zeros(), Vec3::zeros());
             for i in 0..nl {
                 cg.lam[i] += cg.d[i].component_mul(&alpha);
                 cg.r[i] -= cg.ad[i].component_mul(&alpha);
                 cg.z[i] = cg.r[i].component_mul(&cg.pre[i]);
+                rz_new += cg.r[i].component_mul(&cg.z[i]);
+                rr_new += cg.r[i].component_mul(&cg.r[i]);
             }
-            let rz_new = dot(&cg.r, &cg.z);
             let beta = Vec3::from_fn(|k, _| if rz[k] > 0.0 { rz_new[k] / rz[k] } else { 0.0 });
             for i in 0..nl {
                 cg.d[i] = cg.z[i] + cg.d[i].component_mul(&beta);
             }
-            rz = rz_new;
+            (rz, rr) = (rz_new, rr_new);
             it += 1;
         }
         // Apply the corrections: the nodes' share Nᵀλ first.
-        for l in links {
-            for a in 0..4 {
-                cg.nodes[l.nodes[a] as usize] = Vec3::zeros();
-            }
-        }
-        for (l, lk) in links.iter().zip(&cg.lam) {
-            for a in 0..4 {
-                cg.nodes[l.nodes[a] as usize] += lk * l.n[a];
-            }
-        }
+        tie.scatter(links, &cg.lam, &mut cg.nodes);
         let mut ke = 0.0;
         let mut max_dv = 0.0f64;
         for (k, l) in links.iter().enumerate() {
@@ -395,22 +476,18 @@ impl Hybrid {
             p.vel[i] += dv;
             p.pos[i] += dv * dt;
         }
-        // Each linked node once, in ascending order (a node may serve several links).
-        for l in links {
-            for a in 0..4 {
-                let i = l.nodes[a] as usize;
-                let f = cg.nodes[i];
-                if f == Vec3::zeros() {
-                    continue;
-                }
-                cg.nodes[i] = Vec3::zeros();
-                let dv = -f.component_mul(&inv_mf[i]) * dt;
-                if measure {
-                    ke += 0.5 * self.fem.mass[i] * self.v_before[i].dot(&dv);
-                }
-                self.fem.v[i] += dv;
-                self.fem.u[i] += dv * dt;
+        // Each linked node once, in the order the links first name them.
+        for (c, &node) in tie.nodes.iter().enumerate() {
+            let (i, f) = (node as usize, cg.nodes[c]);
+            if f == Vec3::zeros() {
+                continue;
             }
+            let dv = -f.component_mul(&tie.inv_mf[c]) * dt;
+            if measure {
+                ke += 0.5 * self.fem.mass[i] * self.v_before[i].dot(&dv);
+            }
+            self.fem.v[i] += dv;
+            self.fem.u[i] += dv * dt;
         }
         self.last.kinetic_correction_j = ke;
         self.last.max_dv = max_dv;
@@ -452,6 +529,14 @@ impl Hybrid {
     }
 }
 
+/// The penalty forces of [`Hybrid::prepare`] onto their particles' external
+/// load, in link order (empty for Lagrange).
+pub fn add_link_forces(links: &[Link], link_force: &[Vec3], p: &mut Particles) {
+    for (l, f) in links.iter().zip(link_force) {
+        p.force[l.particle as usize] += f;
+    }
+}
+
 /// Apply the bridging weights once, at build time: particle mass (not inertia) by
 /// α_D, bond kn, kt, Rn, Rt by min(α_D,i, α_D,j), element weights by α_F at the
 /// centroid (and the FE lumped masses from them).
@@ -487,5 +572,5 @@ pub fn apply_weights(
         let c = fem.mesh.tet_centroid(e);
         fem.tet_weight[e] = overlap.fe_weight(&c).max(W_MIN);
     }
-    fem.update_mass();
+    fem.update_weights();
 }

@@ -140,8 +140,53 @@ impl Simulation {
         // Shear increments use the velocity that moved the particles to x(t); at
         // the very first step nothing has moved yet, so there is no increment.
         let dt_slip = if self.step == 0 { 0.0 } else { dt };
-        let mut e = StageEnergy::default();
         stages::place_ring_spheres(&mut self.particles, &self.tools);
+        let external = self.has_external_loads();
+        // Hybrid: the tie reads the state at t first; the FE forces at u(t) then
+        // run beside the DEM stages (disjoint state, so the result does not
+        // depend on the threads), and the FE moves once the particles have.
+        let mut hybrid = self.hybrid.take();
+        let ((e, sums), fe_forces) = match hybrid.as_deref_mut() {
+            Some(h) => {
+                let (tie, fem) = timed(&mut timers.fem_s, || {
+                    stages::coupling_prepare(h, &self.particles, check)
+                });
+                let mut fe_s = 0.0;
+                let out = rayon::join(
+                    || self.dem_stages(timers, dt_slip, external, check, Some(tie)),
+                    || timed(&mut fe_s, || stages::fe_forces(fem, check)),
+                );
+                timers.fem_s += fe_s;
+                (out.0, Some(out.1))
+            }
+            None => (
+                self.dem_stages(timers, dt_slip, external, check, None),
+                None,
+            ),
+        };
+        self.hybrid = hybrid;
+        let fe = self.hybrid.as_mut().zip(fe_forces).map(|(h, strain)| {
+            timed(&mut timers.fem_s, || {
+                stages::fe_step(h, &mut self.particles, dt, strain, check)
+            })
+        });
+        timed(&mut timers.monitors_s, || {
+            self.monitors(&sums, fe, e, check)
+        })
+    }
+
+    /// The DEM stages of a step, neighbours to integration; `tie`: a hybrid's
+    /// penalty forces on its linked particles (from `stages::coupling_prepare`).
+    fn dem_stages(
+        &mut self,
+        timers: &mut StageTimers,
+        dt_slip: f64,
+        external: bool,
+        check: bool,
+        tie: Option<stages::TieForces<'_>>,
+    ) -> (StageEnergy, IntegrateSums) {
+        let dt = self.settings.dt;
+        let mut e = StageEnergy::default();
         if self.contacts.is_some() || !self.tools.is_empty() {
             timed(&mut timers.neighbours_s, || self.refresh_neighbours());
         }
@@ -156,28 +201,18 @@ impl Simulation {
                 stages::contact_forces(c, &self.particles, dt_slip)
             });
         }
-        let external = self.has_external_loads();
         if external {
             stages::clear_external_loads(&mut self.particles);
             e += stages::boundary_dampers(&mut self.particles, &self.dampers, dt);
         }
-        if let Some(h) = &mut self.hybrid {
-            timed(&mut timers.fem_s, || {
-                stages::coupling_forces(h, &mut self.particles, check)
-            });
+        if let Some(tie) = tie {
+            stages::coupling_forces(tie, &mut self.particles);
         }
         if !self.tools.is_empty() {
             e += timed(&mut timers.tools_s, || self.tools_and_removals(dt_slip));
         }
         let sums = timed(&mut timers.integrate_s, || self.integrate(external, check));
-        let fe = self.hybrid.as_mut().map(|h| {
-            timed(&mut timers.fem_s, || {
-                stages::fe_step(h, &mut self.particles, dt, check)
-            })
-        });
-        timed(&mut timers.monitors_s, || {
-            self.monitors(&sums, fe, e, check)
-        })
+        (e, sums)
     }
 
     /// Rebuild the Verlet list and the tool candidates if they may be stale.

@@ -4,8 +4,9 @@
 //! it moved as a [`StageEnergy`]; `Simulation::step` books them in one place.
 use crate::bonds::Bonds;
 use crate::contacts::Contacts;
-use crate::coupling::Hybrid;
+use crate::coupling::{add_link_forces, Hybrid, Link};
 use crate::energy::{StageEnergy, StageFlows, Stored};
+use crate::fem::FemModel;
 use crate::integrate::IntegrateSums;
 use crate::neighbors::{verlet_pairs, CellGrid};
 use crate::particles::{Particles, Vec3};
@@ -165,9 +166,41 @@ pub fn boundary_dampers(p: &mut Particles, dampers: &[Damper], dt: f64) -> Stage
     out
 }
 
-/// Stage 5, coupling forces (hybrid): the tie's forces at x(t), u(t) on both sides.
-pub fn coupling_forces(h: &mut Hybrid, p: &mut Particles, measure: bool) {
-    h.apply_constraint_forces(p, measure);
+/// The tie's penalty forces on its linked particles this step (hybrid).
+#[derive(Clone, Copy)]
+pub struct TieForces<'a> {
+    pub links: &'a [Link],
+    pub link_force: &'a [Vec3],
+}
+
+/// Stage 1b (hybrid), before the DEM stages: the tie reads the state at t
+/// (penalty: forces at x(t), u(t); Lagrange: v(t − dt/2)). Returns the
+/// particles' share for [`coupling_forces`] and the FE model for [`fe_forces`],
+/// borrowed apart so the two can run side by side.
+pub fn coupling_prepare<'a>(
+    h: &'a mut Hybrid,
+    p: &Particles,
+    measure: bool,
+) -> (TieForces<'a>, &'a mut FemModel) {
+    h.prepare(p, measure);
+    let Hybrid {
+        fem,
+        links,
+        link_force,
+        ..
+    } = h;
+    (TieForces { links, link_force }, fem)
+}
+
+/// Stage 5, coupling forces (hybrid): the penalty forces onto the particles.
+pub fn coupling_forces(tie: TieForces<'_>, p: &mut Particles) {
+    add_link_forces(tie.links, tie.link_force, p);
+}
+
+/// Stage 5b (hybrid), beside stages 1–7: the FE internal forces at u(t); the
+/// strain energy at u(t) if `measure`, J.
+pub fn fe_forces(fem: &mut FemModel, measure: bool) -> f64 {
+    fem.compute_forces(measure)
 }
 
 /// What the tool stage produced besides energy: ring spheres worn out this step.
@@ -209,7 +242,8 @@ pub fn tool_forces(
     out
 }
 
-/// Stage 8 (hybrid), FE step: the FE side moves from u(t) with the forces at t;
+/// Stage 8 (hybrid), FE step: the FE side moves from u(t) with the forces of
+/// [`fe_forces`] (`strain`: their energy);
 /// a Lagrange tie then corrects both sides' velocities at t + dt/2.
 pub struct FeStage {
     pub energy: StageEnergy,
@@ -223,8 +257,8 @@ pub struct FeStage {
     pub first_bad: Option<usize>,
 }
 
-pub fn fe_step(h: &mut Hybrid, p: &mut Particles, dt: f64, measure: bool) -> FeStage {
-    let s = h.step_fem(p, dt, measure);
+pub fn fe_step(h: &mut Hybrid, p: &mut Particles, dt: f64, strain: f64, measure: bool) -> FeStage {
+    let s = h.finish_step(p, dt, strain, measure);
     FeStage {
         energy: StageEnergy {
             flows: StageFlows {

@@ -185,6 +185,60 @@ fn patch_test_constant_strain_to_round_off() {
     assert!(worst_u < 1e-16, "interior drift {worst_u}");
 }
 
+/// The assembled stiffness (small strain, the step loop's path) gives every
+/// node the force of the element-by-element evaluation, and the same strain
+/// energy, to round-off: distorted mesh, element weights from 0.05 to 1, a
+/// random displacement field.
+#[test]
+fn assembled_stiffness_matches_element_by_element_forces() {
+    let mut mesh = TetMesh::box_mesh(Vec3::zeros(), Vec3::new(0.04, 0.03, 0.05), [4, 3, 5]);
+    for (a, x) in mesh.nodes.iter_mut().enumerate() {
+        let s = (a as f64 * 12.9898).sin() * 43758.5453;
+        let r = |k: f64| ((s * k).fract() - 0.5) * 0.003;
+        *x += Vec3::new(r(1.0), r(1.7), r(2.3));
+    }
+    let mat = Elastic {
+        young_modulus_pa: E,
+        poisson_ratio: 0.25,
+        density_kg_m3: RHO,
+    };
+    let mut m = FemModel::new(mesh, mat, false).unwrap();
+    for (e, w) in m.tet_weight.iter_mut().enumerate() {
+        *w = 0.05 + 0.95 * ((e as f64 * 0.618).fract());
+    }
+    m.update_weights();
+    for (a, u) in m.u.iter_mut().enumerate() {
+        let s = (a as f64 * 78.233).sin() * 12345.678;
+        *u = Vec3::new((s * 1.3).fract(), (s * 2.9).fract(), (s * 4.1).fract()) * 1e-5;
+    }
+    let strain = m.compute_forces(true);
+    let (lambda, mu) = (mat.lambda(), mat.mu());
+    let mut want = vec![Vec3::zeros(); m.nodes()];
+    let mut want_e = 0.0;
+    for (t, w) in m.tets.iter().zip(&m.tet_weight) {
+        let ue = t.nodes.map(|a| m.u[a as usize]);
+        let (f, e) = t.forces_lame(lambda, mu, t.volume * w, &ue, false, true);
+        for (c, &a) in t.nodes.iter().enumerate() {
+            want[a as usize] += f[c];
+        }
+        want_e += e;
+    }
+    let scale = want.iter().map(|f| f.norm()).fold(0.0, f64::max);
+    let worst = (0..m.nodes())
+        .map(|a| (m.force[a] - want[a]).norm())
+        .fold(0.0, f64::max);
+    println!("assembled vs elements: force {worst:.2e} N of {scale:.2e} N, energy {strain:.6e} vs {want_e:.6e} J");
+    assert!(
+        scale > 0.0 && worst < 1e-12 * scale,
+        "force error {worst} N"
+    );
+    assert!(
+        (strain - want_e).abs() < 1e-12 * want_e,
+        "energy {strain} vs {want_e}"
+    );
+    assert!((m.strain_energy() - want_e).abs() < 1e-12 * want_e);
+}
+
 /// A rigid rotation gives zero force with the co-rotational option, and spurious
 /// forces with small strain; the co-rotational stress of a rotated stretch is the
 /// stretch's stress rotated.

@@ -164,6 +164,61 @@ fn hybrid_pick_keeps_the_rock_near_the_tool_and_balances_energy() {
     }
 }
 
+/// A hybrid step gives the same bits on 1 and 2 threads (the FE forces run
+/// beside the DEM stages; every sum has a fixed order), both ties. The rock
+/// starts with a deterministic velocity field so that the bonds, the FE side
+/// and the tie all carry load from the first step.
+#[test]
+fn hybrid_steps_are_bit_identical_on_one_and_two_threads() {
+    for coupling in ["lagrange", "penalty"] {
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut h = zone();
+                h["coupling"] = serde_json::json!(coupling);
+                let mut built = rockcut_engine::build(&tiny_pick("hybrid", Some(h))).unwrap();
+                let sim = &mut built.sim;
+                for (i, v) in sim.particles.vel.iter_mut().enumerate() {
+                    let s = (i as f64 * 12.9898).sin() * 43758.5453;
+                    *v = rockcut_engine::particles::Vec3::new(
+                        s.fract(),
+                        (s * 1.7).fract(),
+                        (s * 2.3).fract(),
+                    ) * 0.05;
+                }
+                for _ in 0..400 {
+                    sim.step().unwrap();
+                }
+                let hy = sim.hybrid.as_ref().unwrap();
+                (
+                    sim.particles.pos.clone(),
+                    sim.particles.vel.clone(),
+                    hy.fem.u.clone(),
+                    hy.fem.v.clone(),
+                    hy.lambda.clone(),
+                )
+            })
+        };
+        let (one, two) = (run(1), run(2));
+        assert!(
+            one.3.iter().any(|v| v.norm() > 0.0),
+            "{coupling}: the FE side never moved"
+        );
+        assert!(
+            one.0 == two.0 && one.1 == two.1,
+            "{coupling}: particles differ"
+        );
+        assert!(
+            one.2 == two.2 && one.3 == two.3,
+            "{coupling}: FE state differs"
+        );
+        assert!(one.4 == two.4, "{coupling}: multipliers differ");
+    }
+}
+
 /// Timing helper, not a check: `HYBRID_BENCH=a.json,b.json HYBRID_STEPS=2000
 /// cargo test --release -p rockcut-engine --test hybrid_scene bench -- --ignored --nocapture`.
 #[test]

@@ -1,7 +1,7 @@
 //! The linear tetrahedron: constant shape-function gradients, volume, and the
 //! internal nodal forces of small-strain linear elasticity computed element by
-//! element from the displacements (K is never assembled). The co-rotational
-//! option removes the element's rigid rotation (polar decomposition of the
+//! element from the displacements (`FemModel` assembles K from them for small
+//! strain). The co-rotational option removes the element's rigid rotation (polar decomposition of the
 //! deformation gradient) before the strain is taken, for large rotations.
 use crate::particles::Vec3;
 use nalgebra::Matrix3;
@@ -142,7 +142,7 @@ impl Tet {
         eig.eigenvalues.iter().cloned().fold(0.0, f64::max) / mass
     }
 
-    /// Element stiffness K (12 × 12), N/m; only for the time-step bound.
+    /// Element stiffness K (12 × 12), N/m: the time-step bound and the assembled K.
     pub fn stiffness(&self, m: &Elastic) -> nalgebra::SMatrix<f64, 12, 12> {
         let mut k = nalgebra::SMatrix::<f64, 12, 12>::zeros();
         for b in 0..4 {

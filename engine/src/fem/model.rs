@@ -6,9 +6,11 @@
 //! Lysmer–Kuhlemeyer dashpots (ρ c_p A normal, ρ c_s A tangential per face,
 //! lumped A/3 to each node) that let waves leave the model.
 //!
-//! Determinism: element forces are written to per-element slots in parallel,
-//! then each node gathers its slots in ascending (element, corner) order; sums
-//! of energies run serially in element/node order. Results do not depend on the
+//! Small strain assembles K = Σ_e w_e K_e once (rebuilt when the weights
+//! change) and computes f_int = −K u row by row; co-rotational elements are
+//! evaluated one by one. Determinism: rows (or element slots, then each node's
+//! slots in ascending (element, corner) order) in parallel chunks; sums of
+//! energies run serially in element/node order. Results do not depend on the
 //! thread count.
 use super::element::{Elastic, Tet};
 use super::mesh::TetMesh;
@@ -67,6 +69,69 @@ pub struct FemModel {
     /// Node → slots (4 · element + corner), CSR.
     slot_start: Vec<u32>,
     slots: Vec<u32>,
+    /// Σ_e w_e K_e assembled (small strain only; co-rotational elements are
+    /// evaluated one by one).
+    stiffness: Option<Stiffness>,
+    /// ½ u_a · (K u)_a per node at the last measured step, J.
+    node_e: Vec<f64>,
+}
+
+/// A symmetric stiffness in 3 × 3 blocks, row by node (CSR, columns ascending),
+/// N/m. For small strain, f_int = −K u costs one block product per node pair —
+/// about a quarter of evaluating every element's stress and gathering it.
+#[derive(Clone, Debug, Default)]
+struct Stiffness {
+    row_start: Vec<u32>,
+    col: Vec<u32>,
+    block: Vec<Matrix3<f64>>,
+}
+
+impl Stiffness {
+    /// Σ_e w_e K_e, each element's K_e symmetrised (it is symmetric up to
+    /// round-off), summed in element order.
+    fn assemble(tets: &[Tet], weights: &[f64], m: &Elastic, nodes: usize) -> Stiffness {
+        let mut rows: Vec<Vec<(u32, Matrix3<f64>)>> = vec![Vec::new(); nodes];
+        for (t, w) in tets.iter().zip(weights) {
+            let k = t.stiffness(m);
+            for (a, &na) in t.nodes.iter().enumerate() {
+                for (b, &nb) in t.nodes.iter().enumerate() {
+                    let kab = k.fixed_view::<3, 3>(3 * a, 3 * b);
+                    let kba = k.fixed_view::<3, 3>(3 * b, 3 * a);
+                    let blk = (kab + kba.transpose()) * (0.5 * w);
+                    let row = &mut rows[na as usize];
+                    match row.iter_mut().find(|(c, _)| *c == nb) {
+                        Some((_, sum)) => *sum += blk,
+                        None => row.push((nb, blk)),
+                    }
+                }
+            }
+        }
+        let mut out = Stiffness {
+            row_start: Vec::with_capacity(nodes + 1),
+            ..Default::default()
+        };
+        out.row_start.push(0);
+        for mut row in rows {
+            row.sort_by_key(|(c, _)| *c);
+            for (c, blk) in row {
+                out.col.push(c);
+                out.block.push(blk);
+            }
+            out.row_start.push(out.col.len() as u32);
+        }
+        out
+    }
+
+    /// (K u)_a, N.
+    #[inline]
+    fn row_times(&self, a: usize, u: &[Vec3]) -> Vec3 {
+        let (s, e) = (self.row_start[a] as usize, self.row_start[a + 1] as usize);
+        let mut y = Vec3::zeros();
+        for (c, blk) in self.col[s..e].iter().zip(&self.block[s..e]) {
+            y += blk * u[*c as usize];
+        }
+        y
+    }
 }
 
 impl FemModel {
@@ -116,8 +181,10 @@ impl FemModel {
             elem_e: vec![0.0; ne],
             slot_start: count,
             slots,
+            stiffness: None,
+            node_e: vec![0.0; n],
         };
-        m.update_mass();
+        m.update_weights();
         Ok(m)
     }
 
@@ -125,8 +192,17 @@ impl FemModel {
         self.u.len()
     }
 
+    /// Recompute what the element weights set: the lumped masses and, for small
+    /// strain, the assembled stiffness.
+    pub fn update_weights(&mut self) {
+        self.update_mass();
+        self.stiffness = (!self.corotational).then(|| {
+            Stiffness::assemble(&self.tets, &self.tet_weight, &self.material, self.nodes())
+        });
+    }
+
     /// Recompute the lumped masses from the element weights.
-    pub fn update_mass(&mut self) {
+    fn update_mass(&mut self) {
         self.mass.fill(0.0);
         let rho = self.material.density_kg_m3;
         for (t, w) in self.tets.iter().zip(&self.tet_weight) {
@@ -241,8 +317,12 @@ impl FemModel {
     }
 
     /// Total internal + load + external + dashpot force on every node at u(t) and
-    /// v(t−dt/2), without moving anything. Dashpot forces use v(t−dt/2).
+    /// v(t−dt/2), without moving anything. Dashpot forces use v(t−dt/2). Returns
+    /// the strain energy at u(t) if `measure` (else 0), J.
     pub fn compute_forces(&mut self, measure: bool) -> f64 {
+        if self.stiffness.is_some() {
+            return self.assembled_forces(measure);
+        }
         let strain = self.element_forces(measure);
         let (elem_f, slots, start) = (&self.elem_f, &self.slots, &self.slot_start);
         let (loads, ext, damp, v) = (&self.loads, &self.ext, &self.damp, &self.v);
@@ -257,6 +337,39 @@ impl FemModel {
             *f = s;
         });
         strain
+    }
+
+    /// [`compute_forces`](Self::compute_forces) with f_int = −K u (small
+    /// strain): nodes in parallel chunks, each row in ascending column order;
+    /// the strain energy ½ uᵀ K u summed in node order.
+    fn assembled_forces(&mut self, measure: bool) -> f64 {
+        let Some(k) = &self.stiffness else {
+            return 0.0;
+        };
+        let (loads, ext, damp, v, u) = (&self.loads, &self.ext, &self.damp, &self.v, &self.u);
+        self.force
+            .par_chunks_mut(CHUNK)
+            .zip(self.node_e.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (fs, es))| {
+                for (i, (f, e)) in fs.iter_mut().zip(es.iter_mut()).enumerate() {
+                    let a = c * CHUNK + i;
+                    let ku = k.row_times(a, u);
+                    let mut s = loads[a] + ext[a] - ku;
+                    if !damp.is_empty() {
+                        s -= damp[a] * v[a];
+                    }
+                    *f = s;
+                    if measure {
+                        *e = 0.5 * u[a].dot(&ku);
+                    }
+                }
+            });
+        if measure {
+            self.node_e.iter().sum()
+        } else {
+            0.0
+        }
     }
 
     /// Move with the forces of [`compute_forces`](Self::compute_forces):

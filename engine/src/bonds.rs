@@ -3,6 +3,7 @@
 //! ([`crate::bond_laws`]), picked once per stage. The default is the seed's
 //! elastic–perfectly-brittle law (eq. 2–3).
 use crate::adjacency::{Adjacency, PairSlot};
+use crate::bond_lanes::eval_chunk_lanes;
 use crate::bond_laws::elastic_brittle::ElasticBrittle;
 use crate::bond_laws::flat_joint::FlatJoint;
 use crate::bond_laws::parallel::Parallel;
@@ -163,6 +164,18 @@ macro_rules! with_flat_joint {
     };
 }
 
+/// A kernel that evaluates one chunk of bonds ([`eval_chunk`]'s arguments).
+type ChunkKernel<L> = for<'a, 'b> fn(
+    &'b Evaluation<'a, L>,
+    &'b [BondParams],
+    &'b mut [PairSlot],
+    &'b mut [Vec3],
+    &'b mut [bool],
+    &'b mut [u8],
+    &'b mut [<L as BondLaw>::State],
+    &'b mut [<L as BondLaw>::Moment],
+) -> BondChunkSums;
+
 /// Per-chunk sums of one pass, added in chunk order afterwards.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct BondChunkSums {
@@ -267,15 +280,25 @@ impl Bonds {
     /// Evaluate every bond into its slot. With `energy`, also sums the strain
     /// energy. Returns (number broken this step, strain energy J).
     pub fn compute(&mut self, p: &Particles, dt: f64, energy: bool) -> (u32, f64) {
-        with_law!(self.law, law => self.compute_with(&law, p, dt, energy))
+        let c = self.law;
+        // The seed's law has a kernel over lanes of bonds (`bond_lanes`).
+        if c.kind == LawKind::ElasticBrittle && !c.jointed {
+            let how = (p, dt, energy);
+            return if c.friction_angle_deg > 0.0 {
+                let shear = MohrCoulomb::from_degrees(c.friction_angle_deg);
+                self.compute_with(&ElasticBrittle { shear }, how, eval_chunk_lanes)
+            } else {
+                self.compute_with(&ElasticBrittle { shear: Constant }, how, eval_chunk_lanes)
+            };
+        }
+        with_law!(c, law => self.compute_with(&law, (p, dt, energy), eval_chunk))
     }
 
     fn compute_with<L: BondLaw>(
         &mut self,
         law: &L,
-        p: &Particles,
-        dt: f64,
-        energy: bool,
+        (p, dt, energy): (&Particles, f64, bool),
+        kernel: ChunkKernel<L>,
     ) -> (u32, f64) {
         let params = &self.params;
         let (state, moments) = L::slices(&mut self.state);
@@ -292,7 +315,7 @@ impl Bonds {
                 |(c, ((((((slots, ut), intact), broke), chunk_out), state), moments))| {
                     let params = &params[c * CHUNK..c * CHUNK + slots.len()];
                     let how = Evaluation { law, p, dt, energy };
-                    *chunk_out = eval_chunk(&how, params, slots, ut, intact, broke, state, moments);
+                    *chunk_out = kernel(&how, params, slots, ut, intact, broke, state, moments);
                 },
             );
         let mut breaks = 0;
@@ -426,12 +449,12 @@ fn state_of<L: BondLaw>(_: &L, s: &LawState, b: usize) -> L::State {
 }
 
 /// What one pass over the bonds evaluates with.
-struct Evaluation<'a, L> {
-    law: &'a L,
-    p: &'a Particles,
-    dt: f64,
+pub(crate) struct Evaluation<'a, L> {
+    pub law: &'a L,
+    pub p: &'a Particles,
+    pub dt: f64,
     /// Also sum the strain energy.
-    energy: bool,
+    pub energy: bool,
 }
 
 /// Evaluate one chunk of bonds into its slots; returns its sums. A function of
@@ -441,7 +464,7 @@ struct Evaluation<'a, L> {
 /// drop the bounds checks.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn eval_chunk<L: BondLaw>(
+pub(crate) fn eval_chunk<L: BondLaw>(
     how: &Evaluation<'_, L>,
     params: &[BondParams],
     slots: &mut [PairSlot],
@@ -451,7 +474,6 @@ fn eval_chunk<L: BondLaw>(
     state: &mut [L::State],
     moments: &mut [L::Moment],
 ) -> BondChunkSums {
-    let (law, p, dt) = (how.law, how.p, how.dt);
     let n = params.len();
     let (slots, ut, intact, broke) = (
         &mut slots[..n],
@@ -462,28 +484,57 @@ fn eval_chunk<L: BondLaw>(
     let (state, moments) = (&mut state[..n], &mut moments[..n]);
     let mut sums = BondChunkSums::default();
     for k in 0..n {
-        if !intact[k] {
-            slots[k] = PairSlot::default();
-            moments[k] = L::Moment::default();
-            continue;
-        }
-        let b = &params[k];
-        match law.eval(b, p, &mut ut[k], &mut state[k], dt) {
-            Outcome::Intact(slot, moment) => {
-                slots[k] = slot;
-                moments[k] = moment;
-                if how.energy {
-                    sums.strain_j += law.strain_energy(b, p, &ut[k], &state[k]);
-                }
-            }
-            Outcome::Broken(mode) => {
-                intact[k] = false;
-                broke[k] = mode as u8 + 1;
-                slots[k] = PairSlot::default();
-                moments[k] = L::Moment::default();
-                sums.breaks += 1;
-            }
-        }
+        let one = OneBond {
+            slot: &mut slots[k],
+            ut: &mut ut[k],
+            intact: &mut intact[k],
+            broke: &mut broke[k],
+            state: &mut state[k],
+            moment: &mut moments[k],
+        };
+        eval_one(how, &params[k], one, &mut sums);
     }
     sums
+}
+
+/// One bond's entries in the store.
+pub(crate) struct OneBond<'a, L: BondLaw> {
+    pub slot: &'a mut PairSlot,
+    pub ut: &'a mut Vec3,
+    pub intact: &'a mut bool,
+    pub broke: &'a mut u8,
+    pub state: &'a mut L::State,
+    pub moment: &'a mut L::Moment,
+}
+
+/// Evaluate one bond into its slot, adding to the chunk's running sums.
+#[inline(always)]
+pub(crate) fn eval_one<L: BondLaw>(
+    how: &Evaluation<'_, L>,
+    b: &BondParams,
+    one: OneBond<'_, L>,
+    sums: &mut BondChunkSums,
+) {
+    let (law, p) = (how.law, how.p);
+    if !*one.intact {
+        *one.slot = PairSlot::default();
+        *one.moment = L::Moment::default();
+        return;
+    }
+    match law.eval(b, p, one.ut, one.state, how.dt) {
+        Outcome::Intact(slot, moment) => {
+            *one.slot = slot;
+            *one.moment = moment;
+            if how.energy {
+                sums.strain_j += law.strain_energy(b, p, one.ut, one.state);
+            }
+        }
+        Outcome::Broken(mode) => {
+            *one.intact = false;
+            *one.broke = mode as u8 + 1;
+            *one.slot = PairSlot::default();
+            *one.moment = L::Moment::default();
+            sums.breaks += 1;
+        }
+    }
 }

@@ -70,7 +70,19 @@ pub fn integrate(
         .zip(sums.par_iter_mut())
         .enumerate()
         .for_each(|(c, (((pos, vel), omega), out))| {
-            *out = integrate_chunk(cfg, &fixed, c * CHUNK, pos, vel, omega);
+            let first = c * CHUNK;
+            *out = match terms_in(cfg) {
+                (false, false) => {
+                    integrate_chunk::<false, false>(cfg, &fixed, first, pos, vel, omega)
+                }
+                (false, true) => {
+                    integrate_chunk::<false, true>(cfg, &fixed, first, pos, vel, omega)
+                }
+                (true, false) => {
+                    integrate_chunk::<true, false>(cfg, &fixed, first, pos, vel, omega)
+                }
+                (true, true) => integrate_chunk::<true, true>(cfg, &fixed, first, pos, vel, omega),
+            };
         });
     let mut total = IntegrateSums::default();
     for s in sums.iter() {
@@ -85,6 +97,18 @@ pub fn integrate(
         total.escaped += s.escaped;
     }
     total
+}
+
+/// Which of (local damping, gravity) the step must compute. A term that is
+/// zero in the scene is left out of the compiled loop: adding +0 changes no
+/// bit of a force that is not −0, and a force summed from a gather (which
+/// starts at +0) never is; with neither bonds nor contacts both terms stay in.
+fn terms_in(cfg: &Integration) -> (bool, bool) {
+    let gathered = cfg.bonds.is_some() || cfg.contacts.is_some();
+    (
+        cfg.local_damping > 0.0 || !gathered,
+        cfg.gravity != Vec3::zeros() || !gathered,
+    )
 }
 
 /// The particle arrays integration reads but does not change.
@@ -103,7 +127,7 @@ struct Fixed<'a> {
 /// knows those writes leave every array it reads alone (their addresses stay in
 /// registers), and the arrays cut to the chunk's length drop the bounds checks.
 #[inline(never)]
-fn integrate_chunk(
+fn integrate_chunk<const DAMPED: bool, const WEIGHED: bool>(
     cfg: &Integration,
     fixed: &Fixed,
     first: usize,
@@ -152,18 +176,28 @@ fn integrate_chunk(
             continue;
         }
         let m = mass[k];
-        f += cfg.gravity * m;
+        if WEIGHED {
+            f += cfg.gravity * m;
+        }
         let (mut fd, mut td) = (Vec3::zeros(), Vec3::zeros());
-        if cfg.local_damping > 0.0 {
+        if DAMPED && cfg.local_damping > 0.0 {
             fd = local_damping(&f, &v0, cfg.local_damping);
             td = local_damping(&t, &w0, cfg.local_damping);
         }
-        let v1 = v0 + (f + fd) * (inv_mass[k] * dt);
-        let w1 = w0 + (t + td) * (inv_inertia[k] * dt);
-        let vm = (v0 + v1) * 0.5;
-        let wm = (w0 + w1) * 0.5;
-        s.damping_j -= (fd.dot(&vm) + td.dot(&wm)) * dt;
-        s.gravity_j += m * cfg.gravity.dot(&vm) * dt;
+        let (v1, w1) = if DAMPED {
+            (
+                v0 + (f + fd) * (inv_mass[k] * dt),
+                w0 + (t + td) * (inv_inertia[k] * dt),
+            )
+        } else {
+            (v0 + f * (inv_mass[k] * dt), w0 + t * (inv_inertia[k] * dt))
+        };
+        if DAMPED || WEIGHED {
+            let vm = (v0 + v1) * 0.5;
+            let wm = (w0 + w1) * 0.5;
+            s.damping_j -= (fd.dot(&vm) + td.dot(&wm)) * dt;
+            s.gravity_j += m * cfg.gravity.dot(&vm) * dt;
+        }
         if cfg.measure_kinetic {
             // ½ m v(t−dt/2)·v(t+dt/2): the kinetic term that central
             // differences conserve exactly for linear springs.

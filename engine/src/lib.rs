@@ -24,6 +24,7 @@
 // Index loops over parallel arrays mirror the formulas they implement.
 #![allow(clippy::needless_range_loop)]
 pub mod adjacency;
+pub mod bond_lanes;
 pub mod bond_laws;
 pub mod bonds;
 pub mod build;

@@ -224,9 +224,13 @@ impl Simulation {
     }
 
     fn integrate(&mut self, external: bool, measure_kinetic: bool) -> IntegrateSums {
+        // No contact to gather (a bonded block at rest): skip the empty rows.
+        // Adding their +0 changes no bit of a force a bond gather started.
+        let contacts = self.contacts.as_ref();
+        let contacts = contacts.filter(|c| !c.slots.is_empty() || self.bonds.is_none());
         let cfg = Integration {
             bonds: self.bonds.as_ref(),
-            contacts: self.contacts.as_ref(),
+            contacts,
             dt: self.settings.dt,
             gravity: self.settings.gravity,
             local_damping: self.settings.local_damping,

@@ -31,8 +31,8 @@ use std::time::Instant;
 /// How a run is executed.
 #[derive(Clone, Debug)]
 pub struct ExecConfig {
-    /// The most threads this run's rayon pool uses while stepping: a scene with
-    /// fewer than [`PARTICLES_PER_THREAD`] particles per thread steps on fewer.
+    /// The most threads this run's rayon pool uses while stepping: it steps on
+    /// one instead where a start-up probe finds that faster (`thread_probe`).
     pub threads: usize,
     /// Checkpoint when this much wall time passed since the last one, s.
     pub checkpoint_every_s: Option<f64>,
@@ -42,19 +42,6 @@ pub struct ExecConfig {
     pub limits: Option<crate::limits::Limits>,
     /// Where calibrations are stored and reused (None: calibrate every time).
     pub calibrations: Option<CalibrationStore>,
-}
-
-/// Below this many particles per thread, waking another thread for each of a
-/// step's parallel loops costs more than it saves. Measured mid-cut on this
-/// 2-core machine (`bench --scenario FILE --skip-steps 20000 --steps 5000`),
-/// 2 threads against 1: 1.4× faster at 6,875 particles (pick-small), equal at
-/// 2,062 (linear-cutting-small), 0.71× at 1,713 (the hybrid pick), 0.58× at
-/// 1,111 (tbm-small). Results do not depend on the thread count.
-pub const PARTICLES_PER_THREAD: usize = 3000;
-
-/// The threads a scene of `particles` steps on, at most `requested`.
-pub fn stepping_threads(requested: usize, particles: usize) -> usize {
-    (particles / PARTICLES_PER_THREAD).clamp(1, requested.max(1))
 }
 
 /// What the driver of a run hears and says. All optional.
@@ -576,7 +563,7 @@ fn run_in_pool(
         stop: None,
         fenced_out: false,
     };
-    let threads = stepping_threads(cfg.threads, sim.particles.len());
+    let threads = crate::thread_probe::stepping_threads(cfg.threads, &sim);
     let end = if threads < cfg.threads.max(1) {
         match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
             Ok(pool) => pool.install(|| sim.run(&built.plan, &mut rec)),
@@ -854,15 +841,6 @@ mod tests {
             serde_json::from_str(include_str!("../../scenarios/tiny-cut.json")).unwrap();
         s.run.duration_s = 0.0005;
         s
-    }
-
-    #[test]
-    fn small_scenes_step_on_fewer_threads() {
-        assert_eq!(stepping_threads(2, 1_111), 1);
-        assert_eq!(stepping_threads(2, 6_875), 2);
-        assert_eq!(stepping_threads(8, 40_000), 8);
-        assert_eq!(stepping_threads(0, 40_000), 1);
-        assert_eq!(stepping_threads(16, 0), 1);
     }
 
     /// Every checkpoint in the MCAP restores onto a freshly built scene and the

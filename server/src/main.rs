@@ -59,6 +59,7 @@ mod study_front;
 mod study_replot;
 #[cfg(test)]
 mod table_tests;
+mod thread_probe;
 mod vtk;
 mod worker;
 

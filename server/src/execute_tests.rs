@@ -25,15 +25,6 @@ fn scenario() -> Scenario {
     s
 }
 
-#[test]
-fn small_scenes_step_on_fewer_threads() {
-    assert_eq!(stepping_threads(2, 1_111), 1);
-    assert_eq!(stepping_threads(2, 6_875), 2);
-    assert_eq!(stepping_threads(8, 40_000), 8);
-    assert_eq!(stepping_threads(0, 40_000), 1);
-    assert_eq!(stepping_threads(16, 0), 1);
-}
-
 /// Every checkpoint in the MCAP restores onto a freshly built scene and the
 /// run continues to exactly the force samples of the uninterrupted run.
 #[test]

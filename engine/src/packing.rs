@@ -710,6 +710,17 @@ pub fn region_of(spec: &rockcut_proto::RegionSpec) -> Region {
             radius: *radius_m,
             length: *length_m,
         },
+        // 2D only (refused in 3D by validation): its bounding cylinder along y.
+        RegionSpec::Annulus {
+            center_m,
+            outer_radius_m,
+            ..
+        } => Region::Cylinder {
+            base: v3(center_m) - Vector3::new(0.0, *outer_radius_m, 0.0),
+            axis: Vector3::y(),
+            radius: *outer_radius_m,
+            length: 2.0 * outer_radius_m,
+        },
     }
 }
 

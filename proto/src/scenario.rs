@@ -227,6 +227,14 @@ pub enum RegionSpec {
         radius_m: f64,
         length_m: f64,
     },
+    /// 2D scenes only (dimension 2): the ring between two circles about
+    /// `center_m` in the x–z plane (`center_m[1]` = 0); `inner_radius_m` 0
+    /// gives a full circle.
+    Annulus {
+        center_m: [f64; 3],
+        inner_radius_m: f64,
+        outer_radius_m: f64,
+    },
 }
 
 /// The rock: a dense random packing of spheres, bonded to their neighbours.

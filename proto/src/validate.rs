@@ -405,6 +405,31 @@ impl RockSpec {
                 positive(&format!("{p}.region.radius_m"), *radius_m)?;
                 positive(&format!("{p}.region.length_m"), *length_m)?;
             }
+            RegionSpec::Annulus {
+                center_m,
+                inner_radius_m,
+                outer_radius_m,
+            } => {
+                vec3(&format!("{p}.region.center_m"), center_m)?;
+                let inner = &format!("{p}.region.inner_radius_m");
+                finite(inner, *inner_radius_m)?;
+                if *inner_radius_m < 0.0 {
+                    return Err(FieldError::new(
+                        inner,
+                        format!("must be ≥ 0 (0: a full circle), got {inner_radius_m}"),
+                    ));
+                }
+                let outer = &format!("{p}.region.outer_radius_m");
+                finite(outer, *outer_radius_m)?;
+                if *outer_radius_m <= *inner_radius_m {
+                    return Err(FieldError::new(
+                        outer,
+                        format!(
+                            "must exceed inner_radius_m ({inner_radius_m} m), got {outer_radius_m}"
+                        ),
+                    ));
+                }
+            }
         }
         radii_ok(p, self.radius_min_m, self.radius_max_m)?;
         positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;

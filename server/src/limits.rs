@@ -141,6 +141,12 @@ fn region_volume(r: &RegionSpec) -> f64 {
         RegionSpec::Cylinder {
             radius_m, length_m, ..
         } => PI * radius_m * radius_m * length_m,
+        // 2D only: counted by `estimated_discs`.
+        RegionSpec::Annulus {
+            inner_radius_m,
+            outer_radius_m,
+            ..
+        } => PI * (outer_radius_m.powi(2) - inner_radius_m.powi(2)),
     }
 }
 
@@ -178,6 +184,11 @@ fn estimated_discs(s: &Scenario) -> Option<f64> {
         Scene::Generic(g) => match &g.rock.region {
             RegionSpec::Box { min_m, max_m } => {
                 (*min_m, *max_m, g.rock.radius_min_m, g.rock.radius_max_m)
+            }
+            RegionSpec::Annulus { .. } => {
+                let region = rockcut_engine::plane::packing::PlaneRegion::of(&g.rock.region)?;
+                let (r_min, r_max) = (g.rock.radius_min_m, g.rock.radius_max_m);
+                return Some(region.disc_count(r_min, r_max).floor().max(1.0));
             }
             RegionSpec::Cylinder { .. } => return None,
         },

@@ -592,6 +592,48 @@ mod tests {
         let _ = std::fs::remove_dir_all(&root);
     }
 
+    /// scenarios/pick-2d.json and tbm-2d.json, shortened, through `execute`
+    /// (what `rockcut-server run` calls): they cut, and result.json states the
+    /// thickness the forces are per (1 m: per metre of cut width or track).
+    #[test]
+    fn execute_runs_the_2d_pick_and_tbm_section() {
+        let mut pick: Scenario =
+            serde_json::from_str(include_str!("../../scenarios/pick-2d.json")).unwrap();
+        if let rockcut_proto::Scene::PickCutting(c) = &mut pick.scene {
+            c.cutting_length_m = 0.004;
+        }
+        let mut tbm: Scenario =
+            serde_json::from_str(include_str!("../../scenarios/tbm-2d.json")).unwrap();
+        if let rockcut_proto::Scene::Tbm(t) = &mut tbm.scene {
+            t.indentation_speed_m_s = Some(5.0);
+        }
+        for s in [&mut pick, &mut tbm] {
+            s.run.snapshot_interval_s = 0.0;
+        }
+        let root =
+            std::env::temp_dir().join(format!("rockcut-plane-scenes-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        for (name, s, tools) in [("pick", pick, 1), ("tbm", tbm, 10)] {
+            let files = RunFiles::new(root.join(name));
+            let Outcome::Succeeded(summary) =
+                execute(&s, &files, &config(2, None), false, &mut Heard::default())
+            else {
+                panic!("the 2D {name} run did not succeed");
+            };
+            assert!(summary.bonds_broken > 0, "{name} cuts");
+            assert_eq!(summary.tools.len(), tools);
+            for t in &summary.tools {
+                assert!(t.mean_force_n[2] > 0.0, "{name}: {} pushed back", t.name);
+            }
+            let stored: rockcut_proto::RunSummary =
+                serde_json::from_slice(&std::fs::read(files.result()).unwrap()).unwrap();
+            assert_eq!(stored.scene_outputs["thickness_m"], 1.0);
+            let csv = std::fs::read_to_string(files.forces_csv()).unwrap();
+            assert!(csv.lines().count() > 10, "{name}: forces.csv");
+        }
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
     #[test]
     fn the_estimate_of_a_2d_scene_is_the_disc_count_it_builds() {
         let s = scenario();

@@ -7,7 +7,7 @@ use super::bonds::{PlaneBond, PlaneBonds, PlaneStrength};
 use super::contacts::PlaneContacts;
 use super::discs::Discs;
 use super::grid::cell_order;
-use super::packing::{pack_rectangle, PlanePacking};
+use super::packing::{pack_region, PlanePacking, PlaneRegion};
 use super::simulation::{PlaneSettings, PlaneSimulation};
 use super::tools::{circle, cone_section, rectangle, PlaneTool};
 use super::{lift, Vec2};
@@ -124,20 +124,18 @@ pub fn generic(
     cancel: Cancel,
 ) -> Result<PlaneScene, EngineError> {
     let rock = &g.rock;
-    let RegionSpec::Box { min_m, max_m } = &rock.region else {
+    let Some(region) = PlaneRegion::of(&rock.region) else {
         return Err(EngineError::invalid(
             "scene.rock.region.shape",
-            "a 2D region is a box",
+            "a 2D region is a box or an annulus",
         ));
     };
-    let (lo, hi) = (Vec2::new(min_m[0], min_m[2]), Vec2::new(max_m[0], max_m[2]));
     let mut phases = BuildPhases::default();
     let packing = match given {
         Some(p) => p,
         None => time_into(&mut phases.packing_s, || {
-            pack_rectangle(
-                lo,
-                hi,
+            pack_region(
+                &region,
                 rock.radius_min_m,
                 rock.radius_max_m,
                 scenario.seed,
@@ -156,7 +154,10 @@ pub fn generic(
         .contact
         .as_ref()
         .map(|c| PlaneContacts::new(rock_law(c, thickness)));
-    fix_faces(&mut discs, &g.fixed_faces, lo, hi, rock.radius_max_m);
+    if let PlaneRegion::Rectangle { min, max } = region {
+        // An annulus has no faces (validation refuses `fixed_faces` with one).
+        fix_faces(&mut discs, &g.fixed_faces, min, max, rock.radius_max_m);
+    }
     if g.initial_velocity_m_s > 0.0 {
         random_velocities(&mut discs, g.initial_velocity_m_s, scenario.seed);
     }

@@ -1,5 +1,5 @@
-//! Dense random disc packing of a rectangle, deterministic from a seed: the
-//! method of [`crate::packing`] in the plane. Radii uniform in [r_min, r_max],
+//! Dense random disc packing of a rectangle or an annulus ([`PlaneRegion`]),
+//! deterministic from a seed: the method of [`crate::packing`] in the plane. Radii uniform in [r_min, r_max],
 //! centres uniform at an area fraction above jamming ([`DRAW_FRACTION`]); FIRE
 //! minimises Σ overlap² (walls as soft contacts) until the energy stalls
 //! (jammed), then every radius shrinks by a common factor tracking the mean
@@ -34,12 +34,150 @@ pub struct PlanePacking {
     pub area_fraction: f64,
 }
 
+/// The region a packing fills, in the x–z plane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PlaneRegion {
+    Rectangle {
+        min: Vec2,
+        max: Vec2,
+    },
+    /// The ring between the circles of radius `inner` (0: none) and `outer`.
+    Annulus {
+        center: Vec2,
+        inner: f64,
+        outer: f64,
+    },
+}
+
+impl PlaneRegion {
+    /// The x–z region of a scenario's region (None: a cylinder, not a 2D region).
+    pub fn of(spec: &rockcut_proto::RegionSpec) -> Option<PlaneRegion> {
+        use rockcut_proto::RegionSpec;
+        match spec {
+            RegionSpec::Box { min_m, max_m } => Some(PlaneRegion::Rectangle {
+                min: Vec2::new(min_m[0], min_m[2]),
+                max: Vec2::new(max_m[0], max_m[2]),
+            }),
+            RegionSpec::Annulus {
+                center_m,
+                inner_radius_m,
+                outer_radius_m,
+            } => Some(PlaneRegion::Annulus {
+                center: Vec2::new(center_m[0], center_m[2]),
+                inner: *inner_radius_m,
+                outer: *outer_radius_m,
+            }),
+            RegionSpec::Cylinder { .. } => None,
+        }
+    }
+
+    pub fn area(&self) -> f64 {
+        match *self {
+            PlaneRegion::Rectangle { min, max } => (max.x - min.x) * (max.y - min.y),
+            PlaneRegion::Annulus { inner, outer, .. } => {
+                std::f64::consts::PI * (outer * outer - inner * inner)
+            }
+        }
+    }
+
+    /// The narrowest extent a disc must fit in, m.
+    fn width(&self) -> f64 {
+        match *self {
+            PlaneRegion::Rectangle { min, max } => (max - min).min(),
+            PlaneRegion::Annulus { inner, outer, .. } => outer - inner,
+        }
+    }
+
+    /// Discs drawn for this region and radius range.
+    pub fn disc_count(&self, r_min: f64, r_max: f64) -> f64 {
+        // E[r²] of r uniform in [r_min, r_max].
+        let r2 = (r_min * r_min + r_min * r_max + r_max * r_max) / 3.0;
+        DRAW_FRACTION * self.area() / (std::f64::consts::PI * r2)
+    }
+
+    /// A centre for a disc of radius r, uniform over where it fits.
+    fn draw(&self, rng: &mut ChaCha8Rng, r: f64) -> Vec2 {
+        match *self {
+            PlaneRegion::Rectangle { min, max } => Vec2::new(
+                rng.random_range(min.x + r..=max.x - r),
+                rng.random_range(min.y + r..=max.y - r),
+            ),
+            PlaneRegion::Annulus {
+                center,
+                inner,
+                outer,
+            } => {
+                let (a, b) = (if inner > 0.0 { inner + r } else { 0.0 }, outer - r);
+                // Uniform in area: ρ² uniform in [a², b²].
+                let rho = rng.random_range(a * a..=b * b).sqrt();
+                let phi = rng.random_range(0.0..std::f64::consts::TAU);
+                center + Vec2::new(rho * phi.cos(), rho * phi.sin())
+            }
+        }
+    }
+
+    /// The walls' push on a disc (unit stiffness), its largest penetration and
+    /// the walls' energy ½ Σ penetration².
+    fn wall(&self, x: Vec2, r: f64) -> (Vec2, f64, f64) {
+        match *self {
+            PlaneRegion::Rectangle { min, max } => {
+                // Each side pushes back by its penetration.
+                let lo = (min + Vec2::repeat(r) - x).sup(&Vec2::zeros());
+                let hi = (x + Vec2::repeat(r) - max).sup(&Vec2::zeros());
+                let energy = 0.5 * (lo.norm_squared() + hi.norm_squared());
+                (lo - hi, lo.max().max(hi.max()), energy)
+            }
+            PlaneRegion::Annulus {
+                center,
+                inner,
+                outer,
+            } => {
+                let (u, rho) = radial(x - center);
+                let out = (rho + r - outer).max(0.0);
+                let inn = if inner > 0.0 {
+                    (inner - (rho - r)).max(0.0)
+                } else {
+                    0.0
+                };
+                let energy = 0.5 * (out * out + inn * inn);
+                (u * (inn - out), out.max(inn), energy)
+            }
+        }
+    }
+
+    /// The nearest centre at which a disc of radius r lies inside.
+    fn clamp(&self, x: Vec2, r: f64) -> Vec2 {
+        match *self {
+            PlaneRegion::Rectangle { min, max } => x
+                .sup(&(min + Vec2::repeat(r)))
+                .inf(&(max - Vec2::repeat(r))),
+            PlaneRegion::Annulus {
+                center,
+                inner,
+                outer,
+            } => {
+                let (u, rho) = radial(x - center);
+                let lo = if inner > 0.0 { inner + r } else { 0.0 };
+                center + u * rho.clamp(lo, outer - r)
+            }
+        }
+    }
+}
+
+/// The unit vector along d (x when d = 0) and its length.
+fn radial(d: Vec2) -> (Vec2, f64) {
+    let rho = d.norm();
+    let u = if rho > 0.0 {
+        d / rho
+    } else {
+        Vec2::new(1.0, 0.0)
+    };
+    (u, rho)
+}
+
 /// Discs drawn for this rectangle and radius range.
 pub fn disc_count(min: Vec2, max: Vec2, r_min: f64, r_max: f64) -> f64 {
-    let area = (max.x - min.x) * (max.y - min.y);
-    // E[r²] of r uniform in [r_min, r_max].
-    let r2 = (r_min * r_min + r_min * r_max + r_max * r_max) / 3.0;
-    DRAW_FRACTION * area / (std::f64::consts::PI * r2)
+    PlaneRegion::Rectangle { min, max }.disc_count(r_min, r_max)
 }
 
 /// Pack the rectangle [min, max] (x, z), m; `field` names the region in errors.
@@ -52,14 +190,27 @@ pub fn pack_rectangle(
     cancel: Cancel,
     field: &str,
 ) -> Result<PlanePacking, EngineError> {
-    let side = (max - min).min();
+    let region = PlaneRegion::Rectangle { min, max };
+    pack_region(&region, r_min, r_max, seed, cancel, field)
+}
+
+/// Pack a region, m; `field` names the region in errors.
+pub fn pack_region(
+    region: &PlaneRegion,
+    r_min: f64,
+    r_max: f64,
+    seed: u64,
+    cancel: Cancel,
+    field: &str,
+) -> Result<PlanePacking, EngineError> {
+    let side = region.width();
     if !(side > 2.0 * r_max) {
         return Err(EngineError::invalid(
             field,
-            format!("the rectangle ({side:.3e} m across) must be wider than one disc (2 r_max)"),
+            format!("the region ({side:.3e} m across) must be wider than one disc (2 r_max)"),
         ));
     }
-    let count = disc_count(min, max, r_min, r_max);
+    let count = region.disc_count(r_min, r_max);
     if count > MAX_DISCS as f64 {
         return Err(EngineError::invalid(
             field,
@@ -71,30 +222,20 @@ pub fn pack_rectangle(
     let r: Vec<f64> = (0..n)
         .map(|_| r_min + (r_max - r_min) * rng.random::<f64>())
         .collect();
-    let x: Vec<Vec2> = r
-        .iter()
-        .map(|&ri| {
-            Vec2::new(
-                rng.random_range(min.x + ri..=max.x - ri),
-                rng.random_range(min.y + ri..=max.y - ri),
-            )
-        })
-        .collect();
+    let x: Vec<Vec2> = r.iter().map(|&ri| region.draw(&mut rng, ri)).collect();
     // Renumber in cell order so neighbours are close in memory (cache-bound otherwise).
     let order = cell_order(&x, 2.0 * r_max);
     let mut x: Vec<Vec2> = order.iter().map(|&i| x[i]).collect();
     let mut r: Vec<f64> = order.iter().map(|&i| r[i]).collect();
-    relax(min, max, &mut x, &mut r, r_min, cancel)?;
+    relax(region, &mut x, &mut r, r_min, cancel)?;
     for (xi, &ri) in x.iter_mut().zip(&r) {
-        *xi = xi
-            .sup(&(min + Vec2::repeat(ri)))
-            .inf(&(max - Vec2::repeat(ri)));
+        *xi = region.clamp(*xi, ri);
     }
     let s = overlap_free_factor(&x, &r);
     r.iter_mut().for_each(|ri| *ri *= s * (1.0 - 1e-9));
     let area: f64 = r.iter().map(|&ri| std::f64::consts::PI * ri * ri).sum();
     Ok(PlanePacking {
-        area_fraction: area / ((max.x - min.x) * (max.y - min.y)),
+        area_fraction: area / region.area(),
         centers: x,
         radii: r,
     })
@@ -122,8 +263,7 @@ struct Stats {
 }
 
 fn forces(
-    min: Vec2,
-    max: Vec2,
+    region: &PlaneRegion,
     x: &[Vec2],
     r: &[f64],
     pairs: &[(u32, u32)],
@@ -131,13 +271,10 @@ fn forces(
 ) -> Stats {
     let mut st = Stats::default();
     for (i, fi) in f.iter_mut().enumerate() {
-        // Walls push back by the penetration of each side.
-        let lo = (min + Vec2::repeat(r[i]) - x[i]).sup(&Vec2::zeros());
-        let hi = (x[i] + Vec2::repeat(r[i]) - max).sup(&Vec2::zeros());
-        *fi = lo - hi;
-        let ov = lo.max().max(hi.max());
+        let (push, ov, energy) = region.wall(x[i], r[i]);
+        *fi = push;
         st.max_ov = st.max_ov.max(ov);
-        st.energy += 0.5 * (lo.norm_squared() + hi.norm_squared());
+        st.energy += energy;
     }
     for &(i, j) in pairs {
         let (i, j) = (i as usize, j as usize);
@@ -166,8 +303,7 @@ fn forces(
 
 /// FIRE (Bitzek et al. 2006) on Σ overlap², then the common shrink once jammed.
 fn relax(
-    min: Vec2,
-    max: Vec2,
+    region: &PlaneRegion,
     x: &mut [Vec2],
     r: &mut [f64],
     r_min: f64,
@@ -190,7 +326,7 @@ fn relax(
         if cancel() {
             return Err(EngineError::Cancelled);
         }
-        let st = forces(min, max, x, r, &pairs, &mut f);
+        let st = forces(region, x, r, &pairs, &mut f);
         if st.max_ov < TOL * r_min {
             break;
         }

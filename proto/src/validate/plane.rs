@@ -29,6 +29,14 @@ pub(super) fn plane_ok(p: &str, scene: &Scene) -> Check {
             ));
         }
     }
+    if let (3, Scene::Generic(g)) = (dimension, scene) {
+        if matches!(g.rock.region, RegionSpec::Annulus { .. }) {
+            return Err(FieldError::new(
+                format!("{p}.rock.region.shape"),
+                "annulus is for 2D scenes only (dimension 2)",
+            ));
+        }
+    }
     if dimension == 3 {
         return match thickness {
             Some(_) => Err(FieldError::new(
@@ -97,8 +105,20 @@ fn about_y(path: String, v: &[f64; 3]) -> Check {
 
 fn plane_generic_ok(p: &str, g: &GenericScene) -> Check {
     let r = format!("{p}.rock");
-    if !matches!(g.rock.region, RegionSpec::Box { .. }) {
-        return not_in_2d(format!("{r}.region.shape"), "a region other than a box");
+    match &g.rock.region {
+        RegionSpec::Box { .. } => {}
+        RegionSpec::Annulus { center_m, .. } => {
+            in_plane(format!("{r}.region.center_m"), center_m)?;
+            if !g.fixed_faces.is_empty() {
+                return Err(FieldError::new(
+                    format!("{p}.fixed_faces"),
+                    "an annulus region has no box faces to fix",
+                ));
+            }
+        }
+        RegionSpec::Cylinder { .. } => {
+            return not_in_2d(format!("{r}.region.shape"), "a cylinder region")
+        }
     }
     if let Some(b) = &g.rock.bond {
         plane_bond_ok(&format!("{r}.bond"), b)?;

@@ -13,7 +13,7 @@
 //! calibrated in the plane (`plane::calibrate`); both calibrations are done
 //! before the runs. A scene with no 2D counterpart is refused naming the field:
 //! another scene kind, a scene already 2D, and whatever the 2D validation
-//! refuses (a previous groove, wear, a particle ring, graded radii, absorbing
+//! refuses (a previous groove, a particle ring, graded radii, absorbing
 //! sides, the hybrid model, joints, materials, layers, a rolling cutter,
 //! Hertz–Mindlin, a bond law other than the seed's).
 //!

@@ -10,6 +10,7 @@ use super::grid::cell_order;
 use super::packing::{pack_region, PlanePacking, PlaneRegion};
 use super::simulation::{PlaneSettings, PlaneSimulation};
 use super::tools::{circle, cone_section, rectangle, PlaneTool};
+use super::wear::PlaneWear;
 use super::{lift, Vec2};
 use crate::calibration::{Calibration, CalibrationInput};
 use crate::cancel::{never, Cancel};
@@ -251,6 +252,10 @@ fn linear(
     let mut sc = scenario.clone();
     sc.run.duration_s = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
     let mut scene = generic(&g, &sc, thickness, None, cancel)?;
+    if let Some(w) = &s.wear {
+        let tool = &mut scene.sim.tools[0];
+        tool.wear = Some(PlaneWear::new(w, tool.outline.len(), thickness));
+    }
     record_calibration(&mut scene, &s.rock, calibration);
     Ok(scene)
 }
@@ -452,6 +457,7 @@ pub fn tool_of(spec: &ToolSpec, thickness: f64) -> PlaneTool {
         ft: Vec::new(),
         force: Default::default(),
         torque: Default::default(),
+        wear: None,
     }
 }
 

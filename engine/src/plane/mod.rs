@@ -29,6 +29,7 @@ pub mod pair_loads;
 pub mod run;
 pub mod simulation;
 pub mod tools;
+pub mod wear;
 
 pub use build::{build, build_calibrated, build_with_packing, BuildPhases, PlaneScene};
 pub use simulation::PlaneSimulation;

@@ -18,6 +18,9 @@ impl PlaneSimulation {
         while self.step < plan.total_steps {
             self.step()?;
             let last = self.step == plan.total_steps;
+            if self.step.is_multiple_of(plan.wear_every) || last {
+                self.apply_wear();
+            }
             let sampled = self.report(plan, obs, last);
             if !last && (sampled || clock.due(self.step)) && obs.plane_should_stop(self) {
                 return Ok(RunEnd::Stopped);
@@ -105,7 +108,7 @@ impl PlaneSimulation {
                         mean_force_n: arr(f),
                         peak_force_n: arr(self.recorder.tools[k].peak_force),
                         mean_torque_nm: arr(m),
-                        wear_volume_m3: 0.0,
+                        wear_volume_m3: t.wear.as_ref().map_or(0.0, |w| w.total_volume_m3()),
                         natural: None,
                     }
                 })

@@ -219,6 +219,20 @@ impl PlaneSimulation {
         e
     }
 
+    /// Let every wearing tool's outline recede by the wear booked so far; the
+    /// contact strain the receding outline lets go of is booked as worn (as in 3D).
+    pub fn apply_wear(&mut self) {
+        for t in &mut self.tools {
+            if t.wear.is_some() {
+                let worn_j = t.apply_wear(&self.discs);
+                self.energy.book(&StageFlows {
+                    worn_j,
+                    ..Default::default()
+                });
+            }
+        }
+    }
+
     /// Monitors: non-finite and runaway velocities stop the run; tools advance;
     /// the step's energy is booked and, at check steps, the balance closed.
     fn monitors(

@@ -30,6 +30,9 @@ pub struct PlaneTool {
     /// Load the discs put on the tool this step (y = 0; moment about the origin along y).
     pub force: Vec3,
     pub torque: Vec3,
+    /// Archard wear of the outline's segments (None: the tool does not wear).
+    #[serde(default)]
+    pub wear: Option<super::wear::PlaneWear>,
 }
 
 /// Work done by one tool and the contacts' energies this step, J.
@@ -70,11 +73,12 @@ impl PlaneTool {
         self.outline.iter().map(|q| q.norm()).fold(0.0, f64::max)
     }
 
-    /// Nearest outline point to p, and whether p is inside the closed outline.
-    fn nearest(&self, world: &[Vec2], p: Vec2) -> (Vec2, bool) {
+    /// Nearest outline point to p, whether p is inside the closed outline,
+    /// and the segment of the nearest point.
+    fn nearest(&self, world: &[Vec2], p: Vec2) -> (Vec2, bool, usize) {
         let m = world.len();
         let segments = if self.closed { m } else { m - 1 };
-        let (mut best, mut best_d2) = (world[0], f64::INFINITY);
+        let (mut best, mut best_d2, mut best_k) = (world[0], f64::INFINITY, 0);
         let mut crossings = 0;
         for k in 0..segments {
             let (a, b) = (world[k], world[(k + 1) % m]);
@@ -83,12 +87,13 @@ impl PlaneTool {
             if d2 < best_d2 {
                 best = c;
                 best_d2 = d2;
+                best_k = k;
             }
             if (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y) {
                 crossings += 1;
             }
         }
-        (best, self.closed && crossings % 2 == 1)
+        (best, self.closed && crossings % 2 == 1, best_k)
     }
 
     /// Candidates: discs whose surface is within `skin` of the outline (or
@@ -107,7 +112,7 @@ impl PlaneTool {
             if (d.pos[i] - self.position).norm_squared() >= r * r {
                 continue;
             }
-            let (c, inside) = self.nearest(&world, d.pos[i]);
+            let (c, inside, _) = self.nearest(&world, d.pos[i]);
             if !inside && (c - d.pos[i]).norm() >= d.radius[i] + skin {
                 continue;
             }
@@ -132,7 +137,7 @@ impl PlaneTool {
             let i = self.candidates[k] as usize;
             let x = d.pos[i];
             let r = d.radius[i];
-            let (c, inside) = self.nearest(&world, x);
+            let (c, inside, segment) = self.nearest(&world, x);
             let dist = (c - x).norm();
             let overlap = if inside { r + dist } else { r - dist };
             if overlap <= 0.0 || dist == 0.0 || d.motion[i] == Motion::Removed {
@@ -161,6 +166,12 @@ impl PlaneTool {
             };
             let out = self.law.apply(&g, &mut self.ft[k], dt);
             let f = flatten(&out.force);
+            if let Some(w) = &mut self.wear {
+                // Archard: the normal load times the slip speed of this contact.
+                let vrel = v_tool - v_disc;
+                let slip = (vrel - n * n.dot(&vrel)).norm();
+                w.add(segment, (-f.dot(&n)).max(0.0), slip, dt);
+            }
             d.force[i] += f;
             d.torque[i] += moment_y(n * r, f);
             force -= f;
@@ -173,6 +184,42 @@ impl PlaneTool {
         self.force = lift(force);
         self.torque = Vec3::new(0.0, torque, 0.0);
         s
+    }
+
+    /// Strain energy held by the tool's contacts, J (as `compute` sees them).
+    pub fn stored_energy(&self, d: &Discs) -> f64 {
+        let world = self.world_outline();
+        let mut total = 0.0;
+        for (k, &i) in self.candidates.iter().enumerate() {
+            let i = i as usize;
+            if d.motion[i] == Motion::Removed {
+                continue;
+            }
+            let (c, inside, _) = self.nearest(&world, d.pos[i]);
+            let dist = (c - d.pos[i]).norm();
+            let overlap = if inside {
+                d.radius[i] + dist
+            } else {
+                d.radius[i] - dist
+            };
+            if overlap > 0.0 && dist > 0.0 {
+                total += self.law.stored_energy(overlap, PLANE_R_EFF, &self.ft[k]);
+            }
+        }
+        total
+    }
+
+    /// Let the outline recede by the wear booked so far; returns the contact
+    /// strain energy that lets go of, J (booked as worn, as in 3D).
+    pub fn apply_wear(&mut self, d: &Discs) -> f64 {
+        if self.wear.is_none() {
+            return 0.0;
+        }
+        let before = self.stored_energy(d);
+        if let Some(w) = &mut self.wear {
+            w.recede(&mut self.outline);
+        }
+        before - self.stored_energy(d)
     }
 
     /// Largest distance any outline point moves in dt, m.

@@ -164,7 +164,6 @@ fn plane_linear_ok(p: &str, s: &LinearCuttingScene) -> Check {
     plane_contact_ok(&format!("{p}.contact"), s.contact.model)?;
     let unsupported = [
         ("spacing_m", s.spacing_m.is_some(), "a previous groove"),
-        ("wear", s.wear.is_some(), "wear"),
         (
             "particle_ring",
             s.particle_ring.is_some(),

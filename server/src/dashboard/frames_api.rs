@@ -203,6 +203,51 @@ mod tests {
         }
     }
 
+    /// The 3D view's data of a 2D run: every disc, in the plane y = 0, with
+    /// the radius the 2D build gives it, and its displacement in the plane.
+    #[test]
+    fn the_view_of_a_2d_snapshot_has_the_discs_in_the_plane_with_their_radii() {
+        use crate::execute::{execute, ExecConfig, Hooks, Outcome};
+        struct Quiet;
+        impl Hooks for Quiet {}
+        let mut s: rockcut_proto::Scenario =
+            serde_json::from_str(include_str!("../../../scenarios/linear-cutting-2d.json"))
+                .unwrap();
+        if let rockcut_proto::Scene::LinearCutting(c) = &mut s.scene {
+            c.cutting_length_m = 0.002;
+        }
+        s.run.snapshot_interval_s = 0.0;
+        let dir = std::env::temp_dir().join(format!("rockcut-view-2d-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let files = crate::snapshots::RunFiles::new(&dir);
+        let cfg = ExecConfig {
+            threads: 1,
+            checkpoint_every_s: None,
+            checkpoint_every_intervals: None,
+            limits: None,
+            calibrations: None,
+        };
+        let Outcome::Succeeded(summary) = execute(&s, &files, &cfg, false, &mut Quiet) else {
+            panic!("the 2D run did not succeed");
+        };
+        let frames = read_frames(&files.mcap(), |_| true).unwrap();
+        assert!(frames.len() >= 2, "first and last snapshot");
+        let last = frames.last().unwrap();
+        let d = frame_data(&frames[0], last, &FIELDS);
+        assert_eq!(d.particles, summary.particles);
+        let pos = d.position_m.unwrap();
+        assert!(
+            pos.chunks(3).all(|p| p[1] == 0.0),
+            "discs in the plane y = 0"
+        );
+        let built = rockcut_engine::plane::build(&s, &rockcut_engine::never).unwrap();
+        let radii: Vec<f32> = built.sim.discs.radius.iter().map(|&r| r as f32).collect();
+        assert_eq!(d.radius_m.unwrap(), radii, "each disc its radius");
+        let moved = d.displacement_m.unwrap();
+        assert!(moved.iter().any(|&m| m > 0.0), "the cut moved discs");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn displacement_is_measured_from_the_first_snapshot() {
         let mut f0 = Frame::default();

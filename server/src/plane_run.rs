@@ -36,7 +36,8 @@ pub struct PlaneCheckpointFile {
 }
 
 /// Not a 3D format (`snapshots::CHECKPOINT_FORMAT`): neither reads the other.
-pub const PLANE_CHECKPOINT_FORMAT: u32 = 0x2D01;
+/// 0x2D02: tools carry their wear state (`PlaneTool::wear`).
+pub const PLANE_CHECKPOINT_FORMAT: u32 = 0x2D02;
 
 fn decode(bytes: &[u8]) -> Result<PlaneCheckpointFile, Error> {
     let c: PlaneCheckpointFile = postcard::from_bytes(bytes)?;
@@ -589,6 +590,48 @@ mod tests {
         let last = read_snapshot(&files.mcap(), 1).unwrap().unwrap();
         let plain_last = read_snapshot(&plain.mcap(), 1).unwrap().unwrap();
         assert_eq!(last.pos, plain_last.pos, "the last snapshot");
+        let _ = std::fs::remove_dir_all(&root);
+    }
+
+    /// scenarios/pick-2d.json and tbm-2d.json, shortened, through `execute`
+    /// (what `rockcut-server run` calls): they cut, and result.json states the
+    /// thickness the forces are per (1 m: per metre of cut width or track).
+    #[test]
+    fn execute_runs_the_2d_pick_and_tbm_section() {
+        let mut pick: Scenario =
+            serde_json::from_str(include_str!("../../scenarios/pick-2d.json")).unwrap();
+        if let rockcut_proto::Scene::PickCutting(c) = &mut pick.scene {
+            c.cutting_length_m = 0.004;
+        }
+        let mut tbm: Scenario =
+            serde_json::from_str(include_str!("../../scenarios/tbm-2d.json")).unwrap();
+        if let rockcut_proto::Scene::Tbm(t) = &mut tbm.scene {
+            t.indentation_speed_m_s = Some(5.0);
+        }
+        for s in [&mut pick, &mut tbm] {
+            s.run.snapshot_interval_s = 0.0;
+        }
+        let root =
+            std::env::temp_dir().join(format!("rockcut-plane-scenes-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        for (name, s, tools) in [("pick", pick, 1), ("tbm", tbm, 10)] {
+            let files = RunFiles::new(root.join(name));
+            let Outcome::Succeeded(summary) =
+                execute(&s, &files, &config(2, None), false, &mut Heard::default())
+            else {
+                panic!("the 2D {name} run did not succeed");
+            };
+            assert!(summary.bonds_broken > 0, "{name} cuts");
+            assert_eq!(summary.tools.len(), tools);
+            for t in &summary.tools {
+                assert!(t.mean_force_n[2] > 0.0, "{name}: {} pushed back", t.name);
+            }
+            let stored: rockcut_proto::RunSummary =
+                serde_json::from_slice(&std::fs::read(files.result()).unwrap()).unwrap();
+            assert_eq!(stored.scene_outputs["thickness_m"], 1.0);
+            let csv = std::fs::read_to_string(files.forces_csv()).unwrap();
+            assert!(csv.lines().count() > 10, "{name}: forces.csv");
+        }
         let _ = std::fs::remove_dir_all(&root);
     }
 

@@ -7,9 +7,10 @@ use super::bonds::{PlaneBond, PlaneBonds, PlaneStrength};
 use super::contacts::PlaneContacts;
 use super::discs::Discs;
 use super::grid::cell_order;
-use super::packing::{pack_rectangle, PlanePacking};
+use super::packing::{pack_region, PlanePacking, PlaneRegion};
 use super::simulation::{PlaneSettings, PlaneSimulation};
 use super::tools::{circle, cone_section, rectangle, PlaneTool};
+use super::wear::PlaneWear;
 use super::{lift, Vec2};
 use crate::calibration::{Calibration, CalibrationInput};
 use crate::cancel::{never, Cancel};
@@ -124,20 +125,18 @@ pub fn generic(
     cancel: Cancel,
 ) -> Result<PlaneScene, EngineError> {
     let rock = &g.rock;
-    let RegionSpec::Box { min_m, max_m } = &rock.region else {
+    let Some(region) = PlaneRegion::of(&rock.region) else {
         return Err(EngineError::invalid(
             "scene.rock.region.shape",
-            "a 2D region is a box",
+            "a 2D region is a box or an annulus",
         ));
     };
-    let (lo, hi) = (Vec2::new(min_m[0], min_m[2]), Vec2::new(max_m[0], max_m[2]));
     let mut phases = BuildPhases::default();
     let packing = match given {
         Some(p) => p,
         None => time_into(&mut phases.packing_s, || {
-            pack_rectangle(
-                lo,
-                hi,
+            pack_region(
+                &region,
                 rock.radius_min_m,
                 rock.radius_max_m,
                 scenario.seed,
@@ -156,7 +155,10 @@ pub fn generic(
         .contact
         .as_ref()
         .map(|c| PlaneContacts::new(rock_law(c, thickness)));
-    fix_faces(&mut discs, &g.fixed_faces, lo, hi, rock.radius_max_m);
+    if let PlaneRegion::Rectangle { min, max } = region {
+        // An annulus has no faces (validation refuses `fixed_faces` with one).
+        fix_faces(&mut discs, &g.fixed_faces, min, max, rock.radius_max_m);
+    }
     if g.initial_velocity_m_s > 0.0 {
         random_velocities(&mut discs, g.initial_velocity_m_s, scenario.seed);
     }
@@ -250,6 +252,10 @@ fn linear(
     let mut sc = scenario.clone();
     sc.run.duration_s = (s.cutting_length_m + x0.abs()) / s.speed_m_s;
     let mut scene = generic(&g, &sc, thickness, None, cancel)?;
+    if let Some(w) = &s.wear {
+        let tool = &mut scene.sim.tools[0];
+        tool.wear = Some(PlaneWear::new(w, tool.outline.len(), thickness));
+    }
     record_calibration(&mut scene, &s.rock, calibration);
     Ok(scene)
 }
@@ -451,6 +457,7 @@ pub fn tool_of(spec: &ToolSpec, thickness: f64) -> PlaneTool {
         ft: Vec::new(),
         force: Default::default(),
         torque: Default::default(),
+        wear: None,
     }
 }
 

@@ -136,6 +136,7 @@ pub(super) fn fit_toughness(
     cancel: Cancel,
     progress: &mut dyn FnMut(&CalibrationStep),
 ) -> Result<Calibration, EngineError> {
+    let t0 = Instant::now();
     let input = c.input.clone();
     let rock = &input.rock();
     let t = &input.target;
@@ -173,6 +174,7 @@ pub(super) fn fit_toughness(
         scb_radius_m: SCB_RADII * r_mean,
     });
     c.iterations.append(&mut lab.log);
+    c.wall_time_s += t0.elapsed().as_secs_f64();
     Ok(c)
 }
 

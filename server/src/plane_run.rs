@@ -37,7 +37,8 @@ pub struct PlaneCheckpointFile {
 
 /// Not a 3D format (`snapshots::CHECKPOINT_FORMAT`): neither reads the other.
 /// 0x2D02: tools carry their wear state (`PlaneTool::wear`).
-pub const PLANE_CHECKPOINT_FORMAT: u32 = 0x2D02;
+/// 0x2D03: bonds carry their law and bending state (`PlaneBonds::bend`).
+pub const PLANE_CHECKPOINT_FORMAT: u32 = 0x2D03;
 
 fn decode(bytes: &[u8]) -> Result<PlaneCheckpointFile, Error> {
     let c: PlaneCheckpointFile = postcard::from_bytes(bytes)?;

@@ -3,6 +3,9 @@
 //! force kt·ut along the tangent, ut accumulated from the relative velocity of
 //! the contact points; broken for good when kn·un > Rn or |kt·ut| exceeds the
 //! shear limit (the 3D law's [`ShearStrength`], constant or Mohr–Coulomb).
+//! With the parallel law the bond also carries a bending moment
+//! ([`super::bending`]) and its tension test is on the section's fibre stress.
+use super::bending::{BondBend, PlaneBondLaw};
 use super::discs::Discs;
 use super::pair_loads::{PairIndex, PairLoad, PAIR_CHUNK};
 use super::{moment_y, spin_cross, Vec2};
@@ -59,6 +62,10 @@ pub struct PlaneBonds {
     pub ut: Vec<f64>,
     pub intact: Vec<bool>,
     pub strength: PlaneStrength,
+    pub law: PlaneBondLaw,
+    /// Each bond's half-width and bending rotation (zeros, unused, unless
+    /// `law` is parallel).
+    pub bend: Vec<BondBend>,
     pub events: Vec<PlaneBreak>,
     /// This step's loads and each disc's bonds: rebuilt, not checkpointed.
     #[serde(skip)]
@@ -101,9 +108,30 @@ impl PlaneBonds {
             ut: vec![0.0; n],
             intact: vec![true; n],
             strength,
+            law: PlaneBondLaw::ElasticBrittle,
+            bend: vec![BondBend::default(); n],
             events: Vec::new(),
             loads: Vec::new(),
             index: PairIndex::default(),
+        }
+    }
+
+    /// The parallel law with these half-widths r_b (m), one per bond.
+    pub fn with_parallel(mut self, r_b: Vec<f64>) -> PlaneBonds {
+        assert_eq!(r_b.len(), self.params.len(), "one half-width per bond");
+        self.law = PlaneBondLaw::Parallel;
+        self.bend = r_b
+            .into_iter()
+            .map(|r_b| BondBend { r_b, theta: 0.0 })
+            .collect();
+        self
+    }
+
+    /// k_bend of bond `k` (0 for the seed's law), N·m/rad.
+    pub fn bending_stiffness(&self, k: usize) -> f64 {
+        match self.law {
+            PlaneBondLaw::ElasticBrittle => 0.0,
+            PlaneBondLaw::Parallel => self.bend[k].stiffness(self.params[k].kn),
         }
     }
 
@@ -129,13 +157,15 @@ impl PlaneBonds {
         }
         self.loads.resize(self.params.len(), PairLoad::default());
         let (params, strength, discs) = (&self.params, &self.strength, &*d);
+        let parallel = self.law == PlaneBondLaw::Parallel;
         let chunks: Vec<ChunkOut> = self
             .loads
             .par_chunks_mut(PAIR_CHUNK)
             .zip(self.ut.par_chunks_mut(PAIR_CHUNK))
             .zip(self.intact.par_chunks_mut(PAIR_CHUNK))
+            .zip(self.bend.par_chunks_mut(PAIR_CHUNK))
             .enumerate()
-            .map(|(c, ((loads, ut), intact))| {
+            .map(|(c, (((loads, ut), intact), bend))| {
                 let base = c * PAIR_CHUNK;
                 let mut out = ChunkOut::default();
                 for k in 0..loads.len() {
@@ -144,7 +174,8 @@ impl PlaneBonds {
                         continue;
                     }
                     let b = &params[base + k];
-                    match evaluate(b, strength, discs, &mut ut[k], dt) {
+                    let bend_k = parallel.then_some(&mut bend[k]);
+                    match evaluate(b, strength, discs, (&mut ut[k], bend_k), dt) {
                         Ok((load, strain)) => {
                             loads[k] = load;
                             if measure {
@@ -208,13 +239,14 @@ impl PlaneBonds {
 }
 
 /// One intact bond at x(t): its load and strain energy, or how it breaks and
-/// the energy it releases (its `ut` is then left at the last intact value).
+/// the energy it releases (its `ut` and θ_b are then left at the last intact
+/// values). `bend` is the bond's bending state under the parallel law.
 #[inline(always)]
 fn evaluate(
     b: &PlaneBond,
     strength: &PlaneStrength,
     d: &Discs,
-    ut_k: &mut f64,
+    (ut_k, bend): (&mut f64, Option<&mut BondBend>),
     dt: f64,
 ) -> Result<(PairLoad, f64), (BreakMode, f64)> {
     let (i, j) = (b.i as usize, b.j as usize);
@@ -227,7 +259,17 @@ fn evaluate(
     let ut = *ut_k + contact_velocity(d, i, j, n).dot(&t) * dt;
     let f_t = b.kt * ut;
     let limit = strength.limit(b.rt, f_n);
-    let mode = if f_n > b.rn {
+    // Under the parallel law: θ_b(t), M and the fibre's σ A; else F_n alone.
+    let (theta, k_bend, moment, tension) = match &bend {
+        Some(bb) => {
+            let theta = bb.theta + (d.omega[j] - d.omega[i]) * dt;
+            let k_bend = bb.stiffness(b.kn);
+            let m = k_bend * theta;
+            (theta, k_bend, m, bb.tension_load(f_n, m))
+        }
+        None => (0.0, 0.0, 0.0, f_n),
+    };
+    let mode = if tension > b.rn {
         Some(BreakMode::Tension)
     } else if f_t.abs() > limit {
         Some(BreakMode::Shear)
@@ -236,15 +278,26 @@ fn evaluate(
     };
     if let Some(mode) = mode {
         let un_prev = (dx - (d.vel[j] - d.vel[i]) * dt).norm() - b.d0;
-        return Err((mode, 0.5 * b.kn * un_prev * un + 0.5 * b.kt * *ut_k * ut));
+        let mut released = 0.5 * b.kn * un_prev * un + 0.5 * b.kt * *ut_k * ut;
+        if let Some(bb) = &bend {
+            released += 0.5 * k_bend * bb.theta * theta;
+        }
+        return Err((mode, released));
     }
     *ut_k = ut;
     let f = n * f_n + t * f_t;
-    let load = PairLoad {
+    let mut load = PairLoad {
         f,
         torque_i: moment_y(n * d.radius[i], f),
         torque_j: moment_y(-n * d.radius[j], -f),
         active: true,
     };
-    Ok((load, 0.5 * b.kn * un * un + 0.5 * b.kt * ut * ut))
+    let mut strain = 0.5 * b.kn * un * un + 0.5 * b.kt * ut * ut;
+    if let Some(bb) = bend {
+        bb.theta = theta;
+        load.torque_i += moment;
+        load.torque_j -= moment;
+        strain += 0.5 * k_bend * theta * theta;
+    }
+    Ok((load, strain))
 }

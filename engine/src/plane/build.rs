@@ -346,8 +346,9 @@ pub(super) fn micro_of<'a>(
     }
 }
 
-/// The seed's bonds between neighbours (the 3D pair rule on the lifted
-/// centres): r_b = λ min(r_i, r_j), A = 2 r_b t, kn = E A / (r_i + r_j).
+/// The bonds between neighbours (the 3D pair rule on the lifted centres):
+/// r_b = λ min(r_i, r_j), A = 2 r_b t, kn = E A / (r_i + r_j); the seed's law,
+/// or the parallel law (bending about y) when `law` is parallel.
 fn bonds_of(d: &Discs, b: &BondSpec) -> PlaneBonds {
     let centers: Vec<_> = d.pos.iter().map(|&p| lift(p)).collect();
     let r_mean = d.radius.iter().sum::<f64>() / d.len().max(1) as f64;
@@ -372,7 +373,15 @@ fn bonds_of(d: &Discs, b: &BondSpec) -> PlaneBonds {
     let strength = PlaneStrength {
         tan_phi: b.friction_angle_deg.to_radians().tan(),
     };
-    PlaneBonds::new(params, strength)
+    let bonds = PlaneBonds::new(params, strength);
+    if b.law != BondLaw::Parallel {
+        return bonds;
+    }
+    let r_b = pairs
+        .iter()
+        .map(|&(i, j)| b.radius_factor * d.radius[i as usize].min(d.radius[j as usize]))
+        .collect();
+    bonds.with_parallel(r_b)
 }
 
 /// The rock's law with kn = E t (see [`super::contacts::PLANE_R_EFF`]).
@@ -472,11 +481,13 @@ pub fn critical_step(sim: &PlaneSimulation) -> CriticalStep {
     let n = d.len();
     let (mut k_sum, mut kr_sum, mut nbonds) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     if let Some(b) = &sim.bonds {
-        for p in &b.params {
+        for (k, p) in b.params.iter().enumerate() {
             let (i, j) = (p.i as usize, p.j as usize);
+            // The bending spring's row: k_bend on the diagonal and off it.
+            let k_bend2 = 2.0 * b.bending_stiffness(k);
             for (a, o) in [(i, j), (j, i)] {
                 k_sum[a] += p.kn.max(p.kt);
-                kr_sum[a] += p.kt * d.radius[a] * (d.radius[a] + d.radius[o]);
+                kr_sum[a] += p.kt * d.radius[a] * (d.radius[a] + d.radius[o]) + k_bend2;
                 nbonds[a] += 1.0;
             }
         }

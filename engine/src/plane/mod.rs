@@ -14,6 +14,7 @@
 //! radius r_b = λ min(r_i, r_j) has the cross-section A = 2 r_b t; contacts
 //! have kn = E t (the 3D deformability kn = E A / L with A = 2 r̄ t, L = 2 r̄).
 //! Vectors are stored as (x, z); a 3D vector of the plane has y = 0.
+pub mod bending;
 pub mod bonds;
 pub mod build;
 pub mod calibrate;

@@ -1,5 +1,6 @@
 //! What a 2D scene (`dimension: 2`) accepts: discs in the x–z plane, motion in
-//! that plane, the seed's bond law and the linear contact law, micro-parameters.
+//! that plane, the seed's bond law or the parallel bond (micro-parameters; a
+//! calibrated rock the seed's law only) and the linear contact law.
 //! Everything else is refused naming its field, never silently ignored.
 use super::{positive, Check};
 use crate::error::FieldError;
@@ -65,9 +66,10 @@ fn not_in_2d(path: String, what: &str) -> Check {
     ))
 }
 
+/// The seed's law or the parallel bond (bending about y, `plane::bending`).
 fn plane_bond_ok(p: &str, b: &BondSpec) -> Check {
-    if b.law != BondLaw::ElasticBrittle {
-        return not_in_2d(format!("{p}.law"), "a bond law other than elastic_brittle");
+    if b.law == BondLaw::FlatJoint {
+        return not_in_2d(format!("{p}.law"), "the flat_joint bond law");
     }
     Ok(())
 }

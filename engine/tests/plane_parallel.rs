@@ -228,3 +228,43 @@ fn the_flat_joint_law_is_refused_in_2d_naming_the_field() {
     let e = scenario(&json).validate().unwrap_err();
     assert_eq!(e.field, "scene.rock.bond.law");
 }
+
+/// The parallel law over several bond chunks (> 2048 bonds), bonds breaking:
+/// the same state bit for bit on one and two threads.
+#[test]
+fn a_parallel_bonded_block_over_many_chunks_is_bit_identical_on_one_and_two_threads() {
+    let json = block_json(2.0)
+        .replace("[0.02, 0.01, 0.012]", "[0.18, 0.01, 0.09]")
+        .replace(
+            r#""tensile_strength_pa": 1e30"#,
+            r#""tensile_strength_pa": 2e7"#,
+        );
+    let s = scenario(&json);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
+            for _ in 0..300 {
+                sim.step().unwrap();
+            }
+            sim
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    let (ba, bb) = (a.bonds.as_ref().unwrap(), b.bonds.as_ref().unwrap());
+    println!(
+        "{} discs, {} bonds ({} broken)",
+        a.len(),
+        ba.len(),
+        ba.broken()
+    );
+    assert!(ba.len() > 2 * 2048 && ba.broken() > 0 && ba.broken() < ba.len());
+    assert_eq!(a.discs.pos, b.discs.pos);
+    assert_eq!(a.discs.omega, b.discs.omega);
+    assert_eq!(ba.bend, bb.bend);
+    assert_eq!(ba.intact, bb.intact);
+    assert_eq!(a.energy, b.energy);
+}

@@ -30,11 +30,16 @@ fn settings(dt: f64) -> PlaneSettings {
 /// x and spinning at +ω (both prescribed): the contact points do not slide
 /// (u_t stays 0), θ_b grows by 2 ω dt a step and u_n by v dt.
 fn bent_pair(v: f64, omega: f64) -> (PlaneSimulation, PlaneBond, f64) {
+    pair(v, [-omega, omega], 1e30, 0.0)
+}
+
+/// The pair with spins `omega` (rad/s), shear strength `tau_pa` and tan φ_b.
+fn pair(v: f64, omega: [f64; 2], tau_pa: f64, tan_phi: f64) -> (PlaneSimulation, PlaneBond, f64) {
     let mut d = Discs::new(T);
     d.push(Vec2::zeros(), R, 2700.0);
     d.push(Vec2::new(2.0 * R, 0.0), R, 2700.0);
-    d.prescribe(0, Vec2::zeros(), -omega);
-    d.prescribe(1, Vec2::new(v, 0.0), omega);
+    d.prescribe(0, Vec2::zeros(), omega[0]);
+    d.prescribe(1, Vec2::new(v, 0.0), omega[1]);
     let r_b = LAMBDA * R;
     let area = 2.0 * r_b * T;
     let kn = 50e9 * area / (2.0 * R);
@@ -44,11 +49,10 @@ fn bent_pair(v: f64, omega: f64) -> (PlaneSimulation, PlaneBond, f64) {
         kn,
         kt: 0.3 * kn,
         rn: 20e6 * area,
-        rt: 1e30,
+        rt: tau_pa * area,
         d0: 2.0 * R,
     };
-    let bonds =
-        PlaneBonds::new(vec![bond], PlaneStrength { tan_phi: 0.0 }).with_parallel(vec![r_b]);
+    let bonds = PlaneBonds::new(vec![bond], PlaneStrength { tan_phi }).with_parallel(vec![r_b]);
     let sim = PlaneSimulation::new(d, Some(bonds), None, vec![], settings(1e-8));
     (sim, bond, r_b)
 }
@@ -118,6 +122,49 @@ fn tension_and_bending_together_break_the_bond_at_the_combined_stress() {
     );
     // Both parts are a sizeable share of σ_t.
     assert!(f_n / b.rn > 0.1 && fibre_stress(0.0, m, r_b) / sigma_t > 0.1);
+}
+
+#[test]
+fn a_spinning_disc_shears_and_bends_its_bond_and_breaks_it_in_shear_at_the_mohr_coulomb_limit() {
+    // Disc 1 spins in place at ω: u_t = k ω R dt and θ_b = k ω dt after k
+    // steps; disc 1 is pulled apart at v so F_n > 0 lowers τ_c = c − σ_n tan φ_b.
+    let (v, omega, tau, tan_phi) = (0.002, 97.3, 5e6, 0.5);
+    let (mut sim, b, r_b) = pair(v, [0.0, omega], tau, tan_phi);
+    let dt = sim.settings.dt;
+    let k_bend = b.kn * r_b * r_b / 3.0;
+    for k in 0..1_000_000u64 {
+        let (ut, theta, un) = (
+            k as f64 * omega * R * dt,
+            k as f64 * omega * dt,
+            k as f64 * v * dt,
+        );
+        sim.step().unwrap();
+        // Mohr–Coulomb: τ_c A = c A − F_n tan φ_b (F_n tension positive).
+        let limit = |un_: f64| b.rt - b.kn * un_ * tan_phi;
+        if sim.bonds_broken() > 0 {
+            let e = &sim.bonds.as_ref().unwrap().events[0];
+            assert_eq!(e.mode, BreakMode::Shear);
+            let tol = 1e-9 * b.rt;
+            assert!(b.kt * ut > limit(un) - tol);
+            assert!(k > 100, "resolved over many steps: {k}");
+            let (ut0, un0) = (ut - omega * R * dt, un - v * dt);
+            assert!(b.kt * ut0 <= limit(un0) + tol);
+            // Tension lowered the limit by more than the tolerance.
+            assert!(limit(un) < 0.99 * b.rt);
+            // The fibre stress stayed below σ_t: a shear break, not a tension one.
+            assert!(b.kn * un + 3.0 * k_bend * theta / r_b < b.rn);
+            return;
+        }
+        let (f, m) = (sim.discs.force[0], sim.discs.torque[0]);
+        assert!((f.y - b.kt * ut).abs() <= 1e-9 * b.rt, "step {k}: {f:?}");
+        // The shear force at disc 0's rim (−R F_t) plus the bending moment.
+        let expected = -R * b.kt * ut + k_bend * theta;
+        assert!(
+            (m - expected).abs() <= 1e-9 * b.rt * R,
+            "step {k}: {m} vs {expected}"
+        );
+    }
+    panic!("no shear break");
 }
 
 fn scenario(json: &str) -> Scenario {

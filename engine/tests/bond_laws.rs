@@ -397,11 +397,7 @@ fn a_parallel_bonded_run_restored_from_a_checkpoint_continues_bit_identically() 
 fn a_parallel_bonded_run_is_bit_identical_on_one_and_three_threads() {
     // ~10⁴ bonds: several bond chunks, so threads really split the work.
     let run_on = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        common::on_threads(threads, || {
             let mut sim = spinning_parallel_block(3000);
             for _ in 0..200 {
                 sim.step().unwrap();

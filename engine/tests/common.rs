@@ -68,3 +68,25 @@ pub fn bonded_block(n: usize, strength_pa: f64, v0: f64) -> Scenario {
         },
     }
 }
+
+/// `f` run on a rayon pool of `threads` threads (the determinism tests' runs).
+pub fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+/// 2D settings without damping or gravity, checking the energy every 10 steps.
+pub fn undamped_plane_settings(dt: f64) -> rockcut_engine::plane::simulation::PlaneSettings {
+    rockcut_engine::plane::simulation::PlaneSettings {
+        dt,
+        gravity: rockcut_engine::plane::Vec2::zeros(),
+        local_damping: 0.0,
+        skin: 1e-4,
+        energy_interval: 10,
+        energy_error_limit: 0.5,
+        max_speed: 1e4,
+    }
+}

@@ -38,11 +38,7 @@ fn cutting_scene() -> Scenario {
 }
 
 fn run_on(threads: usize, steps: u64) -> Simulation {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    pool.install(|| {
+    common::on_threads(threads, || {
         let mut sim = rockcut_engine::build(&cutting_scene()).unwrap().sim;
         for _ in 0..steps {
             sim.step().unwrap();

@@ -1,6 +1,7 @@
 //! Hybrid cutting scenes: what they build, that pure-DEM scenes build none of
 //! it, validation with field paths, and a short cut whose coupled energy balance
 //! closes and whose overlap particles stay on the FE field.
+mod common;
 use rockcut_proto::*;
 
 fn tiny_pick(model: &str, hybrid: Option<serde_json::Value>) -> Scenario {
@@ -172,11 +173,7 @@ fn hybrid_pick_keeps_the_rock_near_the_tool_and_balances_energy() {
 fn hybrid_steps_are_bit_identical_on_one_and_two_threads() {
     for coupling in ["lagrange", "penalty"] {
         let run = |threads: usize| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
+            common::on_threads(threads, || {
                 let mut h = zone();
                 h["coupling"] = serde_json::json!(coupling);
                 let mut built = rockcut_engine::build(&tiny_pick("hybrid", Some(h))).unwrap();

@@ -2,10 +2,11 @@
 //! the bending moment M = k_bend θ_b with k_bend = kn r_b² / 3, breaks at the
 //! fibre stress σ = F_n/A + |M| r_b/I in bending alone and with tension, the
 //! undamped energy drift of a bonded block, exact restart, and a 2D cut.
+mod common;
 use rockcut_engine::bonds::BreakMode;
 use rockcut_engine::plane::bonds::{PlaneBond, PlaneBonds, PlaneStrength};
 use rockcut_engine::plane::discs::Discs;
-use rockcut_engine::plane::simulation::{PlaneSettings, PlaneSimulation};
+use rockcut_engine::plane::simulation::PlaneSimulation;
 use rockcut_engine::plane::Vec2;
 use rockcut_engine::{never, NullObserver};
 use rockcut_proto::Scenario;
@@ -14,17 +15,7 @@ const R: f64 = 1e-3;
 const T: f64 = 0.05;
 const LAMBDA: f64 = 0.8;
 
-fn settings(dt: f64) -> PlaneSettings {
-    PlaneSettings {
-        dt,
-        gravity: Vec2::zeros(),
-        local_damping: 0.0,
-        skin: 1e-4,
-        energy_interval: 10,
-        energy_error_limit: 0.5,
-        max_speed: 1e4,
-    }
-}
+use common::undamped_plane_settings as settings;
 
 /// Disc 0 at the origin spinning at −ω, disc 1 at (2R, 0) moving at `v` along
 /// x and spinning at +ω (both prescribed): the contact points do not slide
@@ -288,11 +279,7 @@ fn a_parallel_bonded_block_over_many_chunks_is_bit_identical_on_one_and_two_thre
         );
     let s = scenario(&json);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        common::on_threads(threads, || {
             let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
             for _ in 0..300 {
                 sim.step().unwrap();

@@ -1,26 +1,17 @@
 //! Verification of the 2D mode against closed forms and conservation: a disc
 //! pair impact with the linear law, a bonded pair in tension and in shear, the
 //! undamped energy drift of a bonded block, exact restart, and a 2D cut.
+mod common;
 use rockcut_engine::contact_law::{damping_for_restitution, ContactLaw};
 use rockcut_engine::plane::bonds::{PlaneBond, PlaneBonds, PlaneStrength};
 use rockcut_engine::plane::contacts::PlaneContacts;
 use rockcut_engine::plane::discs::Discs;
-use rockcut_engine::plane::simulation::{PlaneSettings, PlaneSimulation};
+use rockcut_engine::plane::simulation::PlaneSimulation;
 use rockcut_engine::plane::Vec2;
 use rockcut_engine::{never, NullObserver};
 use rockcut_proto::{ContactModel, Scenario};
 
-fn settings(dt: f64) -> PlaneSettings {
-    PlaneSettings {
-        dt,
-        gravity: Vec2::zeros(),
-        local_damping: 0.0,
-        skin: 1e-4,
-        energy_interval: 10,
-        energy_error_limit: 0.5,
-        max_speed: 1e4,
-    }
-}
+use common::undamped_plane_settings as settings;
 
 /// Two discs of radius r (ρ = 2700, t = 0.1 m) closing at `v` along x.
 fn impact(restitution: f64, v: f64) -> (PlaneSimulation, f64, f64) {
@@ -308,11 +299,7 @@ fn a_lifted_in_plane_vector_has_no_y() {
 fn a_2d_run_is_bit_identical_on_one_and_two_threads() {
     let s = scenario(CUT_2D);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        common::on_threads(threads, || {
             let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
             for _ in 0..3000 {
                 sim.step().unwrap();
@@ -336,11 +323,7 @@ fn a_2d_block_over_many_chunks_is_bit_identical_on_one_and_two_threads() {
         );
     let s = scenario(&json);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        common::on_threads(threads, || {
             let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
             for _ in 0..300 {
                 sim.step().unwrap();

@@ -482,75 +482,76 @@ fn calibrate_four(
     let t = &input.target;
     let t_start = Instant::now();
     let mut lab = new_lab(rock, t, cancel, progress)?;
-    let (r, h) = (lab.r, lab.h);
-    let e_t = t.young_modulus_pa;
-
     if t.law == Some(BondLaw::Parallel) {
         return parallel::calibrate_parallel(input, lab, t_start);
     }
-
     // Stage 1: ν → shear stiffness ratio, elastic runs with unbreakable bonds.
+    let e_t = t.young_modulus_pa;
     let (alpha, f_elastic) =
         fit_poisson(&mut lab, t.poisson_ratio, &|alpha| bond(e_t, alpha, 1.0))?;
-
     // Stage 2: E and the chosen strength.
+    let best = fit_seed_strength(&mut lab, t, alpha, f_elastic)?;
+    let st = match best.st {
+        Some(x) => x,
+        None => {
+            let travel = brazilian_travel(best.ucs / 8.0, e_t, lab.r);
+            lab.brazilian(&best.bond, travel)?.strength_pa
+        }
+    };
+    Ok(seed_calibration(input, lab, best, st, t_start))
+}
+
+/// A point of the seed law's strength search: its bond, its larger relative
+/// error of E and the matched strength, and what the lab measured (σt only
+/// where a Brazilian test ran).
+struct SeedPoint {
+    err: f64,
+    bond: BondSpec,
+    e: f64,
+    nu: f64,
+    ucs: f64,
+    st: Option<f64>,
+}
+
+/// Platen strain of a UCS test for a rock of about `ucs_est`, Pa.
+fn ucs_strain(ucs_est: f64, e_t: f64) -> f64 {
+    (3.0 * ucs_est / e_t).clamp(2e-3, 0.05)
+}
+
+/// Loader travel of a Brazilian test on a disc of radius `r` for about `st_est`, Pa.
+fn brazilian_travel(st_est: f64, e_t: f64, r: f64) -> f64 {
+    (40.0 * st_est / e_t * 2.0 * r).clamp(1e-3 * r, 0.2 * r)
+}
+
+/// Stage 2 of the seed law: the bond modulus (E_bond = E / f, f from the last
+/// measured E) and the bond strength (log–log secant on strength / E_bond)
+/// until E and the matched strength are within [`TOLERANCE`]; the best point
+/// with a known UCS.
+fn fit_seed_strength(
+    lab: &mut Lab,
+    t: &MacroProperties,
+    alpha: f64,
+    f_elastic: f64,
+) -> Result<SeedPoint, EngineError> {
+    let e_t = t.young_modulus_pa;
     let match_ucs = t.match_strength == StrengthTarget::Ucs;
     let s_t = if match_ucs {
         t.ucs_pa
     } else {
         t.tensile_strength_pa
     };
-    let (e_tol, s_tol) = (TOLERANCE, TOLERANCE);
     let mut f = f_elastic;
     // First guesses of strength / σ_bond for these models (UCS ≈ 1.5 σb, σt ≈ 0.2 σb).
     let mut s = if match_ucs { s_t / 1.5 } else { s_t / 0.2 } / (e_t / f);
     let mut secant: Vec<(f64, f64)> = Vec::new(); // (s, strength / E_bond)
-                                                  // Best candidate: (max relative error, bond, E, ν, UCS, σt if known).
-    struct Cand {
-        err: f64,
-        bond: BondSpec,
-        e: f64,
-        nu: f64,
-        ucs: f64,
-        st: Option<f64>,
-    }
-    let mut best: Option<Cand> = None;
-    let ucs_strain = |ucs_est: f64| (3.0 * ucs_est / e_t).clamp(2e-3, 0.05);
-    let disp = |st_est: f64| (40.0 * st_est / e_t * 2.0 * r).clamp(1e-3 * r, 0.2 * r);
+    let mut best: Option<SeedPoint> = None;
     for _ in 0..MAX_STRENGTH_ITERATIONS {
         let e_b = e_t / f;
         let b = bond(e_b, alpha, s);
-        let (strength, e, nu, ucs, st);
-        if match_ucs {
-            let res = lab.ucs("ucs", &b, ucs_strain(t.ucs_pa))?;
-            e = measured(res.young_modulus_pa, "Young's modulus")?;
-            nu = res.poisson_ratio.unwrap_or(0.0);
-            strength = res.strength_pa;
-            ucs = strength;
-            st = None;
-        } else {
-            let res = lab.brazilian(&b, disp(t.tensile_strength_pa))?;
-            strength = res.strength_pa;
-            st = Some(strength);
-            let s_err = (strength / s_t - 1.0).abs();
-            if s_err <= s_tol {
-                let u = lab.ucs("ucs", &b, ucs_strain(10.0 * t.tensile_strength_pa))?;
-                e = measured(u.young_modulus_pa, "Young's modulus")?;
-                nu = u.poisson_ratio.unwrap_or(0.0);
-                ucs = u.strength_pa;
-            } else {
-                (e, nu, ucs) = (e_b * f, f64::NAN, f64::NAN);
-            }
-        }
-        if !(strength > 0.0) {
-            return Err(EngineError::invalid(
-                "scene.rock.model",
-                "calibration: the virtual test measured no strength",
-            ));
-        }
+        let (strength, e, nu, ucs, st) = measure_seed_point(lab, t, &b, e_b * f, s_t)?;
         let err = (e / e_t - 1.0).abs().max((strength / s_t - 1.0).abs());
         if ucs.is_finite() && best.as_ref().is_none_or(|c| err < c.err) {
-            best = Some(Cand {
+            best = Some(SeedPoint {
                 err,
                 bond: b.clone(),
                 e,
@@ -559,7 +560,7 @@ fn calibrate_four(
                 st,
             });
         }
-        if (e / e_t - 1.0).abs() <= e_tol && (strength / s_t - 1.0).abs() <= s_tol {
+        if (e / e_t - 1.0).abs() <= TOLERANCE && (strength / s_t - 1.0).abs() <= TOLERANCE {
             break;
         }
         // Update f from the measured E (same s ⇒ exact by similarity), then s.
@@ -567,18 +568,62 @@ fn calibrate_four(
         secant.push((s, strength / e_b));
         s = log_secant(&secant, s_t / (e_t / f));
     }
-    let Some(best) = best else {
-        return Err(EngineError::invalid(
+    best.ok_or_else(|| {
+        EngineError::invalid(
             "scene.rock.model",
             "calibration: no candidate reached the tensile target",
+        )
+    })
+}
+
+/// The lab tests of one bond: (matched strength, E, ν, UCS, σt). Matching
+/// σt, the UCS test runs only once σt is within tolerance; before that E is
+/// `e_guess` and ν, UCS are NaN.
+fn measure_seed_point(
+    lab: &mut Lab,
+    t: &MacroProperties,
+    b: &BondSpec,
+    e_guess: f64,
+    s_t: f64,
+) -> Result<(f64, f64, f64, f64, Option<f64>), EngineError> {
+    let e_t = t.young_modulus_pa;
+    let point = if t.match_strength == StrengthTarget::Ucs {
+        let res = lab.ucs("ucs", b, ucs_strain(t.ucs_pa, e_t))?;
+        let e = measured(res.young_modulus_pa, "Young's modulus")?;
+        let nu = res.poisson_ratio.unwrap_or(0.0);
+        (res.strength_pa, e, nu, res.strength_pa, None)
+    } else {
+        let travel = brazilian_travel(t.tensile_strength_pa, e_t, lab.r);
+        let strength = lab.brazilian(b, travel)?.strength_pa;
+        if (strength / s_t - 1.0).abs() <= TOLERANCE {
+            let u = lab.ucs("ucs", b, ucs_strain(10.0 * t.tensile_strength_pa, e_t))?;
+            let e = measured(u.young_modulus_pa, "Young's modulus")?;
+            let nu = u.poisson_ratio.unwrap_or(0.0);
+            (strength, e, nu, u.strength_pa, Some(strength))
+        } else {
+            (strength, e_guess, f64::NAN, f64::NAN, Some(strength))
+        }
+    };
+    if !(point.0 > 0.0) {
+        return Err(EngineError::invalid(
+            "scene.rock.model",
+            "calibration: the virtual test measured no strength",
         ));
-    };
-    let st = match best.st {
-        Some(x) => x,
-        None => lab.brazilian(&best.bond, disp(best.ucs / 8.0))?.strength_pa,
-    };
+    }
+    Ok(point)
+}
+
+/// The seed law's calibration from its best point and the σt measured for it.
+fn seed_calibration(
+    input: &CalibrationInput,
+    lab: Lab,
+    best: SeedPoint,
+    st: f64,
+    t_start: Instant,
+) -> Calibration {
+    let t = &input.target;
     let properties = [
-        (YOUNG_MODULUS, PropertyFit::new(e_t, best.e)),
+        (YOUNG_MODULUS, PropertyFit::new(t.young_modulus_pa, best.e)),
         (POISSON_RATIO, PropertyFit::new(t.poisson_ratio, best.nu)),
         (UCS, PropertyFit::new(t.ucs_pa, best.ucs)),
         (
@@ -586,7 +631,7 @@ fn calibrate_four(
             PropertyFit::new(t.tensile_strength_pa, st),
         ),
     ];
-    Ok(Calibration {
+    Calibration {
         input: input.clone(),
         micro_parameters: MicroParameters {
             contact: contact(&best.bond, t),
@@ -598,14 +643,14 @@ fn calibrate_four(
             .collect(),
         ucs_tensile_ratio: best.ucs / st,
         converged: best.err <= 0.05,
-        specimen_radius_m: r,
-        specimen_height_m: h,
+        specimen_radius_m: lab.r,
+        specimen_height_m: lab.h,
         ucs_particles: lab.ucs_packing.centers.len(),
         brazilian_particles: lab.disc_packing.centers.len(),
         iterations: lab.log,
         wall_time_s: t_start.elapsed().as_secs_f64(),
         toughness: None,
-    })
+    }
 }
 
 /// Calibrate the scenario's rock if it needs it, then build: a convenience for

@@ -13,6 +13,7 @@ mod safety;
 
 use harness::*;
 use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn csv(s: &Server, id: u64) -> String {
@@ -38,14 +39,33 @@ fn submit_stream_reconnect_watch_download() {
         ],
     );
     let file = write_json(&dir, "scenario.json", &scenario(0.002));
+    let id = submit(&s, &file);
+    let streamed = stream_with_a_reconnect(&s, id);
+    let job = assert_the_client_sees_it_succeed(&s, id);
+    let local = dir.join("local");
+    assert_forces_csv_everywhere(&s, id, &file, &local, streamed.len());
+    let result = assert_result_fields(&s, id, &local);
+    let snapshots = job["progress"]["snapshots"].as_u64().unwrap();
+    let particles = result["particles"].as_u64().unwrap();
+    assert_plot(&s, id, &dir);
+    let mcap = assert_vtk_download(&s, id, &dir, &local, snapshots, particles);
+    assert_history_tables(&s, id, &dir, &result, snapshots);
+    assert_mcap(&mcap, &local, &result, snapshots, particles, streamed.len());
+}
 
+/// `rockcut submit FILE` prints the new job's id.
+fn submit(s: &Server, file: &Path) -> u64 {
     let out = s.client(&["submit", file.to_str().unwrap()]);
     assert!(out.status.success());
-    let id: u64 = stdout(&out)
+    stdout(&out)
         .trim()
         .parse()
-        .expect("submit prints the job id");
+        .expect("submit prints the job id")
+}
 
+/// The force stream read in two connections (the second with Last-Event-ID):
+/// no gap, no duplicate, equal to the stored history; the samples streamed.
+fn stream_with_a_reconnect(s: &Server, id: u64) -> Vec<Value> {
     // First connection: take two events, then drop it mid-job.
     let url = format!("{}/v1/jobs/{id}/forces/stream", s.url);
     let first = read_events(http().get(&url).send().unwrap(), 2);
@@ -93,7 +113,11 @@ fn submit_stream_reconnect_watch_download() {
         "stream = history"
     );
     assert_eq!(end["samples"].as_u64().unwrap(), streamed.len() as u64);
+    streamed
+}
 
+/// `watch`, `status` and `list` see the job succeed; its status.
+fn assert_the_client_sees_it_succeed(s: &Server, id: u64) -> Value {
     let out = s.client(&["watch", &id.to_string()]);
     assert!(out.status.success(), "watch of a succeeded job exits 0");
     let out = s.client(&["status", &id.to_string(), "--json"]);
@@ -104,23 +128,30 @@ fn submit_stream_reconnect_watch_download() {
     assert!(stdout(&out)
         .lines()
         .any(|l| l.trim_start().starts_with(&id.to_string())));
+    job
+}
 
+/// forces.csv from the API, the client (also `--follow`) and `rockcut-server run`
+/// into `local`: byte-identical, a row per streamed sample.
+fn assert_forces_csv_everywhere(s: &Server, id: u64, file: &Path, local: &Path, samples: usize) {
     // The CSV from the client and the API, then from a local run: byte-identical.
-    let api_csv = csv(&s, id);
+    let api_csv = csv(s, id);
     assert!(api_csv.starts_with("time_s,tool,fx_n,fy_n,fz_n,tx_nm,ty_nm,tz_nm\n"));
-    assert_eq!(api_csv.lines().count(), streamed.len() + 1);
+    assert_eq!(api_csv.lines().count(), samples + 1);
     let out = s.client(&["forces", &id.to_string(), "--csv"]);
     assert_eq!(stdout(&out), api_csv);
     let out = s.client(&["forces", &id.to_string(), "--csv", "--follow"]);
     assert_eq!(stdout(&out), api_csv, "followed CSV equals the stored CSV");
-    let local = dir.join("local");
-    run_locally(&file, &local, "2");
+    run_locally(file, local, "2");
     assert_eq!(
         std::fs::read_to_string(local.join("forces.csv")).unwrap(),
         api_csv,
         "run vs API forces.csv"
     );
+}
 
+/// result.json has the documented fields, the client prints it, the local run agrees.
+fn assert_result_fields(s: &Server, id: u64, local: &Path) -> Value {
     // Result: the documented fields.
     let result = s.json(&format!("/v1/jobs/{id}/result"));
     for k in [
@@ -155,7 +186,11 @@ fn submit_stream_reconnect_watch_download() {
         serde_json::from_slice(&std::fs::read(local.join("result.json")).unwrap()).unwrap();
     assert_eq!(local_result["tools"], result["tools"]);
     assert_eq!(local_result["steps"], result["steps"]);
+    result
+}
 
+/// `rockcut plot` writes a PNG.
+fn assert_plot(s: &Server, id: u64, dir: &Path) {
     // Plot and download.
     let png = dir.join("forces.png");
     assert!(s
@@ -163,6 +198,18 @@ fn submit_stream_reconnect_watch_download() {
         .status
         .success());
     assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
+}
+
+/// `rockcut download` with `--vtk`: a particle file per snapshot with every field,
+/// the legacy K.vtu the same, the series read back by VTK; the MCAP's path.
+fn assert_vtk_download(
+    s: &Server,
+    id: u64,
+    dir: &Path,
+    local: &Path,
+    snapshots: u64,
+    particles: u64,
+) -> PathBuf {
     let mcap = dir.join("job.mcap");
     let vtk = dir.join("vtk");
     let out = s.client(&[
@@ -174,7 +221,6 @@ fn submit_stream_reconnect_watch_download() {
         vtk.to_str().unwrap(),
     ]);
     assert!(out.status.success());
-    let snapshots = job["progress"]["snapshots"].as_u64().unwrap();
     assert!(snapshots >= 2);
     let particle_files = std::fs::read_dir(&vtk)
         .unwrap()
@@ -186,7 +232,6 @@ fn submit_stream_reconnect_watch_download() {
         .count();
     assert_eq!(particle_files as u64, snapshots);
     let vtu = std::fs::read_to_string(vtk.join("particles_0000.vtu")).unwrap();
-    let particles = result["particles"].as_u64().unwrap();
     assert!(vtu.contains(&format!(
         "NumberOfPoints=\"{particles}\" NumberOfCells=\"{particles}\""
     )));
@@ -213,9 +258,15 @@ fn submit_stream_reconnect_watch_download() {
     assert_eq!(legacy, vtu);
     if python_vtk() {
         check_series(&vtk, snapshots, particles);
-        check_series(&local, snapshots, particles);
+        check_series(local, snapshots, particles);
     }
-    check_range_and_cors(&s, id);
+    mcap
+}
+
+/// Ranges and CORS of the downloads, breaks.csv, the Parquet forces, energy.csv,
+/// and 404 past the last snapshot.
+fn assert_history_tables(s: &Server, id: u64, dir: &Path, result: &Value, snapshots: u64) {
+    check_range_and_cors(s, id);
     let breaks = s.get(&format!("/v1/jobs/{id}/breaks.csv")).text().unwrap();
     assert!(breaks.starts_with("time_s,x_m,y_m,z_m,mode,particle_i,particle_j,released_j\n"));
     assert_eq!(
@@ -249,11 +300,23 @@ fn submit_stream_reconnect_watch_download() {
             .as_u16(),
         404
     );
+}
 
+/// The job's MCAP in the Python reader (where it is installed): snapshots, forces,
+/// fields, metadata, tool topics and attachments, breaks, energy, checkpoints; the
+/// local run's the same.
+fn assert_mcap(
+    mcap: &Path,
+    local: &Path,
+    result: &Value,
+    snapshots: u64,
+    particles: u64,
+    samples: usize,
+) {
     if python_mcap() {
-        let r = check_mcap(&mcap);
+        let r = check_mcap(mcap);
         assert_eq!(r["snapshots"].as_u64().unwrap(), snapshots);
-        assert_eq!(r["forces"].as_u64().unwrap(), streamed.len() as u64);
+        assert_eq!(r["forces"].as_u64().unwrap(), samples as u64);
         assert_eq!(r["first_snapshot"]["points"].as_u64().unwrap(), particles);
         assert_eq!(
             r["first_snapshot"]["fields"],

@@ -90,3 +90,20 @@ pub fn undamped_plane_settings(dt: f64) -> rockcut_engine::plane::simulation::Pl
         max_speed: 1e4,
     }
 }
+
+/// A 2D scenario built and stepped `steps` times on `threads` threads.
+pub fn plane_steps_on(
+    threads: usize,
+    s: &Scenario,
+    steps: u32,
+) -> rockcut_engine::plane::simulation::PlaneSimulation {
+    on_threads(threads, || {
+        let mut sim = rockcut_engine::plane::build(s, &rockcut_engine::never)
+            .unwrap()
+            .sim;
+        for _ in 0..steps {
+            sim.step().unwrap();
+        }
+        sim
+    })
+}

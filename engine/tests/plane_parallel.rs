@@ -278,15 +278,7 @@ fn a_parallel_bonded_block_over_many_chunks_is_bit_identical_on_one_and_two_thre
             r#""tensile_strength_pa": 2e7"#,
         );
     let s = scenario(&json);
-    let run = |threads: usize| {
-        common::on_threads(threads, || {
-            let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
-            for _ in 0..300 {
-                sim.step().unwrap();
-            }
-            sim
-        })
-    };
+    let run = |threads: usize| common::plane_steps_on(threads, &s, 300);
     let (a, b) = (run(1), run(2));
     let (ba, bb) = (a.bonds.as_ref().unwrap(), b.bonds.as_ref().unwrap());
     println!(

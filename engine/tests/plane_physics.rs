@@ -299,13 +299,8 @@ fn a_lifted_in_plane_vector_has_no_y() {
 fn a_2d_run_is_bit_identical_on_one_and_two_threads() {
     let s = scenario(CUT_2D);
     let run = |threads: usize| {
-        common::on_threads(threads, || {
-            let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
-            for _ in 0..3000 {
-                sim.step().unwrap();
-            }
-            (sim.discs.pos, sim.discs.omega, sim.energy)
-        })
+        let sim = common::plane_steps_on(threads, &s, 3000);
+        (sim.discs.pos, sim.discs.omega, sim.energy)
     };
     assert_eq!(run(1), run(2));
 }
@@ -322,15 +317,7 @@ fn a_2d_block_over_many_chunks_is_bit_identical_on_one_and_two_threads() {
             r#""tensile_strength_pa": 2e5"#,
         );
     let s = scenario(&json);
-    let run = |threads: usize| {
-        common::on_threads(threads, || {
-            let mut sim = rockcut_engine::plane::build(&s, &never).unwrap().sim;
-            for _ in 0..300 {
-                sim.step().unwrap();
-            }
-            sim
-        })
-    };
+    let run = |threads: usize| common::plane_steps_on(threads, &s, 300);
     let (a, b) = (run(1), run(2));
     let (bonds, contacts) = (a.bonds.as_ref().unwrap(), a.contacts.as_ref().unwrap());
     println!(

@@ -17,7 +17,13 @@
 //! `ROCKCUT_SCAN_GUESS=F,T` seeds the first point's guess with E/E_bond = F and
 //! σt/σ_c = T at λ = 1 (a previous row's last two columns), so that a one-point
 //! command lands near the targets' E and σt.
-use rockcut_engine::calibrate::{ratio_scan_from, ScanPoint};
+//! Grains (`rock.bond.grains`): `ROCKCUT_SCAN_GRAINS=2,3` gives grain sizes in
+//! mean particle diameters (absent: no grains), `ROCKCUT_SCAN_GRAIN_STRENGTH`
+//! the intra-grain strength factors (default 1000), `ROCKCUT_SCAN_GRAIN_STIFFNESS`
+//! the stiffness factors (default 1), all lists; `ROCKCUT_SCAN_SPECIMEN_RADII`
+//! the specimens' radius in mean particle radii (default the calibration's 12).
+use rockcut_engine::calibrate::{ratio_scan_with, ScanOptions, ScanPoint, SPECIMEN_RADII};
+use rockcut_proto::GrainSpec;
 
 fn list(arg: Option<&String>, default: &str) -> Vec<f64> {
     arg.map_or(default, |s| s.as_str())
@@ -43,19 +49,38 @@ fn main() {
         Some(x) => panic!("LAW: parallel, elastic_brittle or flat_joint, not {x}"),
     };
     let cohesions = list(args.get(7), "2");
-    let points = points(&args, law, [&ranges, &lambdas, &phis, &cohesions]);
+    let r_mean = 0.5 * (input.radius_min_m + input.radius_max_m);
+    let points = with_grains(
+        points(&args, law, [&ranges, &lambdas, &phis, &cohesions]),
+        r_mean,
+    );
+    let specimen_radii = std::env::var("ROCKCUT_SCAN_SPECIMEN_RADII")
+        .map_or(SPECIMEN_RADII, |v| v.trim().parse().expect("a number"));
     let first_guess = std::env::var("ROCKCUT_SCAN_GUESS").ok().map(|g| {
         let v = list(Some(&g), "");
         (v[0], v[1])
     });
     println!(
-        "| range | λ | φ_b | c/σ_c | N | φ_B | φ_G | gap/r | μ | bonds/sphere | E GPa | ν | UCS MPa | σt MPa | UCS/σt | E/E_bond | σt/σ_c | wall s |"
+        "| law | grain/d̄ | ×strength | ×stiffness | grains | intra | range | λ | φ_b | c/σ_c | N | φ_B | φ_G | gap/r | μ | bonds/sphere | E GPa | ν | UCS MPa | σt MPa | UCS/σt | E/E_bond | σt/σ_c | wall s |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    ratio_scan_from(&input, &points, alpha, first_guess, &mut |r| {
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let options = ScanOptions {
+        alpha,
+        first_guess,
+        specimen_radii,
+    };
+    ratio_scan_with(&input, &points, options, &mut |r| {
         let f = &r.point.flat_joint;
+        let g = r.point.grains;
+        let grain_cell = |x: Option<f64>| x.map_or("—".to_string(), |v| format!("{v}"));
         println!(
-            "| {} | {} | {} | {} | {} | {} | {} | {:.2e} | {} | {:.1} | {:.1} | {:.3} | {:.1} | {:.2} | {:.1} | {:.3} | {:.3} | {:.0} |",
+            "| {:?} | {} | {} | {} | {} | {:.2} | {} | {} | {} | {} | {} | {} | {} | {:.2e} | {} | {:.1} | {:.1} | {:.3} | {:.1} | {:.2} | {:.1} | {:.3} | {:.3} | {:.0} |",
+            r.point.law,
+            grain_cell(g.map(|g| (g.size_m / (2.0 * r_mean) * 100.0).round() / 100.0)),
+            grain_cell(g.map(|g| g.strength_factor)),
+            grain_cell(g.map(|g| g.stiffness_factor)),
+            r.grains,
+            r.intra_grain_fraction,
             r.point.range_factor,
             r.point.radius_factor,
             r.point.friction_angle_deg,
@@ -131,6 +156,7 @@ fn points(
                             friction_angle_deg,
                             cohesion_ratio,
                             flat_joint,
+                            grains: None,
                         });
                     }
                 }
@@ -138,4 +164,33 @@ fn points(
         }
     }
     points
+}
+
+/// Every point once per grain setting of the `ROCKCUT_SCAN_GRAIN*` lists
+/// (unchanged without `ROCKCUT_SCAN_GRAINS`).
+fn with_grains(points: Vec<ScanPoint>, r_mean: f64) -> Vec<ScanPoint> {
+    let env = |name: &str, default: &str| std::env::var(name).ok().map(|v| list(Some(&v), default));
+    let Some(sizes) = env("ROCKCUT_SCAN_GRAINS", "") else {
+        return points;
+    };
+    let strengths = env("ROCKCUT_SCAN_GRAIN_STRENGTH", "1000").unwrap_or(vec![1000.0]);
+    let stiffnesses = env("ROCKCUT_SCAN_GRAIN_STIFFNESS", "1").unwrap_or(vec![1.0]);
+    let mut out = Vec::new();
+    for p in points {
+        for &d in &sizes {
+            for &strength_factor in &strengths {
+                for &stiffness_factor in &stiffnesses {
+                    out.push(ScanPoint {
+                        grains: Some(GrainSpec {
+                            size_m: d * 2.0 * r_mean,
+                            strength_factor,
+                            stiffness_factor,
+                        }),
+                        ..p
+                    });
+                }
+            }
+        }
+    }
+    out
 }

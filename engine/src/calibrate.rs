@@ -41,7 +41,7 @@ use std::time::Instant;
 
 mod parallel;
 mod toughness;
-pub use parallel::{ratio_scan, ratio_scan_from, ScanPoint, ScanRow};
+pub use parallel::{ratio_scan, ratio_scan_from, ratio_scan_with, ScanOptions, ScanPoint, ScanRow};
 pub use toughness::{radius_for_toughness, SCB_RADII};
 
 /// Seed of the calibration specimens' packings.
@@ -220,6 +220,7 @@ fn bond(e_b: f64, alpha: f64, s: f64) -> BondSpec {
         friction_angle_deg: 0.0,
         range_factor: 1.0,
         flat_joint: Default::default(),
+        grains: None,
     }
 }
 
@@ -414,9 +415,21 @@ fn new_lab<'a>(
     cancel: Cancel<'a>,
     progress: &'a mut dyn FnMut(&CalibrationStep),
 ) -> Result<Lab<'a>, EngineError> {
+    new_lab_sized(rock, t, cancel, progress, SPECIMEN_RADII)
+}
+
+/// [`new_lab`] with specimens of radius `specimen_radii` mean particle radii
+/// (larger than the calibration's for a scan with grains several across).
+fn new_lab_sized<'a>(
+    rock: &'a RockMaterial,
+    t: &'a MacroProperties,
+    cancel: Cancel<'a>,
+    progress: &'a mut dyn FnMut(&CalibrationStep),
+    specimen_radii: f64,
+) -> Result<Lab<'a>, EngineError> {
     check_inputs(rock, t)?;
     let r_mean = 0.5 * (rock.radius_min_m + rock.radius_max_m);
-    let r = SPECIMEN_RADII * r_mean;
+    let r = specimen_radii * r_mean;
     let h = 2.0 * r;
     let packing = |region: RegionSpec| {
         pack_cancellable(

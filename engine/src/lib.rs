@@ -39,6 +39,7 @@ pub mod energy;
 pub mod error;
 pub mod fem;
 pub mod geometry;
+pub mod grains;
 pub mod integrate;
 pub mod materials;
 pub mod mesh;

@@ -240,7 +240,8 @@ pub fn build_generic(
         ..Default::default()
     };
 
-    let bonds = bonds_of(g, &centers, &radii, &materials, r_mean);
+    let grain = grains_of(g, &centers, &region, scenario.seed);
+    let bonds = bonds_of(g, &centers, &radii, &materials, r_mean, grain.as_deref());
     info.bonds = bonds.as_ref().map_or(0, |b| b.len());
     info.mean_coordination = crate::packing::mean_coordination(&centers, &radii, 0.1 * r_mean);
     let contacts = rock.contact.as_ref().map(|c| {
@@ -359,6 +360,7 @@ fn bonds_of(
     radii: &[f64],
     materials: &[u16],
     r_mean: f64,
+    grain: Option<&[u32]>,
 ) -> Option<Bonds> {
     let rock = &g.rock;
     let per_material = crate::materials::bond_materials(rock)?;
@@ -392,12 +394,23 @@ fn bonds_of(
                 }
             })
             .collect();
+        // Before the joints: a jointed bond takes the joint's strengths, not the grain's.
+        if let (Some(grain), Some(spec)) = (grain, b.grains.as_ref()) {
+            crate::grains::strengthen_intra_grain(&mut params, grain, spec);
+        }
         let joints =
             crate::bond_laws::joints::assign_joints(&rock.joints, centers, radii, &mut params);
         Bonds::new(centers.len(), params)
             .with_law(LawChoice::of(b))
             .with_joints(&joints)
     })
+}
+
+/// Each particle's grain (`rock.bond.grains`; None without grains).
+fn grains_of(g: &GenericScene, centers: &[Vec3], region: &Region, seed: u64) -> Option<Vec<u32>> {
+    let spec = g.rock.bond.as_ref()?.grains.as_ref()?;
+    let (lo, hi) = region.bounds();
+    Some(crate::grains::partition(centers, lo, hi, spec.size_m, seed))
 }
 
 /// Fixed faces: particles within one largest radius of a face of the region's bounding box.

@@ -425,6 +425,43 @@ pub struct BondSpec {
     /// Parameters of `law: "flat_joint"` (ignored by the other laws).
     #[serde(default)]
     pub flat_joint: FlatJointSpec,
+    /// Grains (clumps; Cho, Martin & Sego 2007; Potyondy's grain-based model):
+    /// the particles are partitioned into grains and the bonds inside a grain
+    /// are strengthened (and optionally stiffened), so that the grains
+    /// interlock once the bonds between them fail. Absent (default): no grains.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grains: Option<GrainSpec>,
+}
+
+/// A Voronoi partition of the rock into grains: seed points drawn from the
+/// scenario's seed, uniformly over the rock region's bounding box at one per
+/// grain volume π/6 · `size_m`³; each particle belongs to the grain of the seed
+/// nearest its centre. A bond whose two particles are in one grain is
+/// intra-grain: its tensile and shear strengths (N) are × `strength_factor`
+/// and its stiffnesses × `stiffness_factor`; the bonds between grains keep
+/// the rock's parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "schema", derive(schemars::JsonSchema))]
+#[serde(deny_unknown_fields)]
+pub struct GrainSpec {
+    /// Mean grain diameter, m (the diameter of a sphere of the grain volume);
+    /// at least one particle diameter (2 × `radius_min_m`).
+    pub size_m: f64,
+    /// Multiplier on the intra-grain bonds' tensile strength and cohesion,
+    /// 1 … 1e6 (default 1000: grains that effectively never break apart).
+    #[serde(default = "default_grain_strength_factor")]
+    pub strength_factor: f64,
+    /// Multiplier on the intra-grain bonds' normal and shear stiffness,
+    /// 0.1 … 100 (default 1).
+    #[serde(default = "one")]
+    pub stiffness_factor: f64,
+}
+
+/// Intra-grain strengths × this unless a scenario says otherwise.
+pub const DEFAULT_GRAIN_STRENGTH_FACTOR: f64 = 1e3;
+
+fn default_grain_strength_factor() -> f64 {
+    DEFAULT_GRAIN_STRENGTH_FACTOR
 }
 
 /// The flat joint's own parameters (Potyondy 2012). The interface is a disc of

@@ -76,6 +76,8 @@ struct Micro {
     law: BondLaw,
     /// The flat joint's sectors and unbonded interfaces (other laws ignore it).
     flat_joint: FlatJointSpec,
+    /// Grains (clumps) of strengthened intra-grain bonds; None: no grains.
+    grains: Option<GrainSpec>,
 }
 
 impl Micro {
@@ -91,6 +93,7 @@ impl Micro {
             friction_angle_deg: self.phi,
             range_factor: self.range,
             flat_joint: self.flat_joint,
+            grains: self.grains,
         }
     }
 }
@@ -167,6 +170,7 @@ impl Guess {
             phi: FRICTION_ANGLE_DEG,
             law: BondLaw::Parallel,
             flat_joint: FlatJointSpec::default(),
+            grains: None,
         }
     }
 
@@ -469,6 +473,9 @@ pub struct ScanPoint {
     /// scales with the rock's strains, so the model stays self-similar in E_bond.
     #[serde(default)]
     pub gap_per_strain: f64,
+    /// Grains (clumps) of strengthened intra-grain bonds; None: no grains.
+    #[serde(default)]
+    pub grains: Option<GrainSpec>,
 }
 
 /// What one UCS + Brazilian pair of [`ratio_scan`] measured.
@@ -487,6 +494,12 @@ pub struct ScanRow {
     pub tensile_fraction: f64,
     /// Bonds per sphere of the UCS specimen.
     pub coordination: f64,
+    /// Grains holding a particle of the UCS specimen (0 without grains).
+    #[serde(default)]
+    pub grains: usize,
+    /// Fraction of the UCS specimen's bonds that are intra-grain.
+    #[serde(default)]
+    pub intra_grain_fraction: f64,
     pub wall_time_s: f64,
 }
 
@@ -515,10 +528,39 @@ pub fn ratio_scan_from(
     first_guess: Option<(f64, f64)>,
     progress: &mut dyn FnMut(&ScanRow),
 ) -> Result<Vec<ScanRow>, EngineError> {
+    let options = ScanOptions {
+        alpha,
+        first_guess,
+        specimen_radii: SPECIMEN_RADII,
+    };
+    ratio_scan_with(input, points, options, progress)
+}
+
+/// The settings of a [`ratio_scan_with`].
+#[derive(Clone, Copy, Debug)]
+pub struct ScanOptions {
+    /// kt/kn.
+    pub alpha: f64,
+    /// The first point's guess (E / E_bond, σt / σ_c) at λ = 1 ([`ratio_scan_from`]).
+    pub first_guess: Option<(f64, f64)>,
+    /// Specimen radius in mean particle radii (the calibration's: [`SPECIMEN_RADII`]).
+    pub specimen_radii: f64,
+}
+
+/// [`ratio_scan_from`] on specimens of `options.specimen_radii` mean radii.
+pub fn ratio_scan_with(
+    input: &CalibrationInput,
+    points: &[ScanPoint],
+    options: ScanOptions,
+    progress: &mut dyn FnMut(&ScanRow),
+) -> Result<Vec<ScanRow>, EngineError> {
+    let ScanOptions {
+        alpha, first_guess, ..
+    } = options;
     let rock = &input.rock();
     let t = &input.target;
     let mut no_steps = |_: &CalibrationStep| {};
-    let mut lab = new_lab(rock, t, &never, &mut no_steps)?;
+    let mut lab = new_lab_sized(rock, t, &never, &mut no_steps, options.specimen_radii)?;
     let mut guesses: Vec<(f64, Guess)> = Vec::new(); // per range factor
     let mut rows = Vec::new();
     for p in points {
@@ -546,6 +588,7 @@ pub fn ratio_scan_from(
             phi: p.friction_angle_deg,
             law: p.law,
             flat_joint: p.flat_joint,
+            grains: p.grains,
             ..guess.at(t, p.radius_factor, alpha, p.cohesion_ratio)
         };
         if p.gap_per_strain > 0.0 {
@@ -566,6 +609,7 @@ pub fn ratio_scan_from(
             &never,
         )?;
         let coordination = 2.0 * built.info.bonds as f64 / built.info.particles as f64;
+        let (grains, intra_grain_fraction) = grain_figures(&built, &m.bond(), lab.r, lab.h);
         let row = ScanRow {
             point: ScanPoint {
                 flat_joint: m.flat_joint,
@@ -579,10 +623,36 @@ pub fn ratio_scan_from(
             modulus_fraction: x.e / m.e_b,
             tensile_fraction: x.st / (m.s * m.e_b),
             coordination,
+            grains,
+            intra_grain_fraction,
             wall_time_s: t0.elapsed().as_secs_f64(),
         };
         progress(&row);
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// Grains of a built UCS specimen (cylinder of radius `r`, height `h` on the
+/// origin, along z) and the fraction of its bonds inside one.
+fn grain_figures(built: &BuiltScene, b: &BondSpec, r: f64, h: f64) -> (usize, f64) {
+    let (Some(g), Some(bonds)) = (b.grains.as_ref(), built.sim.bonds.as_ref()) else {
+        return (0, 0.0);
+    };
+    let (lo, hi) = region_of(&RegionSpec::Cylinder {
+        base_m: [0.0; 3],
+        axis: [0.0, 0.0, 1.0],
+        radius_m: r,
+        length_m: h,
+    })
+    .bounds();
+    let pos = &built.sim.particles.pos;
+    let grain = crate::grains::partition(pos, lo, hi, g.size_m, CALIBRATION_SEED);
+    let intra = bonds
+        .params
+        .iter()
+        .filter(|p| grain[p.i as usize] == grain[p.j as usize])
+        .count();
+    let fraction = intra as f64 / bonds.params.len().max(1) as f64;
+    (crate::grains::grain_count(&grain), fraction)
 }

@@ -47,7 +47,7 @@ impl RockSpec {
         radii_ok(p, self.radius_min_m, self.radius_max_m)?;
         positive(&format!("{p}.density_kg_m3"), self.density_kg_m3)?;
         if let Some(b) = &self.bond {
-            bond_ok(&format!("{p}.bond"), b)?;
+            bond_ok(&format!("{p}.bond"), b, self.radius_min_m)?;
         }
         if let Some(c) = &self.contact {
             contact_ok(&format!("{p}.contact"), c)?;
@@ -130,7 +130,8 @@ pub(super) fn radii_ok(p: &str, r_min: f64, r_max: f64) -> Check {
     Ok(())
 }
 
-pub(super) fn bond_ok(q: &str, b: &BondSpec) -> Check {
+/// A bond's parameters; `radius_min_m` (the rock's smallest radius) bounds the grain size.
+pub(super) fn bond_ok(q: &str, b: &BondSpec, radius_min_m: f64) -> Check {
     positive(&format!("{q}.modulus_pa"), b.modulus_pa)?;
     in_range(
         &format!("{q}.shear_stiffness_ratio"),
@@ -167,7 +168,40 @@ pub(super) fn bond_ok(q: &str, b: &BondSpec) -> Check {
     if b.law == BondLaw::FlatJoint {
         flat_joint_ok(&format!("{q}.flat_joint"), &b.flat_joint)?;
     }
+    if let Some(g) = &b.grains {
+        grains_ok(&format!("{q}.grains"), g, radius_min_m)?;
+    }
     Ok(())
+}
+
+/// Most intra-grain strength multiplier.
+pub const MAX_GRAIN_STRENGTH_FACTOR: f64 = 1e6;
+/// Intra-grain stiffness multipliers allowed.
+pub const GRAIN_STIFFNESS_FACTOR_RANGE: (f64, f64) = (0.1, 100.0);
+
+/// A grain is at least one particle across (which also bounds the number of
+/// grain seeds by about the number of particles).
+pub(super) fn grains_ok(q: &str, g: &GrainSpec, radius_min_m: f64) -> Check {
+    let size = &format!("{q}.size_m");
+    positive(size, g.size_m)?;
+    if g.size_m < 2.0 * radius_min_m {
+        return Err(FieldError::new(
+            size,
+            format!(
+                "must be at least one particle diameter (2 × radius_min_m = {} m), got {}",
+                2.0 * radius_min_m,
+                g.size_m
+            ),
+        ));
+    }
+    in_range(
+        &format!("{q}.strength_factor"),
+        g.strength_factor,
+        1.0,
+        MAX_GRAIN_STRENGTH_FACTOR,
+    )?;
+    let (lo, hi) = GRAIN_STIFFNESS_FACTOR_RANGE;
+    in_range(&format!("{q}.stiffness_factor"), g.stiffness_factor, lo, hi)
 }
 
 pub(super) fn flat_joint_ok(q: &str, f: &FlatJointSpec) -> Check {
@@ -228,7 +262,7 @@ impl RockMaterial {
         materials_ok(p, &self.materials, &self.layers, has)?;
         match &self.model {
             RockModel::Micro { bond, contact } => {
-                bond_ok(&format!("{p}.model.bond"), bond)?;
+                bond_ok(&format!("{p}.model.bond"), bond, self.radius_min_m)?;
                 joints_with_law_ok(p, Some(bond), &self.joints)?;
                 contact_ok(&format!("{p}.model.contact"), contact)
             }

@@ -5,7 +5,8 @@
 //! pulled intra-grain pair holds past the inter-grain strength and breaks at
 //! strength_factor × it, an inter-grain pair at the strength itself (both in the
 //! step kn·u_n passes the limit); factors of 1 give the results of no grains bit
-//! for bit; bad fields are refused naming them.
+//! for bit; a run with grains is the same on 1 and 3 threads and after a
+//! checkpoint; bad fields are refused naming them.
 mod common;
 use rockcut_engine::build::build;
 use rockcut_engine::grains::{grain_count, grain_volume, partition, seed_points};
@@ -219,12 +220,17 @@ fn an_intra_grain_pair_holds_past_the_inter_grain_strength_and_breaks_at_the_fac
     }
 }
 
-/// A digest (FNV-1a) of the positions, velocities and spins after `steps` steps.
+/// [`digest`] after `steps` steps.
 fn state_after(s: &Scenario, steps: usize) -> u64 {
     let mut sim = build(s).unwrap().sim;
     for _ in 0..steps {
         sim.step().unwrap();
     }
+    digest(&sim)
+}
+
+/// FNV-1a of the bits of every position, velocity and spin.
+fn digest(sim: &Simulation) -> u64 {
     let p = &sim.particles;
     p.pos
         .iter()
@@ -328,5 +334,32 @@ fn bad_grain_fields_are_refused_naming_the_field() {
     assert_eq!(
         (parsed.strength_factor, parsed.stiffness_factor),
         (1e3, 1.0)
+    );
+}
+
+#[test]
+fn a_run_with_grains_is_bit_identical_on_one_and_three_threads_and_after_a_checkpoint() {
+    let s = block(1500, grains(5e-3, 1e3, 2.0));
+    let run_on = |threads| common::on_threads(threads, || state_after(&s, 300));
+    let one = run_on(1);
+    assert_eq!(one, run_on(3), "threads changed a run with grains");
+    // Checkpoint at 150 steps, restore into a fresh build, continue to 300.
+    let mut half = build(&s).unwrap().sim;
+    for _ in 0..150 {
+        half.step().unwrap();
+    }
+    let bytes = serde_json::to_vec(&half.checkpoint()).unwrap();
+    let mut resumed = build(&s).unwrap().sim;
+    resumed
+        .restore(serde_json::from_slice(&bytes).unwrap())
+        .unwrap();
+    for _ in 0..150 {
+        resumed.step().unwrap();
+    }
+    assert!(resumed.bonds_broken() > 0, "the run breaks bonds");
+    assert_eq!(
+        one,
+        digest(&resumed),
+        "checkpoint → restore → continue differs"
     );
 }

@@ -21,8 +21,12 @@
 //! mean particle diameters (absent: no grains), `ROCKCUT_SCAN_GRAIN_STRENGTH`
 //! the intra-grain strength factors (default 1000), `ROCKCUT_SCAN_GRAIN_STIFFNESS`
 //! the stiffness factors (default 1), all lists; `ROCKCUT_SCAN_SPECIMEN_RADII`
-//! the specimens' radius in mean particle radii (default the calibration's 12).
-use rockcut_engine::calibrate::{ratio_scan_with, ScanOptions, ScanPoint, SPECIMEN_RADII};
+//! the specimens' radius in mean particle radii (default the calibration's 12),
+//! `ROCKCUT_SCAN_GRAIN_SEED` the seed the grains are drawn from (default the
+//! calibration's 1; the packings stay the calibration's).
+use rockcut_engine::calibrate::{
+    ratio_scan_with, ScanOptions, ScanPoint, CALIBRATION_SEED, SPECIMEN_RADII,
+};
 use rockcut_proto::GrainSpec;
 
 fn list(arg: Option<&String>, default: &str) -> Vec<f64> {
@@ -68,6 +72,8 @@ fn main() {
         alpha,
         first_guess,
         specimen_radii,
+        grain_seed: std::env::var("ROCKCUT_SCAN_GRAIN_SEED")
+            .map_or(CALIBRATION_SEED, |v| v.trim().parse().expect("an integer")),
     };
     ratio_scan_with(&input, &points, options, &mut |r| {
         let f = &r.point.flat_joint;

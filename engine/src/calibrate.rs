@@ -204,6 +204,8 @@ struct Lab<'a> {
     /// Platen speeds × this (1 for the seed's law; the parallel search slows
     /// them where the rock's wave speed is far below the bond's).
     speed_scale: f64,
+    /// The scenario seed of the tests (draws a rock's grains; the packings are given).
+    seed: u64,
     cancel: Cancel<'a>,
     progress: &'a mut dyn FnMut(&CalibrationStep),
 }
@@ -288,6 +290,7 @@ impl Lab<'_> {
             damping: DampingSpec { local: DAMPING },
         };
         let mut sc = scenario(Scene::Ucs(s.clone()));
+        sc.seed = self.seed;
         sc.run.duration_s = 1.1 * max_strain * self.h / (2.0 * v);
         let mut built = build_given(&sc, Some(self.ucs_packing.clone()), self.cancel)?;
         let run = run_lab_sampled(&mut built, LAB_SAMPLES, DROP, self.cancel)?;
@@ -311,6 +314,7 @@ impl Lab<'_> {
             damping: DampingSpec { local: DAMPING },
         };
         let mut sc = scenario(Scene::Brazilian(s.clone()));
+        sc.seed = self.seed;
         sc.run.duration_s = 1.1 * max_displacement / (2.0 * v);
         let mut built = build_given(&sc, Some(self.disc_packing.clone()), self.cancel)?;
         let run = run_lab_sampled(&mut built, LAB_SAMPLES, DROP, self.cancel)?;
@@ -464,6 +468,7 @@ fn new_lab_sized<'a>(
         disc_packing,
         log: Vec::new(),
         speed_scale: 1.0,
+        seed: CALIBRATION_SEED,
         cancel,
         progress,
     })

@@ -532,6 +532,7 @@ pub fn ratio_scan_from(
         alpha,
         first_guess,
         specimen_radii: SPECIMEN_RADII,
+        grain_seed: CALIBRATION_SEED,
     };
     ratio_scan_with(input, points, options, progress)
 }
@@ -545,6 +546,9 @@ pub struct ScanOptions {
     pub first_guess: Option<(f64, f64)>,
     /// Specimen radius in mean particle radii (the calibration's: [`SPECIMEN_RADII`]).
     pub specimen_radii: f64,
+    /// Scenario seed of the tests, which draws the grains (the calibration's:
+    /// [`CALIBRATION_SEED`]; the packings stay the calibration's).
+    pub grain_seed: u64,
 }
 
 /// [`ratio_scan_from`] on specimens of `options.specimen_radii` mean radii.
@@ -561,6 +565,7 @@ pub fn ratio_scan_with(
     let t = &input.target;
     let mut no_steps = |_: &CalibrationStep| {};
     let mut lab = new_lab_sized(rock, t, &never, &mut no_steps, options.specimen_radii)?;
+    lab.seed = options.grain_seed;
     let mut guesses: Vec<(f64, Guess)> = Vec::new(); // per range factor
     let mut rows = Vec::new();
     for p in points {
@@ -609,7 +614,8 @@ pub fn ratio_scan_with(
             &never,
         )?;
         let coordination = 2.0 * built.info.bonds as f64 / built.info.particles as f64;
-        let (grains, intra_grain_fraction) = grain_figures(&built, &m.bond(), lab.r, lab.h);
+        let (grains, intra_grain_fraction) =
+            grain_figures(&built, &m.bond(), (lab.r, lab.h), lab.seed);
         let row = ScanRow {
             point: ScanPoint {
                 flat_joint: m.flat_joint,
@@ -634,8 +640,8 @@ pub fn ratio_scan_with(
 }
 
 /// Grains of a built UCS specimen (cylinder of radius `r`, height `h` on the
-/// origin, along z) and the fraction of its bonds inside one.
-fn grain_figures(built: &BuiltScene, b: &BondSpec, r: f64, h: f64) -> (usize, f64) {
+/// origin, along z; grains drawn from `seed`) and the fraction of its bonds inside one.
+fn grain_figures(built: &BuiltScene, b: &BondSpec, (r, h): (f64, f64), seed: u64) -> (usize, f64) {
     let (Some(g), Some(bonds)) = (b.grains.as_ref(), built.sim.bonds.as_ref()) else {
         return (0, 0.0);
     };
@@ -647,7 +653,7 @@ fn grain_figures(built: &BuiltScene, b: &BondSpec, r: f64, h: f64) -> (usize, f6
     })
     .bounds();
     let pos = &built.sim.particles.pos;
-    let grain = crate::grains::partition(pos, lo, hi, g.size_m, CALIBRATION_SEED);
+    let grain = crate::grains::partition(pos, lo, hi, g.size_m, seed);
     let intra = bonds
         .params
         .iter()

@@ -21,10 +21,21 @@ pub const LANES: usize = 4;
 
 type L = [f64; LANES];
 
-/// One value per lane from `f(lane)`.
+/// One value per lane from `f(lane)`. A plain loop, not `std::array::from_fn`:
+/// that one is not inlined into the AVX2 copy of the kernel.
 #[inline(always)]
 fn lanes(f: impl FnMut(usize) -> f64) -> L {
-    std::array::from_fn(f)
+    each_lane(f)
+}
+
+/// `[f(0), …, f(LANES − 1)]`, always inlined.
+#[inline(always)]
+fn each_lane<T: Copy + Default>(mut f: impl FnMut(usize) -> T) -> [T; LANES] {
+    let mut out = [T::default(); LANES];
+    for (l, o) in out.iter_mut().enumerate() {
+        *o = f(l);
+    }
+    out
 }
 
 /// Three lane arrays: a vector per lane.
@@ -38,7 +49,7 @@ struct V {
 impl V {
     #[inline(always)]
     fn of(mut f: impl FnMut(usize) -> Vec3) -> V {
-        let v: [Vec3; LANES] = std::array::from_fn(&mut f);
+        let v: [Vec3; LANES] = each_lane(&mut f);
         V {
             x: lanes(|l| v[l].x),
             y: lanes(|l| v[l].y),
@@ -147,7 +158,13 @@ fn group<S: ShearStrength>(
     b: &[BondParams],
     ut: &[Vec3],
 ) -> Group {
-    let ends: [Ends; LANES] = std::array::from_fn(|l| Ends::of(&b[l], view));
+    // Written out: a closure this large is not inlined into the AVX2 copy.
+    let ends: [Ends; LANES] = [
+        Ends::of(&b[0], view),
+        Ends::of(&b[1], view),
+        Ends::of(&b[2], view),
+        Ends::of(&b[3], view),
+    ];
     let d = V::of(|l| ends[l].pos[1] - ends[l].pos[0]);
     let d2 = d.dot(&d);
     let dist = lanes(|l| d2[l].sqrt());
@@ -182,9 +199,51 @@ fn group<S: ShearStrength>(
 
 /// [`crate::bonds::eval_chunk`] for the seed's law: groups of [`LANES`] intact bonds in
 /// lanes, the rest through the scalar kernel; the same sums in the same order.
+/// Where the CPU has AVX2 the same code is compiled for it ([`chunk_avx2`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 pub(crate) fn eval_chunk_lanes<S: ShearStrength>(
+    how: &Evaluation<'_, ElasticBrittle<S>>,
+    params: &[BondParams],
+    slots: &mut [PairSlot],
+    ut: &mut [Vec3],
+    intact: &mut [bool],
+    broke: &mut [u8],
+    state: &mut [()],
+    moments: &mut [()],
+) -> BondChunkSums {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { chunk_avx2(how, params, slots, ut, intact, broke, state, moments) };
+    }
+    chunk(how, params, slots, ut, intact, broke, state, moments)
+}
+
+/// [`chunk`] compiled for AVX2: four lanes fill one register and every
+/// operation has three operands (no register copies). The same IEEE
+/// operations in the same order (the compiler never fuses a multiply and an
+/// add on its own), so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[target_feature(enable = "avx2")]
+fn chunk_avx2<S: ShearStrength>(
+    how: &Evaluation<'_, ElasticBrittle<S>>,
+    params: &[BondParams],
+    slots: &mut [PairSlot],
+    ut: &mut [Vec3],
+    intact: &mut [bool],
+    broke: &mut [u8],
+    state: &mut [()],
+    moments: &mut [()],
+) -> BondChunkSums {
+    chunk(how, params, slots, ut, intact, broke, state, moments)
+}
+
+/// The body of [`eval_chunk_lanes`], inlined into each instruction set's copy.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn chunk<S: ShearStrength>(
     how: &Evaluation<'_, ElasticBrittle<S>>,
     params: &[BondParams],
     slots: &mut [PairSlot],
@@ -308,7 +367,7 @@ mod tests {
     fn same_bits<S: ShearStrength>(law: ElasticBrittle<S>, seed: u64) -> Vec<u8> {
         let (p, params, ut0, intact0) = scene(seed);
         let m = params.len();
-        let run = |lanes: bool| {
+        let run = |f: Kernel<S>| {
             let how = Evaluation {
                 law: &law,
                 p: &p,
@@ -319,11 +378,6 @@ mod tests {
                 (vec![PairSlot::default(); m], ut0.clone(), intact0.clone());
             let mut broke = vec![0u8; m];
             let (mut st, mut mo) = (vec![(); m], vec![(); m]);
-            let f = if lanes {
-                eval_chunk_lanes::<S>
-            } else {
-                eval_chunk::<ElasticBrittle<S>>
-            };
             let sums = f(
                 &how,
                 &params,
@@ -352,15 +406,53 @@ mod tests {
                 .collect();
             (bits, intact, broke, sums.breaks)
         };
-        let (scalar, lanes) = (run(false), run(true));
-        assert_eq!(
-            scalar.0, lanes.0,
-            "forces, moments, shear displacements or strain differ"
-        );
-        assert_eq!(scalar.1, lanes.1);
-        assert_eq!(scalar.2, lanes.2);
-        assert_eq!(scalar.3, lanes.3);
+        let scalar = run(eval_chunk::<ElasticBrittle<S>>);
+        // The portable copy, and the AVX2 copy where this CPU has AVX2.
+        let mut kernels: Vec<(&str, Kernel<S>)> = vec![("portable", chunk::<S>)];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            kernels.push(("avx2", avx2::<S>));
+        }
+        for (name, kernel) in kernels {
+            let lanes = run(kernel);
+            assert_eq!(
+                scalar.0, lanes.0,
+                "{name}: forces, moments, shear displacements or strain differ"
+            );
+            assert_eq!(scalar.1, lanes.1, "{name}: intact flags differ");
+            assert_eq!(scalar.2, lanes.2, "{name}: break modes differ");
+            assert_eq!(scalar.3, lanes.3, "{name}: break counts differ");
+        }
         scalar.2
+    }
+
+    type Kernel<S> = fn(
+        &Evaluation<'_, ElasticBrittle<S>>,
+        &[BondParams],
+        &mut [PairSlot],
+        &mut [Vec3],
+        &mut [bool],
+        &mut [u8],
+        &mut [()],
+        &mut [()],
+    ) -> BondChunkSums;
+
+    /// [`chunk_avx2`] as a plain function; only called once AVX2 was detected.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(clippy::too_many_arguments)]
+    fn avx2<S: ShearStrength>(
+        how: &Evaluation<'_, ElasticBrittle<S>>,
+        params: &[BondParams],
+        slots: &mut [PairSlot],
+        ut: &mut [Vec3],
+        intact: &mut [bool],
+        broke: &mut [u8],
+        state: &mut [()],
+        moments: &mut [()],
+    ) -> BondChunkSums {
+        assert!(std::arch::is_x86_feature_detected!("avx2"));
+        // SAFETY: the CPU has AVX2 (asserted just above).
+        unsafe { chunk_avx2(how, params, slots, ut, intact, broke, state, moments) }
     }
 
     #[test]

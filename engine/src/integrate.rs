@@ -126,8 +126,42 @@ struct Fixed<'a> {
 /// function of its own, the arrays it writes its arguments: the compiler then
 /// knows those writes leave every array it reads alone (their addresses stay in
 /// registers), and the arrays cut to the chunk's length drop the bounds checks.
+/// Where the CPU has AVX2 the same code runs compiled for it ([`chunk_avx2`]).
 #[inline(never)]
 fn integrate_chunk<const DAMPED: bool, const WEIGHED: bool>(
+    cfg: &Integration,
+    fixed: &Fixed,
+    first: usize,
+    pos: &mut [Vec3],
+    vel: &mut [Vec3],
+    omega: &mut [Vec3],
+) -> IntegrateSums {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { chunk_avx2::<DAMPED, WEIGHED>(cfg, fixed, first, pos, vel, omega) };
+    }
+    chunk::<DAMPED, WEIGHED>(cfg, fixed, first, pos, vel, omega)
+}
+
+/// [`chunk`] compiled for AVX2 (three-operand instructions, no register
+/// copies); the same IEEE operations in the same order, so the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chunk_avx2<const DAMPED: bool, const WEIGHED: bool>(
+    cfg: &Integration,
+    fixed: &Fixed,
+    first: usize,
+    pos: &mut [Vec3],
+    vel: &mut [Vec3],
+    omega: &mut [Vec3],
+) -> IntegrateSums {
+    chunk::<DAMPED, WEIGHED>(cfg, fixed, first, pos, vel, omega)
+}
+
+/// The body of [`integrate_chunk`], inlined into each instruction set's copy.
+#[inline(always)]
+fn chunk<const DAMPED: bool, const WEIGHED: bool>(
     cfg: &Integration,
     fixed: &Fixed,
     first: usize,

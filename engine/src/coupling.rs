@@ -10,8 +10,10 @@
 //! * **Lagrange multipliers** — after both sides have taken their trial step,
 //!   multipliers λ_p make v_p = Σ N_a v_a hold exactly at t + dt/2 (so χ stays at
 //!   round-off): (1/m_p) λ_p + Σ_a N_a^p Σ_q N_a^q λ_q / m_a = −(v*_p − N v*_F)/dt,
-//!   a sparse SPD system per Cartesian component, solved by Jacobi-preconditioned
-//!   conjugate gradients (serial, fixed order, relative residual [`TOL`]).
+//!   a sparse SPD system per Cartesian component. Its matrix is constant while
+//!   the links and masses are, so it is factorised once (sparse Cholesky,
+//!   [`SparseCholesky`]) and each step costs two triangular sweeps (serial,
+//!   fixed order).
 //!
 //! Bridging weights: the FE weight α_F(x) rises linearly from 0 at the DEM side of
 //! the overlap to 1 at its FE side, α_D = 1 − α_F. They are applied once, when the
@@ -21,6 +23,7 @@
 //! the centre, bond stiffness and
 //! strength by the smaller of its two particles' weights (so no particle's k/m
 //! grows and the DEM step is unchanged). Weights are clamped to [`W_MIN`].
+use crate::fem::cholesky::SparseCholesky;
 use crate::fem::mesh::PointLocator;
 use crate::fem::{FemModel, FemSums};
 use crate::particles::{Motion, Particles, Vec3};
@@ -95,7 +98,6 @@ pub struct HybridSums {
     pub kinetic_correction_j: f64,
     /// Largest particle velocity change of the Lagrange correction, m/s.
     pub max_dv: f64,
-    pub iterations: u32,
 }
 
 /// The FE side of a hybrid scene with its coupling.
@@ -112,12 +114,37 @@ pub struct Hybrid {
     vp_before: Vec<Vec3>,
     /// The FE nodes of the links, for the Lagrange solve.
     tie: TieNodes,
-    /// The last step's multipliers, N: the next solve starts from them (they are
-    /// state: checkpointed, so a restart continues bit-identically).
+    /// The last step's multipliers, N (checkpointed with the state; the direct
+    /// solve does not start from them).
     pub lambda: Vec<Vec3>,
     /// Penalty force on each link's particle this step, N (empty for Lagrange).
     pub link_force: Vec<Vec3>,
     cg: CgBuffers,
+    /// The multiplier matrix's factor (Lagrange), built at the first solve.
+    factor: Option<MultiplierFactor>,
+}
+
+/// The FE side's trial step: it needs no particle (forces at u(t) with
+/// [`Hybrid::prepare`]'s `ext`, then the leapfrog move of the FE nodes), so it
+/// may run beside the DEM stages.
+pub struct FeTrial<'a> {
+    pub fem: &'a mut FemModel,
+    /// FE node velocities before the move (Lagrange, measured steps).
+    v_before: &'a mut Vec<Vec3>,
+    lagrange: bool,
+}
+
+impl FeTrial<'_> {
+    /// Forces at u(t) (the strain energy if `measure`), then v(t + dt/2), u(t + dt).
+    pub fn run(self, dt: f64, measure: bool) -> FemSums {
+        if self.lagrange && measure {
+            self.v_before.clone_from(&self.fem.v);
+        }
+        let strain = self.fem.compute_forces(measure);
+        let mut s = self.fem.advance(dt, measure);
+        s.strain_j = strain;
+        s
+    }
 }
 
 /// Scratch of the multiplier solve, kept so the step loop does not allocate.
@@ -126,21 +153,60 @@ struct CgBuffers {
     inv_mp: Vec<f64>,
     b: Vec<Vec3>,
     lam: Vec<Vec3>,
-    r: Vec<Vec3>,
-    d: Vec<Vec3>,
-    ad: Vec<Vec3>,
-    z: Vec<Vec3>,
-    pre: Vec<Vec3>,
     nodes: Vec<Vec3>,
+    work: Vec<Vec3>,
+    part: Vec<Vec3>,
 }
 
-/// Relative residual of the multiplier solve (per component, ‖r‖ / ‖b‖).
-pub const TOL: f64 = 1e-8;
-const MAX_ITER: u32 = 200;
+/// The multiplier matrix A = diag(1/m_p) + G M_F⁻¹ Gᵀ factorised, one factor
+/// per distinct component (they differ only where a tie node is prescribed
+/// in some components), for the linked particles' masses it was built with.
+#[derive(Clone, Debug)]
+struct MultiplierFactor {
+    inv_mp: Vec<f64>,
+    factors: Vec<SparseCholesky>,
+    /// Which factor serves each Cartesian component.
+    of_component: [usize; 3],
+}
 
-/// Σ_i a_i ∘ b_i in index order (per component).
-fn dot(a: &[Vec3], b: &[Vec3]) -> Vec3 {
-    a.iter().zip(b).map(|(x, y)| x.component_mul(y)).sum()
+impl MultiplierFactor {
+    fn new(links: &[Link], tie: &TieNodes, inv_mp: &[f64]) -> Result<MultiplierFactor, String> {
+        let mut rows: Vec<Vec<Vec<(u32, f64)>>> = Vec::new();
+        let mut of_component = [0; 3];
+        for (k, slot) in of_component.iter_mut().enumerate() {
+            let a = tie.matrix_rows(links, inv_mp, k);
+            *slot = match rows.iter().position(|r| *r == a) {
+                Some(i) => i,
+                None => {
+                    rows.push(a);
+                    rows.len() - 1
+                }
+            };
+        }
+        let factors = rows
+            .iter()
+            .map(|a| SparseCholesky::factor(a))
+            .collect::<Result<_, _>>()?;
+        Ok(MultiplierFactor {
+            inv_mp: inv_mp.to_vec(),
+            factors,
+            of_component,
+        })
+    }
+
+    /// λ = A⁻¹ b per component; `part` is scratch for a second factor's solve.
+    fn solve(&self, b: &[Vec3], lam: &mut [Vec3], work: &mut Vec<Vec3>, part: &mut Vec<Vec3>) {
+        self.factors[0].solve(b, lam, work);
+        for (f, factor) in self.factors.iter().enumerate().skip(1) {
+            part.resize(b.len(), Vec3::zeros());
+            factor.solve(b, part, work);
+            for k in (0..3).filter(|&k| self.of_component[k] == f) {
+                for (l, q) in lam.iter_mut().zip(part.iter()) {
+                    l[k] = q[k];
+                }
+            }
+        }
+    }
 }
 
 /// The FE nodes the links name, in the order they first name them, with each
@@ -197,27 +263,29 @@ impl TieNodes {
         }
     }
 
-    /// out = A x with A = diag(1/m_p) + G M_F⁻¹ Gᵀ; returns x · out per component.
-    fn apply(
-        &self,
-        links: &[Link],
-        x: &[Vec3],
-        out: &mut [Vec3],
-        nodes: &mut [Vec3],
-        inv_mp: &[f64],
-    ) -> Vec3 {
-        self.scatter(links, x, nodes);
-        let mut xy = Vec3::zeros();
-        for (k, l) in links.iter().enumerate() {
-            let mut y = x[k] * inv_mp[k];
-            for a in 0..4 {
-                let c = self.corner[k][a] as usize;
-                y += nodes[c].component_mul(&self.inv_mf[c]) * l.n[a];
+    /// Rows of A = diag(1/m_p) + G M_F⁻¹ Gᵀ for Cartesian component `k`:
+    /// A_ij = δ_ij / m_p + Σ over shared nodes of N_a^i N_a^j / m_a, summed
+    /// node by node in tie order (duplicates are summed by the factor).
+    fn matrix_rows(&self, links: &[Link], inv_mp: &[f64], k: usize) -> Vec<Vec<(u32, f64)>> {
+        let mut rows: Vec<Vec<(u32, f64)>> = inv_mp
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| vec![(i as u32, m)])
+            .collect();
+        for (c, w) in self.inv_mf.iter().enumerate() {
+            if w[k] == 0.0 {
+                continue;
             }
-            out[k] = y;
-            xy += x[k].component_mul(&y);
+            let slots = &self.slots[self.slot_start[c] as usize..self.slot_start[c + 1] as usize];
+            for &s1 in slots {
+                let (i, a) = ((s1 >> 2) as usize, (s1 & 3) as usize);
+                for &s2 in slots {
+                    let (j, b) = ((s2 >> 2) as usize, (s2 & 3) as usize);
+                    rows[i].push((j as u32, links[i].n[a] * links[j].n[b] * w[k]));
+                }
+            }
         }
-        xy
+        rows
     }
 }
 
@@ -273,9 +341,27 @@ impl Hybrid {
             lambda: Vec::new(),
             link_force: Vec::new(),
             cg: CgBuffers::default(),
+            factor: None,
         };
         h.set_method(method);
+        if method == Method::Lagrange && !h.links.is_empty() {
+            // Factorise now, so a matrix that cannot be factorised fails the build.
+            let inv_mp: Vec<f64> = h
+                .links
+                .iter()
+                .map(|l| particles.inv_mass[l.particle as usize])
+                .collect();
+            h.factor = Some(MultiplierFactor::new(&h.links, &h.tie, &inv_mp)?);
+        }
         Ok(h)
+    }
+
+    /// Entries below the diagonal of the multiplier matrix's Cholesky factors
+    /// (0 before the first Lagrange solve or for the penalty).
+    pub fn multiplier_factor_entries(&self) -> usize {
+        self.factor
+            .as_ref()
+            .map_or(0, |f| f.factors.iter().map(|c| c.factor_entries()).sum())
     }
 
     /// Set the method, and for the penalty each link's stiffness k_DF · α_D at its
@@ -357,40 +443,51 @@ impl Hybrid {
         add_link_forces(&self.links, &self.link_force, p);
     }
 
-    /// The FE internal forces at u(t) (element slots gathered per node), J of
-    /// strain energy if `measure`: needs only the FE state and [`Self::prepare`]'s
-    /// `ext`, so it may run beside the DEM stages.
-    pub fn fe_forces(&mut self, measure: bool) -> f64 {
-        self.fem.compute_forces(measure)
+    /// [`Self::prepare`], then the state split for the rest of the step: the
+    /// links with their penalty forces (for the particles) and the FE trial step.
+    pub fn prepare_split(
+        &mut self,
+        p: &Particles,
+        measure: bool,
+    ) -> (&[Link], &[Vec3], FeTrial<'_>) {
+        self.prepare(p, measure);
+        let lagrange = self.method == Method::Lagrange;
+        let trial = FeTrial {
+            fem: &mut self.fem,
+            v_before: &mut self.v_before,
+            lagrange,
+        };
+        (&self.links, &self.link_force, trial)
     }
 
-    /// Stage 2 (after the particles moved): step the FE model with the forces of
-    /// [`Self::fe_forces`] (`strain`: its energy); for Lagrange, correct both
-    /// sides so the velocity constraint holds.
+    /// Stage 2 (after the particles moved), given the FE trial step's sums: for
+    /// Lagrange, correct both sides so the velocity constraint holds.
     pub fn finish_step(
         &mut self,
         p: &mut Particles,
         dt: f64,
-        strain: f64,
+        fe: FemSums,
         measure: bool,
     ) -> HybridSums {
-        let lagrange = self.method == Method::Lagrange;
-        if lagrange && measure {
-            self.v_before.clone_from(&self.fem.v);
-        }
-        let mut s = self.fem.advance(dt, measure);
-        s.strain_j = strain;
-        self.last.fem = s;
-        if lagrange {
+        self.last.fem = fe;
+        if self.method == Method::Lagrange {
             self.lagrange_correct(p, dt, measure);
         }
         self.last
     }
 
-    /// Stage 2 as one call: FE forces, then [`Self::finish_step`].
+    /// Stage 2 as one call: the FE trial step, then [`Self::finish_step`].
     pub fn step_fem(&mut self, p: &mut Particles, dt: f64, measure: bool) -> HybridSums {
-        let strain = self.fe_forces(measure);
-        self.finish_step(p, dt, strain, measure)
+        let s = self.fe_trial().run(dt, measure);
+        self.finish_step(p, dt, s, measure)
+    }
+
+    fn fe_trial(&mut self) -> FeTrial<'_> {
+        FeTrial {
+            fem: &mut self.fem,
+            v_before: &mut self.v_before,
+            lagrange: self.method == Method::Lagrange,
+        }
     }
 
     /// Solve for the multipliers and apply v += dt λ / m (particle), v −= dt Nᵀλ / m (nodes).
@@ -400,68 +497,27 @@ impl Hybrid {
             return;
         }
         let mut cg = std::mem::take(&mut self.cg);
-        let (links, fem, tie) = (&self.links, &self.fem, &self.tie);
         cg.inv_mp.clear();
         cg.inv_mp
-            .extend(links.iter().map(|l| p.inv_mass[l.particle as usize]));
+            .extend(self.links.iter().map(|l| p.inv_mass[l.particle as usize]));
+        // The matrix depends on the links, the node masses (fixed at build) and
+        // the linked particles' masses: factorise again only if those changed.
+        if self.factor.as_ref().is_none_or(|f| f.inv_mp != cg.inv_mp) {
+            let f = MultiplierFactor::new(&self.links, &self.tie, &cg.inv_mp)
+                .expect("the multiplier matrix is SPD for positive masses");
+            self.factor = Some(f);
+        }
+        let (links, fem, tie) = (&self.links, &self.fem, &self.tie);
         // Right-hand side b = −(v*_p − N v*_F) / dt; unknown λ (N), per component.
         cg.b.clear();
         cg.b.extend(links.iter().map(|l| {
             let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
             -(p.vel[l.particle as usize] - vf) / dt
         }));
+        cg.lam.resize(nl, Vec3::zeros());
         cg.nodes.resize(tie.nodes.len(), Vec3::zeros());
-        // Jacobi preconditioner: 1 / diag(A), diag = 1/m_p + Σ_a N_a² / m_a.
-        cg.pre.clear();
-        cg.pre.extend(
-            links
-                .iter()
-                .zip(&cg.inv_mp)
-                .zip(&tie.corner)
-                .map(|((l, &im), corner)| {
-                    let mut d = Vec3::repeat(im);
-                    for a in 0..4 {
-                        d += tie.inv_mf[corner[a] as usize] * (l.n[a] * l.n[a]);
-                    }
-                    d.map(|x| if x > 0.0 { 1.0 / x } else { 0.0 })
-                }),
-        );
-        // Warm start from the last step's multipliers: r = b − A λ₀.
-        if self.lambda.len() == nl {
-            cg.lam.clone_from(&self.lambda);
-        } else {
-            cg.lam.clear();
-            cg.lam.resize(nl, Vec3::zeros());
-        }
-        cg.ad.resize(nl, Vec3::zeros());
-        tie.apply(links, &cg.lam, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
-        cg.r.clear();
-        cg.r.extend(cg.b.iter().zip(&cg.ad).map(|(b, a)| b - a));
-        cg.z.clear();
-        cg.z.extend(cg.r.iter().zip(&cg.pre).map(|(r, m)| r.component_mul(m)));
-        cg.d.clone_from(&cg.z);
-        let mut rz = dot(&cg.r, &cg.z);
-        let mut rr = dot(&cg.r, &cg.r);
-        let tol = dot(&cg.b, &cg.b).map(|x| x * TOL * TOL);
-        let mut it = 0;
-        while it < MAX_ITER && (0..3).any(|k| rr[k] > tol[k] && rr[k] > 0.0) {
-            let dad = tie.apply(links, &cg.d, &mut cg.ad, &mut cg.nodes, &cg.inv_mp);
-            let alpha = Vec3::from_fn(|k, _| if dad[k] > 0.0 { rz[k] / dad[k] } else { 0.0 });
-            let (mut rz_new, mut rr_new) = (Vec3::zeros(), Vec3::zeros());
-            for i in 0..nl {
-                cg.lam[i] += cg.d[i].component_mul(&alpha);
-                cg.r[i] -= cg.ad[i].component_mul(&alpha);
-                cg.z[i] = cg.r[i].component_mul(&cg.pre[i]);
-                rz_new += cg.r[i].component_mul(&cg.z[i]);
-                rr_new += cg.r[i].component_mul(&cg.r[i]);
-            }
-            let beta = Vec3::from_fn(|k, _| if rz[k] > 0.0 { rz_new[k] / rz[k] } else { 0.0 });
-            for i in 0..nl {
-                cg.d[i] = cg.z[i] + cg.d[i].component_mul(&beta);
-            }
-            (rz, rr) = (rz_new, rr_new);
-            it += 1;
-        }
+        let factor = self.factor.as_ref().expect("factorised above");
+        factor.solve(&cg.b, &mut cg.lam, &mut cg.work, &mut cg.part);
         // Apply the corrections: the nodes' share Nᵀλ first.
         tie.scatter(links, &cg.lam, &mut cg.nodes);
         let mut ke = 0.0;
@@ -491,7 +547,6 @@ impl Hybrid {
         }
         self.last.kinetic_correction_j = ke;
         self.last.max_dv = max_dv;
-        self.last.iterations = it;
         self.lambda.clone_from(&cg.lam);
         self.cg = cg;
     }

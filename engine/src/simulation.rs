@@ -142,19 +142,20 @@ impl Simulation {
         let dt_slip = if self.step == 0 { 0.0 } else { dt };
         stages::place_ring_spheres(&mut self.particles, &self.tools);
         let external = self.has_external_loads();
-        // Hybrid: the tie reads the state at t first; the FE forces at u(t) then
-        // run beside the DEM stages (disjoint state, so the result does not
-        // depend on the threads), and the FE moves once the particles have.
+        // Hybrid: the tie reads the state at t first; the FE forces at u(t) and
+        // the FE trial move then run beside the DEM stages (disjoint state, so
+        // the result does not depend on the threads); the tie corrects both
+        // sides once the particles have moved.
         let mut hybrid = self.hybrid.take();
         let ((e, sums), fe_forces) = match hybrid.as_deref_mut() {
             Some(h) => {
-                let (tie, fem) = timed(&mut timers.fem_s, || {
+                let (tie, trial) = timed(&mut timers.fem_s, || {
                     stages::coupling_prepare(h, &self.particles, check)
                 });
                 let mut fe_s = 0.0;
                 let out = rayon::join(
                     || self.dem_stages(timers, dt_slip, external, check, Some(tie)),
-                    || timed(&mut fe_s, || stages::fe_forces(fem, check)),
+                    || timed(&mut fe_s, || stages::fe_trial(trial, dt, check)),
                 );
                 timers.fem_s += fe_s;
                 (out.0, Some(out.1))
@@ -165,9 +166,9 @@ impl Simulation {
             ),
         };
         self.hybrid = hybrid;
-        let fe = self.hybrid.as_mut().zip(fe_forces).map(|(h, strain)| {
+        let fe = self.hybrid.as_mut().zip(fe_forces).map(|(h, trial)| {
             timed(&mut timers.fem_s, || {
-                stages::fe_step(h, &mut self.particles, dt, strain, check)
+                stages::fe_step(h, &mut self.particles, dt, trial, check)
             })
         });
         timed(&mut timers.monitors_s, || {

@@ -4,9 +4,9 @@
 //! it moved as a [`StageEnergy`]; `Simulation::step` books them in one place.
 use crate::bonds::Bonds;
 use crate::contacts::Contacts;
-use crate::coupling::{add_link_forces, Hybrid, Link};
+use crate::coupling::{add_link_forces, FeTrial, Hybrid, Link};
 use crate::energy::{StageEnergy, StageFlows, Stored};
-use crate::fem::FemModel;
+use crate::fem::FemSums;
 use crate::integrate::IntegrateSums;
 use crate::neighbors::{verlet_pairs, CellGrid};
 use crate::particles::{Particles, Vec3};
@@ -175,21 +175,15 @@ pub struct TieForces<'a> {
 
 /// Stage 1b (hybrid), before the DEM stages: the tie reads the state at t
 /// (penalty: forces at x(t), u(t); Lagrange: v(t − dt/2)). Returns the
-/// particles' share for [`coupling_forces`] and the FE model for [`fe_forces`],
-/// borrowed apart so the two can run side by side.
+/// particles' share for [`coupling_forces`] and the FE trial step for
+/// [`fe_trial`], borrowed apart so the two can run side by side.
 pub fn coupling_prepare<'a>(
     h: &'a mut Hybrid,
     p: &Particles,
     measure: bool,
-) -> (TieForces<'a>, &'a mut FemModel) {
-    h.prepare(p, measure);
-    let Hybrid {
-        fem,
-        links,
-        link_force,
-        ..
-    } = h;
-    (TieForces { links, link_force }, fem)
+) -> (TieForces<'a>, FeTrial<'a>) {
+    let (links, link_force, trial) = h.prepare_split(p, measure);
+    (TieForces { links, link_force }, trial)
 }
 
 /// Stage 5, coupling forces (hybrid): the penalty forces onto the particles.
@@ -197,10 +191,10 @@ pub fn coupling_forces(tie: TieForces<'_>, p: &mut Particles) {
     add_link_forces(tie.links, tie.link_force, p);
 }
 
-/// Stage 5b (hybrid), beside stages 1–7: the FE internal forces at u(t); the
-/// strain energy at u(t) if `measure`, J.
-pub fn fe_forces(fem: &mut FemModel, measure: bool) -> f64 {
-    fem.compute_forces(measure)
+/// Stage 5b (hybrid), beside stages 1–7: the FE internal forces at u(t) and
+/// the FE nodes' trial move to u(t + dt) (the strain energy at u(t) if `measure`).
+pub fn fe_trial(trial: FeTrial<'_>, dt: f64, measure: bool) -> FemSums {
+    trial.run(dt, measure)
 }
 
 /// What the tool stage produced besides energy: ring spheres worn out this step.
@@ -242,9 +236,8 @@ pub fn tool_forces(
     out
 }
 
-/// Stage 8 (hybrid), FE step: the FE side moves from u(t) with the forces of
-/// [`fe_forces`] (`strain`: their energy);
-/// a Lagrange tie then corrects both sides' velocities at t + dt/2.
+/// Stage 8 (hybrid), after the DEM stages and [`fe_trial`] (`fe`: its sums):
+/// a Lagrange tie corrects both sides' velocities at t + dt/2.
 pub struct FeStage {
     pub energy: StageEnergy,
     /// How far the correction may have moved a particle, m.
@@ -257,8 +250,8 @@ pub struct FeStage {
     pub first_bad: Option<usize>,
 }
 
-pub fn fe_step(h: &mut Hybrid, p: &mut Particles, dt: f64, strain: f64, measure: bool) -> FeStage {
-    let s = h.finish_step(p, dt, strain, measure);
+pub fn fe_step(h: &mut Hybrid, p: &mut Particles, dt: f64, fe: FemSums, measure: bool) -> FeStage {
+    let s = h.finish_step(p, dt, fe, measure);
     FeStage {
         energy: StageEnergy {
             flows: StageFlows {

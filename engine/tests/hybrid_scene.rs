@@ -240,21 +240,17 @@ fn bench_scenarios() {
                 break;
             }
             if trace && k % 5000 == 0 {
-                let h = b
-                    .sim
-                    .hybrid
-                    .as_ref()
-                    .map(|h| (h.last.iterations, h.max_gap(&b.sim.particles)));
-                println!("step {k}: {:?} cg/gap {h:?}", b.sim.energy.last);
+                let h = b.sim.hybrid.as_ref().map(|h| h.max_gap(&b.sim.particles));
+                println!("step {k}: {:?} gap {h:?}", b.sim.energy.last);
             }
         }
         let run_s = t1.elapsed().as_secs_f64();
         let t = &b.sim.timers;
         if let Some(h) = &b.sim.hybrid {
             println!(
-                "last CG iterations {}, links {}",
-                h.last.iterations,
-                h.links.len()
+                "links {}, multiplier factor entries {}",
+                h.links.len(),
+                h.multiplier_factor_entries()
             );
         }
         println!(

@@ -1,6 +1,7 @@
 //! Explicit finite elements: meshes (`mesh`, `gmsh`), the linear tetrahedron
 //! (`element`) and the lumped-mass central-difference model (`model`). Only a
 //! hybrid scene builds any of it.
+pub mod cholesky;
 pub mod element;
 pub mod gmsh;
 pub mod mesh;

@@ -291,6 +291,10 @@ fn attach(
     out.insert("fe_nodes".into(), hybrid.fem.nodes() as f64);
     out.insert("fe_elements".into(), hybrid.fem.tets.len() as f64);
     out.insert("coupled_particles".into(), hybrid.links.len() as f64);
+    out.insert(
+        "multiplier_factor_entries".into(),
+        hybrid.multiplier_factor_entries() as f64,
+    );
     out.insert("fe_young_modulus_pa".into(), e);
     out.insert("fe_critical_step_s".into(), hybrid.fem.critical_step());
     sim.hybrid = Some(Box::new(hybrid));

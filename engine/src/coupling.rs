@@ -23,7 +23,7 @@
 //! the centre, bond stiffness and
 //! strength by the smaller of its two particles' weights (so no particle's k/m
 //! grows and the DEM step is unchanged). Weights are clamped to [`W_MIN`].
-use crate::fem::cholesky::SparseCholesky;
+use crate::fem::cholesky::{SolveScratch, SparseCholesky};
 use crate::fem::mesh::PointLocator;
 use crate::fem::{FemModel, FemSums};
 use crate::particles::{Motion, Particles, Vec3};
@@ -154,7 +154,7 @@ struct CgBuffers {
     b: Vec<Vec3>,
     lam: Vec<Vec3>,
     nodes: Vec<Vec3>,
-    work: Vec<Vec3>,
+    work: SolveScratch,
     part: Vec<Vec3>,
 }
 
@@ -195,7 +195,7 @@ impl MultiplierFactor {
     }
 
     /// λ = A⁻¹ b per component; `part` is scratch for a second factor's solve.
-    fn solve(&self, b: &[Vec3], lam: &mut [Vec3], work: &mut Vec<Vec3>, part: &mut Vec<Vec3>) {
+    fn solve(&self, b: &[Vec3], lam: &mut [Vec3], work: &mut SolveScratch, part: &mut Vec<Vec3>) {
         self.factors[0].solve(b, lam, work);
         for (f, factor) in self.factors.iter().enumerate().skip(1) {
             part.resize(b.len(), Vec3::zeros());

@@ -23,6 +23,19 @@ pub struct SparseCholesky {
     vals: Vec<f64>,
     /// 1 / L_kk.
     inv_diag: Vec<f64>,
+    /// The same entries by rows (columns ascending), so the forward sweep
+    /// gathers instead of scattering.
+    row_start: Vec<u32>,
+    cols: Vec<u32>,
+    row_vals: Vec<f64>,
+}
+
+/// Scratch of [`SparseCholesky::solve`], kept so a step does not allocate.
+#[derive(Clone, Debug, Default)]
+pub struct SolveScratch {
+    xyz: Vec<[f64; 3]>,
+    xy: Vec<[f64; 2]>,
+    z: Vec<[f64; 1]>,
 }
 
 impl SparseCholesky {
@@ -74,6 +87,7 @@ impl SparseCholesky {
         }
         f.order = order;
         f.numeric(diag)?;
+        f.fill_rows();
         Ok(f)
     }
 
@@ -132,30 +146,77 @@ impl SparseCholesky {
         Ok(())
     }
 
-    /// x = A⁻¹ b for three right-hand sides at once (the components of `b`);
-    /// `work` is scratch of the factor's size.
-    pub fn solve(&self, b: &[Vec3], x: &mut [Vec3], work: &mut Vec<Vec3>) {
+    /// The factor by rows, from its columns.
+    fn fill_rows(&mut self) {
         let n = self.len();
-        work.clear();
-        work.extend(self.order.iter().map(|&p| b[p as usize]));
+        let mut count = vec![0u32; n + 1];
+        for &r in &self.rows {
+            count[r as usize + 1] += 1;
+        }
+        for i in 0..n {
+            count[i + 1] += count[i];
+        }
+        let mut next = count.clone();
+        self.cols = vec![0; self.rows.len()];
+        self.row_vals = vec![0.0; self.rows.len()];
         for k in 0..n {
-            let y = work[k] * self.inv_diag[k];
-            work[k] = y;
             let (s, e) = self.col(k);
-            for (&r, &l) in self.rows[s..e].iter().zip(&self.vals[s..e]) {
-                work[r as usize] -= y * l;
+            for idx in s..e {
+                let r = self.rows[idx] as usize;
+                let at = next[r] as usize;
+                self.cols[at] = k as u32;
+                self.row_vals[at] = self.vals[idx];
+                next[r] += 1;
             }
         }
-        for k in (0..n).rev() {
+        self.row_start = count;
+    }
+
+    /// x = A⁻¹ b for three right-hand sides at once (the components of `b`).
+    /// On more than one thread the x and y components are solved beside z;
+    /// each component's arithmetic is the same either way, so the result
+    /// does not depend on the thread count.
+    pub fn solve(&self, b: &[Vec3], x: &mut [Vec3], s: &mut SolveScratch) {
+        if rayon::current_num_threads() > 1 {
+            let (xy, z) = (&mut s.xy, &mut s.z);
+            rayon::join(|| self.sweeps(b, [0, 1], xy), || self.sweeps(b, [2], z));
+            for ((&p, w), v) in self.order.iter().zip(&s.xy).zip(&s.z) {
+                x[p as usize] = Vec3::new(w[0], w[1], v[0]);
+            }
+        } else {
+            self.sweeps(b, [0, 1, 2], &mut s.xyz);
+            for (&p, w) in self.order.iter().zip(&s.xyz) {
+                x[p as usize] = Vec3::new(w[0], w[1], w[2]);
+            }
+        }
+    }
+
+    /// L y = P b, then Lᵀ (P x) = y, for the components `comps` of `b`; the
+    /// result in pivot order in `work`.
+    fn sweeps<const K: usize>(&self, b: &[Vec3], comps: [usize; K], work: &mut Vec<[f64; K]>) {
+        work.clear();
+        work.extend(self.order.iter().map(|&p| comps.map(|c| b[p as usize][c])));
+        for k in 0..self.len() {
+            let (s, e) = (self.row_start[k] as usize, self.row_start[k + 1] as usize);
+            let mut y = work[k];
+            for (&c, &l) in self.cols[s..e].iter().zip(&self.row_vals[s..e]) {
+                let w = work[c as usize];
+                for i in 0..K {
+                    y[i] -= w[i] * l;
+                }
+            }
+            work[k] = y.map(|v| v * self.inv_diag[k]);
+        }
+        for k in (0..self.len()).rev() {
             let (s, e) = self.col(k);
             let mut y = work[k];
             for (&r, &l) in self.rows[s..e].iter().zip(&self.vals[s..e]) {
-                y -= work[r as usize] * l;
+                let w = work[r as usize];
+                for i in 0..K {
+                    y[i] -= w[i] * l;
+                }
             }
-            work[k] = y * self.inv_diag[k];
-        }
-        for (&p, w) in self.order.iter().zip(work.iter()) {
-            x[p as usize] = *w;
+            work[k] = y.map(|v| v * self.inv_diag[k]);
         }
     }
 }
@@ -258,7 +319,7 @@ mod tests {
             })
             .collect();
         let b = times(&a, &x0);
-        let (mut x, mut work) = (vec![Vec3::zeros(); a.len()], Vec::new());
+        let (mut x, mut work) = (vec![Vec3::zeros(); a.len()], SolveScratch::default());
         f.solve(&b, &mut x, &mut work);
         let err = x
             .iter()
@@ -272,6 +333,27 @@ mod tests {
             "fill {}",
             f.factor_entries()
         );
+    }
+
+    #[test]
+    fn one_and_two_threads_give_the_same_bits() {
+        let a = grid(31, 9);
+        let f = SparseCholesky::factor(&a).unwrap();
+        let b: Vec<Vec3> = (0..a.len())
+            .map(|i| Vec3::new((1.7 * i as f64).sin(), 0.1 * i as f64, -(i as f64).sqrt()))
+            .collect();
+        let on = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut x = vec![Vec3::zeros(); a.len()];
+                f.solve(&b, &mut x, &mut SolveScratch::default());
+                x
+            })
+        };
+        assert_eq!(on(1), on(2));
     }
 
     #[test]

@@ -119,7 +119,7 @@ pub struct Hybrid {
     pub lambda: Vec<Vec3>,
     /// Penalty force on each link's particle this step, N (empty for Lagrange).
     pub link_force: Vec<Vec3>,
-    cg: CgBuffers,
+    cg: SolveBuffers,
     /// The multiplier matrix's factor (Lagrange), built at the first solve.
     factor: Option<MultiplierFactor>,
 }
@@ -147,20 +147,13 @@ impl FeTrial<'_> {
     }
 }
 
-/// Scratch of the multiplier solve, kept so the step loop does not allocate.
-#[derive(Clone, Debug, Default)]
-struct CgBuffers {
-    inv_mp: Vec<f64>,
-    b: Vec<Vec3>,
-    lam: Vec<Vec3>,
-    nodes: Vec<Vec3>,
-    work: SolveScratch,
-    part: Vec<Vec3>,
-}
-
-/// The multiplier matrix A = diag(1/m_p) + G M_F⁻¹ Gᵀ factorised, one factor
-/// per distinct component (they differ only where a tie node is prescribed
-/// in some components), for the linked particles' masses it was built with.
+/// The multiplier system solved through the linked nodes (Woodbury):
+/// A⁻¹ = D − D G S⁻¹ Gᵀ D with D = diag(m_p), A = D⁻¹ + G M_F⁻¹ Gᵀ and
+/// S = M_F + Gᵀ D G, whose pattern is the hosting elements' edges — sparser
+/// than A's (links that share any node), so its factor is about half the size.
+/// S is factorised once per distinct component (they differ only where a tie
+/// node is prescribed in some components: that node drops out of S), for the
+/// linked particles' masses it was built with.
 #[derive(Clone, Debug)]
 struct MultiplierFactor {
     inv_mp: Vec<f64>,
@@ -174,7 +167,7 @@ impl MultiplierFactor {
         let mut rows: Vec<Vec<Vec<(u32, f64)>>> = Vec::new();
         let mut of_component = [0; 3];
         for (k, slot) in of_component.iter_mut().enumerate() {
-            let a = tie.matrix_rows(links, inv_mp, k);
+            let a = tie.schur_rows(links, inv_mp, k);
             *slot = match rows.iter().position(|r| *r == a) {
                 Some(i) => i,
                 None => {
@@ -194,19 +187,60 @@ impl MultiplierFactor {
         })
     }
 
-    /// λ = A⁻¹ b per component; `part` is scratch for a second factor's solve.
-    fn solve(&self, b: &[Vec3], lam: &mut [Vec3], work: &mut SolveScratch, part: &mut Vec<Vec3>) {
-        self.factors[0].solve(b, lam, work);
-        for (f, factor) in self.factors.iter().enumerate().skip(1) {
-            part.resize(b.len(), Vec3::zeros());
-            factor.solve(b, part, work);
-            for k in (0..3).filter(|&k| self.of_component[k] == f) {
-                for (l, q) in lam.iter_mut().zip(part.iter()) {
-                    l[k] = q[k];
+    /// λ = D (b − G S⁻¹ Gᵀ D b) per component, from `s.b` into `s.lam`.
+    fn solve(&self, links: &[Link], tie: &TieNodes, s: &mut SolveBuffers) {
+        let b = &s.b;
+        s.db.clear();
+        s.db.extend(b.iter().zip(&self.inv_mp).map(|(b, &im)| b / im));
+        s.t.resize(tie.nodes.len(), Vec3::zeros());
+        tie.scatter(links, &s.db, &mut s.t);
+        // A prescribed component's node is not in S: it takes no share.
+        for (t, w) in s.t.iter_mut().zip(&tie.inv_mf) {
+            for k in 0..3 {
+                if w[k] == 0.0 {
+                    t[k] = 0.0;
                 }
             }
         }
+        s.y.resize(tie.nodes.len(), Vec3::zeros());
+        self.factors[0].solve(&s.t, &mut s.y, &mut s.work);
+        for (f, factor) in self.factors.iter().enumerate().skip(1) {
+            s.part.resize(tie.nodes.len(), Vec3::zeros());
+            factor.solve(&s.t, &mut s.part, &mut s.work);
+            for k in (0..3).filter(|&k| self.of_component[k] == f) {
+                for (y, q) in s.y.iter_mut().zip(s.part.iter()) {
+                    y[k] = q[k];
+                }
+            }
+        }
+        let (b, y) = (&s.b, &s.y);
+        s.lam.clear();
+        s.lam.extend(links.iter().enumerate().map(|(i, l)| {
+            let mut gy = Vec3::zeros();
+            for a in 0..4 {
+                gy += y[tie.corner[i][a] as usize] * l.n[a];
+            }
+            (b[i] - gy) / self.inv_mp[i]
+        }));
     }
+}
+
+/// Scratch of the multiplier solve, kept so the step loop does not allocate.
+#[derive(Clone, Debug, Default)]
+struct SolveBuffers {
+    inv_mp: Vec<f64>,
+    /// The right-hand side per link, m/s².
+    b: Vec<Vec3>,
+    /// The nodes' share Nᵀλ, N.
+    nodes: Vec<Vec3>,
+    /// D b per link, N.
+    db: Vec<Vec3>,
+    /// Gᵀ D b and S⁻¹ of it per tie node.
+    t: Vec<Vec3>,
+    y: Vec<Vec3>,
+    part: Vec<Vec3>,
+    lam: Vec<Vec3>,
+    work: SolveScratch,
 }
 
 /// The FE nodes the links name, in the order they first name them, with each
@@ -263,25 +297,30 @@ impl TieNodes {
         }
     }
 
-    /// Rows of A = diag(1/m_p) + G M_F⁻¹ Gᵀ for Cartesian component `k`:
-    /// A_ij = δ_ij / m_p + Σ over shared nodes of N_a^i N_a^j / m_a, summed
-    /// node by node in tie order (duplicates are summed by the factor).
-    fn matrix_rows(&self, links: &[Link], inv_mp: &[f64], k: usize) -> Vec<Vec<(u32, f64)>> {
-        let mut rows: Vec<Vec<(u32, f64)>> = inv_mp
+    /// Rows of S = M_F + Gᵀ D G for Cartesian component `k` over the tie
+    /// nodes: S_ab = δ_ab m_a + Σ over the links on a and b of N_a m_p N_b,
+    /// summed link by link (duplicates are summed by the factor). A node
+    /// prescribed in `k` keeps a unit row and no coupling (its share is 0).
+    fn schur_rows(&self, links: &[Link], inv_mp: &[f64], k: usize) -> Vec<Vec<(u32, f64)>> {
+        let free = |c: usize| self.inv_mf[c][k] != 0.0;
+        let mut rows: Vec<Vec<(u32, f64)>> = self
+            .inv_mf
             .iter()
             .enumerate()
-            .map(|(i, &m)| vec![(i as u32, m)])
+            .map(|(c, w)| vec![(c as u32, if w[k] != 0.0 { 1.0 / w[k] } else { 1.0 })])
             .collect();
-        for (c, w) in self.inv_mf.iter().enumerate() {
-            if w[k] == 0.0 {
-                continue;
-            }
-            let slots = &self.slots[self.slot_start[c] as usize..self.slot_start[c + 1] as usize];
-            for &s1 in slots {
-                let (i, a) = ((s1 >> 2) as usize, (s1 & 3) as usize);
-                for &s2 in slots {
-                    let (j, b) = ((s2 >> 2) as usize, (s2 & 3) as usize);
-                    rows[i].push((j as u32, links[i].n[a] * links[j].n[b] * w[k]));
+        for (i, l) in links.iter().enumerate() {
+            let mp = 1.0 / inv_mp[i];
+            for a in 0..4 {
+                let ca = self.corner[i][a] as usize;
+                if !free(ca) {
+                    continue;
+                }
+                for b in 0..4 {
+                    let cb = self.corner[i][b];
+                    if free(cb as usize) {
+                        rows[ca].push((cb, l.n[a] * mp * l.n[b]));
+                    }
                 }
             }
         }
@@ -340,7 +379,7 @@ impl Hybrid {
             tie,
             lambda: Vec::new(),
             link_force: Vec::new(),
-            cg: CgBuffers::default(),
+            cg: SolveBuffers::default(),
             factor: None,
         };
         h.set_method(method);
@@ -514,10 +553,9 @@ impl Hybrid {
             let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
             -(p.vel[l.particle as usize] - vf) / dt
         }));
-        cg.lam.resize(nl, Vec3::zeros());
         cg.nodes.resize(tie.nodes.len(), Vec3::zeros());
         let factor = self.factor.as_ref().expect("factorised above");
-        factor.solve(&cg.b, &mut cg.lam, &mut cg.work, &mut cg.part);
+        factor.solve(links, tie, &mut cg);
         // Apply the corrections: the nodes' share Nᵀλ first.
         tie.scatter(links, &cg.lam, &mut cg.nodes);
         let mut ke = 0.0;

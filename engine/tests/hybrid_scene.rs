@@ -216,6 +216,35 @@ fn hybrid_steps_are_bit_identical_on_one_and_two_threads() {
     }
 }
 
+/// The multiplier solve (a Cholesky factor of the linked nodes' system, taken
+/// through the Woodbury identity) makes every linked particle move with the FE
+/// field at t + dt/2: v_p = Σ N_a v_a to round-off, in a 3-D zone where the
+/// links share nodes, from random initial velocities (which the tie has to undo).
+#[test]
+fn lagrange_tie_holds_the_velocity_constraint_to_round_off() {
+    let mut built = rockcut_engine::build(&tiny_pick("hybrid", Some(zone()))).unwrap();
+    let sim = &mut built.sim;
+    for (i, v) in sim.particles.vel.iter_mut().enumerate() {
+        let s = (i as f64 * 12.9898).sin() * 43758.5453;
+        *v = rockcut_engine::particles::Vec3::new(s.fract(), (s * 1.7).fract(), (s * 2.3).fract())
+            * 0.05;
+    }
+    let mut worst: f64 = 0.0;
+    for _ in 0..50 {
+        sim.step().unwrap();
+        let h = sim.hybrid.as_ref().unwrap();
+        for l in &h.links {
+            let vf: rockcut_engine::particles::Vec3 =
+                (0..4).map(|a| h.fem.v[l.nodes[a] as usize] * l.n[a]).sum();
+            worst = worst.max((sim.particles.vel[l.particle as usize] - vf).norm());
+        }
+    }
+    let links = sim.hybrid.as_ref().unwrap().links.len();
+    println!("{links} links, worst |v_p - N v_F| {worst:.3e} m/s (initial velocities 0.05 m/s)");
+    assert!(links > 100, "only {links} links");
+    assert!(worst < 1e-12, "velocity constraint error {worst} m/s");
+}
+
 /// Timing helper, not a check: `HYBRID_BENCH=a.json,b.json HYBRID_STEPS=2000
 /// cargo test --release -p rockcut-engine --test hybrid_scene bench -- --ignored --nocapture`.
 #[test]

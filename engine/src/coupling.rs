@@ -231,11 +231,9 @@ struct SolveBuffers {
     inv_mp: Vec<f64>,
     /// The right-hand side per link, m/s².
     b: Vec<Vec3>,
-    /// The nodes' share Nᵀλ, N.
-    nodes: Vec<Vec3>,
     /// D b per link, N.
     db: Vec<Vec3>,
-    /// Gᵀ D b and S⁻¹ of it per tie node.
+    /// t = Gᵀ D b and y = S⁻¹ t per tie node (N; m/s²).
     t: Vec<Vec3>,
     y: Vec<Vec3>,
     part: Vec<Vec3>,
@@ -553,11 +551,8 @@ impl Hybrid {
             let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
             -(p.vel[l.particle as usize] - vf) / dt
         }));
-        cg.nodes.resize(tie.nodes.len(), Vec3::zeros());
         let factor = self.factor.as_ref().expect("factorised above");
         factor.solve(links, tie, &mut cg);
-        // Apply the corrections: the nodes' share Nᵀλ first.
-        tie.scatter(links, &cg.lam, &mut cg.nodes);
         let mut ke = 0.0;
         let mut max_dv = 0.0f64;
         for (k, l) in links.iter().enumerate() {
@@ -570,13 +565,15 @@ impl Hybrid {
             p.vel[i] += dv;
             p.pos[i] += dv * dt;
         }
-        // Each linked node once, in the order the links first name them.
+        // Each linked node once, in the order the links first name them. Its
+        // share M⁻¹ Nᵀλ is the solve's y: Gᵀλ = Gᵀ D (b − G y) = t − (S − M) y
+        // = M y (0 in prescribed components).
         for (c, &node) in tie.nodes.iter().enumerate() {
-            let (i, f) = (node as usize, cg.nodes[c]);
-            if f == Vec3::zeros() {
+            let (i, y) = (node as usize, cg.y[c]);
+            if y == Vec3::zeros() {
                 continue;
             }
-            let dv = -f.component_mul(&tie.inv_mf[c]) * dt;
+            let dv = -y * dt;
             if measure {
                 ke += 0.5 * self.fem.mass[i] * self.v_before[i].dot(&dv);
             }

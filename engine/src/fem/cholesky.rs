@@ -34,8 +34,6 @@ pub struct SparseCholesky {
 #[derive(Clone, Debug, Default)]
 pub struct SolveScratch {
     xyz: Vec<[f64; 3]>,
-    xy: Vec<[f64; 2]>,
-    z: Vec<[f64; 1]>,
 }
 
 impl SparseCholesky {
@@ -173,21 +171,10 @@ impl SparseCholesky {
     }
 
     /// x = A⁻¹ b for three right-hand sides at once (the components of `b`).
-    /// On more than one thread the x and y components are solved beside z;
-    /// each component's arithmetic is the same either way, so the result
-    /// does not depend on the thread count.
     pub fn solve(&self, b: &[Vec3], x: &mut [Vec3], s: &mut SolveScratch) {
-        if rayon::current_num_threads() > 1 {
-            let (xy, z) = (&mut s.xy, &mut s.z);
-            rayon::join(|| self.sweeps(b, [0, 1], xy), || self.sweeps(b, [2], z));
-            for ((&p, w), v) in self.order.iter().zip(&s.xy).zip(&s.z) {
-                x[p as usize] = Vec3::new(w[0], w[1], v[0]);
-            }
-        } else {
-            self.sweeps(b, [0, 1, 2], &mut s.xyz);
-            for (&p, w) in self.order.iter().zip(&s.xyz) {
-                x[p as usize] = Vec3::new(w[0], w[1], w[2]);
-            }
+        self.sweeps(b, [0, 1, 2], &mut s.xyz);
+        for (&p, w) in self.order.iter().zip(&s.xyz) {
+            x[p as usize] = Vec3::new(w[0], w[1], w[2]);
         }
     }
 
@@ -333,27 +320,6 @@ mod tests {
             "fill {}",
             f.factor_entries()
         );
-    }
-
-    #[test]
-    fn one_and_two_threads_give_the_same_bits() {
-        let a = grid(31, 9);
-        let f = SparseCholesky::factor(&a).unwrap();
-        let b: Vec<Vec3> = (0..a.len())
-            .map(|i| Vec3::new((1.7 * i as f64).sin(), 0.1 * i as f64, -(i as f64).sqrt()))
-            .collect();
-        let on = |threads| {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
-                let mut x = vec![Vec3::zeros(); a.len()];
-                f.solve(&b, &mut x, &mut SolveScratch::default());
-                x
-            })
-        };
-        assert_eq!(on(1), on(2));
     }
 
     #[test]

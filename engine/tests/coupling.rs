@@ -192,7 +192,7 @@ fn crossing(method: Method, width_cells: usize) -> (f64, f64, f64) {
 
 /// Lagrange multipliers: a wave of 10, 20 and 40 element lengths crosses the
 /// overlap with under 2 % of its energy reflected, and comes back through it with
-/// under 2 % lost; the constraint holds to the solver tolerance.
+/// under 2 % lost; the constraint holds to round-off.
 #[test]
 fn lagrange_coupling_transmits_long_waves() {
     for cells in [10, 20, 40] {
@@ -200,7 +200,7 @@ fn lagrange_coupling_transmits_long_waves() {
         println!("lagrange, wavelength {cells} h: reflected {r:.3e}, lost after the round trip {lost:.3e}, max |χ|/amplitude {gap:.2e}");
         assert!(r < 0.02, "reflected energy {r} for {cells} h");
         assert!(lost.abs() < 0.02, "round-trip loss {lost} for {cells} h");
-        // χ is held to the CG tolerance (relative residual 1e-12 per step).
+        // χ stays at round-off: the multipliers are solved directly (factorised).
         assert!(gap < 1e-8, "constraint error {gap}");
     }
 }

@@ -551,6 +551,28 @@ pub struct ScanOptions {
     pub grain_seed: u64,
 }
 
+/// The law model for the next scan point: corrected by the last point of the
+/// same range factor, else by the last point, else the first guess (E and σt
+/// per λ) or the rough default.
+fn scan_guess(guesses: &[(f64, Guess)], range: f64, first: Option<(f64, f64)>) -> Guess {
+    let default = first.map_or(
+        Guess {
+            e_per_lambda: 0.45,
+            st_per_lambda: 0.19,
+        },
+        |(e, st)| Guess {
+            e_per_lambda: e,
+            st_per_lambda: st,
+        },
+    );
+    guesses
+        .iter()
+        .rev()
+        .find(|(r, _)| *r == range)
+        .or(guesses.last())
+        .map_or(default, |g| g.1)
+}
+
 /// [`ratio_scan_from`] on specimens of `options.specimen_radii` mean radii.
 pub fn ratio_scan_with(
     input: &CalibrationInput,
@@ -570,24 +592,7 @@ pub fn ratio_scan_with(
     let mut rows = Vec::new();
     for p in points {
         let t0 = Instant::now();
-        let guess = guesses
-            .iter()
-            .rev()
-            .find(|(r, _)| *r == p.range_factor)
-            .or(guesses.last())
-            .map_or(
-                first_guess.map_or(
-                    Guess {
-                        e_per_lambda: 0.45,
-                        st_per_lambda: 0.19,
-                    },
-                    |(e, st)| Guess {
-                        e_per_lambda: e,
-                        st_per_lambda: st,
-                    },
-                ),
-                |g| g.1,
-            );
+        let guess = scan_guess(&guesses, p.range_factor, first_guess);
         let mut m = Micro {
             range: p.range_factor,
             phi: p.friction_angle_deg,

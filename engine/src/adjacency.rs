@@ -72,8 +72,69 @@ impl Adjacency {
         t
     }
 
+    /// Rows `first..first + n` with the slots they index, checked once here
+    /// (each row within the entries, every entry naming a slot) so that
+    /// integration gathers a row without a bounds test per entry.
+    /// Always inlined: its checks then compile for the caller's instruction set.
+    #[inline(always)]
+    pub fn rows<'a>(&'a self, slots: &'a [PairSlot], first: usize, n: usize) -> Rows<'a> {
+        let start = &self.start[first..first + n + 1];
+        let entries = &self.entries[..];
+        // Folds, not short-circuits: the compiler vectorizes them.
+        let ordered = start
+            .windows(2)
+            .fold(start[n] as usize <= entries.len(), |ok, w| {
+                ok & (w[0] <= w[1])
+            });
+        assert!(
+            ordered,
+            "adjacency rows {first}..{} out of order",
+            first + n
+        );
+        let named = &entries[start[0] as usize..start[n] as usize];
+        let top = named.iter().fold(0, |m: u32, &e| m.max(e));
+        assert!(
+            named.is_empty() || ((top >> 1) as usize) < slots.len(),
+            "adjacency entry past the {} slots",
+            slots.len()
+        );
+        Rows {
+            start,
+            entries,
+            slots,
+        }
+    }
+
     pub fn degree(&self, i: usize) -> usize {
         (self.start[i + 1] - self.start[i]) as usize
+    }
+}
+
+/// Checked rows of an [`Adjacency`] and their slots ([`Adjacency::rows`]).
+pub struct Rows<'a> {
+    /// `start[k]..start[k + 1]` is row `first + k`; ordered and within `entries`.
+    start: &'a [u32],
+    entries: &'a [u32],
+    /// Every entry of these rows names one of these.
+    slots: &'a [PairSlot],
+}
+
+impl Rows<'_> {
+    /// [`Adjacency::gather`] of row `first + k`: the same sums in the same order.
+    #[inline(always)]
+    pub fn gather(&self, k: usize, radius: f64) -> (Vec3, Vec3) {
+        let (a, b) = (self.start[k] as usize, self.start[k + 1] as usize);
+        let mut f = Vec3::zeros();
+        let mut t = Vec3::zeros();
+        for x in a..b {
+            // SAFETY: `rows` checked a <= b <= entries.len() for every row it
+            // holds, and that every entry of them names one of `slots`.
+            let e = unsafe { *self.entries.get_unchecked(x) };
+            let s = unsafe { self.slots.get_unchecked((e >> 1) as usize) };
+            f += signed(&s.force, e);
+            t += s.n_cross_ft;
+        }
+        (f, t * radius)
     }
 }
 
@@ -92,4 +153,56 @@ fn signed(v: &Vec3, e: u32) -> Vec3 {
 pub struct PairSlot {
     pub force: Vec3,
     pub n_cross_ft: Vec3,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Random pairs among 50 particles (some with no pair) and random slots.
+    fn scene() -> (Adjacency, Vec<PairSlot>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let pairs: Vec<(u32, u32)> = (0..300)
+            .map(|_| (rng.random_range(0..40), rng.random_range(0..40)))
+            .filter(|(i, j)| i != j)
+            .collect();
+        let mut v = || Vec3::new(rng.random(), rng.random(), rng.random()) - Vec3::repeat(0.5);
+        let slots = (0..pairs.len())
+            .map(|_| PairSlot {
+                force: v(),
+                n_cross_ft: v(),
+            })
+            .collect();
+        (Adjacency::build(50, pairs.into_iter()), slots)
+    }
+
+    #[test]
+    fn checked_rows_gather_the_same_bits() {
+        let (adj, slots) = scene();
+        for (first, n) in [(0, 50), (10, 17), (45, 5)] {
+            let rows = adj.rows(&slots, first, n);
+            for k in 0..n {
+                let bits = |(f, t): (Vec3, Vec3)| {
+                    f.iter()
+                        .chain(t.iter())
+                        .map(|x| x.to_bits())
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(
+                    bits(rows.gather(k, 1.5e-3)),
+                    bits(adj.gather(&slots, first + k, 1.5e-3)),
+                    "row {}",
+                    first + k
+                );
+            }
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "adjacency entry past the")]
+    fn rows_refuse_an_entry_past_the_slots() {
+        let (adj, slots) = scene();
+        adj.rows(&slots[..slots.len() - 1], 0, 50);
+    }
 }

@@ -416,6 +416,16 @@ impl Bonds {
         (f, t + self.adjacency.gather_moments(&self.state.moments, i))
     }
 
+    /// `t`, the torque of particle i's bond slots, plus its bonds' moments
+    /// where the law carries them ([`Bonds::gather`] after its slot sum).
+    #[inline(always)]
+    pub fn with_moments(&self, t: Vec3, i: usize) -> Vec3 {
+        if self.state.moments.is_empty() {
+            return t;
+        }
+        t + self.adjacency.gather_moments(&self.state.moments, i)
+    }
+
     /// Fraction of each particle's initial bonds that are broken (0 for none).
     pub fn damage(&self, n: usize) -> Vec<f64> {
         (0..n)

@@ -3,7 +3,7 @@
 //! The list holds every Verlet pair (centres within r_i + r_j + skin) that is not
 //! held by an intact bond; a bond that breaks adds its pair at once. Each entry
 //! keeps its tangential force history across steps and across list rebuilds.
-use crate::adjacency::{Adjacency, PairSlot};
+use crate::adjacency::{Adjacency, PairSlot, Rows};
 use crate::bonds::Bonds;
 use crate::contact_law::{ContactGeometry, ContactLaw};
 use crate::materials::PairLaws;
@@ -237,6 +237,11 @@ impl Contacts {
     #[inline]
     pub fn gather(&self, i: usize, radius: f64) -> (Vec3, Vec3) {
         self.adjacency.gather(&self.slots, i, radius)
+    }
+
+    /// Rows `first..first + n` of the contact adjacency, checked for gathering.
+    pub fn rows(&self, first: usize, n: usize) -> Rows<'_> {
+        self.adjacency.rows(&self.slots, first, n)
     }
 
     /// Drop every contact of particle i (it was removed); returns the strain energy they held, J.

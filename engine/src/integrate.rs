@@ -179,6 +179,8 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
         &fixed.inv_inertia[range.clone()],
     );
     let motion = &fixed.motion[range];
+    let bond_rows = cfg.bonds.map(|b| b.adjacency.rows(&b.slots, first, n));
+    let contact_rows = cfg.contacts.map(|c| c.rows(first, n));
     let mut sums = IntegrateSums::default();
     let s = &mut sums;
     for k in 0..n {
@@ -192,13 +194,13 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
         } else {
             (Vec3::zeros(), Vec3::zeros())
         };
-        if let Some(b) = cfg.bonds {
-            let (bf, bt) = b.gather(i, r);
+        if let (Some(b), Some(rows)) = (cfg.bonds, &bond_rows) {
+            let (bf, bt) = rows.gather(k, r);
             f += bf;
-            t += bt;
+            t += b.with_moments(bt, i);
         }
-        if let Some(cs) = cfg.contacts {
-            let (cf, ct) = cs.gather(i, r);
+        if let Some(rows) = &contact_rows {
+            let (cf, ct) = rows.gather(k, r);
             f += cf;
             t += ct;
         }

@@ -256,8 +256,9 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
     sums
 }
 
-/// Whether `x` lies outside the box [lo, hi].
+/// Whether `x` lies outside the box [lo, hi]. `|`, not `||`: all six
+/// compares are made (packed), with no branch between them.
 #[inline(always)]
 fn outside(x: &Vec3, lo: &Vec3, hi: &Vec3) -> bool {
-    x.x < lo.x || x.y < lo.y || x.z < lo.z || x.x > hi.x || x.y > hi.y || x.z > hi.z
+    (x.x < lo.x) | (x.y < lo.y) | (x.z < lo.z) | (x.x > hi.x) | (x.y > hi.y) | (x.z > hi.z)
 }

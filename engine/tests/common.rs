@@ -108,3 +108,33 @@ pub fn plane_steps_on(
         sim
     })
 }
+
+/// A 2D scenario stepped 2 · `steps` times straight through, and the same run
+/// checkpointed after `steps`, restored into a fresh build and stepped `steps` more.
+pub fn plane_straight_and_restored(
+    s: &Scenario,
+    steps: u32,
+) -> (
+    rockcut_engine::plane::simulation::PlaneSimulation,
+    rockcut_engine::plane::simulation::PlaneSimulation,
+) {
+    let build = || {
+        rockcut_engine::plane::build(s, &rockcut_engine::never)
+            .unwrap()
+            .sim
+    };
+    let mut a = build();
+    for _ in 0..steps {
+        a.step().unwrap();
+    }
+    let c = a.checkpoint();
+    for _ in 0..steps {
+        a.step().unwrap();
+    }
+    let mut b = build();
+    b.restore(c).unwrap();
+    for _ in 0..steps {
+        b.step().unwrap();
+    }
+    (a, b)
+}

@@ -206,19 +206,7 @@ fn the_undamped_energy_drift_of_a_parallel_bonded_block_stays_below_1e_minus_4()
 #[test]
 fn a_checkpointed_parallel_bonded_run_continues_bit_identically() {
     let s = scenario(&block_json(2.0));
-    let mut a = rockcut_engine::plane::build(&s, &never).unwrap().sim;
-    for _ in 0..500 {
-        a.step().unwrap();
-    }
-    let c = a.checkpoint();
-    for _ in 0..500 {
-        a.step().unwrap();
-    }
-    let mut b = rockcut_engine::plane::build(&s, &never).unwrap().sim;
-    b.restore(c).unwrap();
-    for _ in 0..500 {
-        b.step().unwrap();
-    }
+    let (a, b) = common::plane_straight_and_restored(&s, 500);
     assert_eq!(a.discs.pos, b.discs.pos);
     assert_eq!(a.discs.omega, b.discs.omega);
     assert_eq!(

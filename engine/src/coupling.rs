@@ -119,7 +119,7 @@ pub struct Hybrid {
     pub lambda: Vec<Vec3>,
     /// Penalty force on each link's particle this step, N (empty for Lagrange).
     pub link_force: Vec<Vec3>,
-    cg: SolveBuffers,
+    buffers: SolveBuffers,
     /// The multiplier matrix's factor (Lagrange), built at the first solve.
     factor: Option<MultiplierFactor>,
 }
@@ -377,7 +377,7 @@ impl Hybrid {
             tie,
             lambda: Vec::new(),
             link_force: Vec::new(),
-            cg: SolveBuffers::default(),
+            buffers: SolveBuffers::default(),
             factor: None,
         };
         h.set_method(method);
@@ -533,31 +533,36 @@ impl Hybrid {
         if nl == 0 {
             return;
         }
-        let mut cg = std::mem::take(&mut self.cg);
-        cg.inv_mp.clear();
-        cg.inv_mp
+        let mut buffers = std::mem::take(&mut self.buffers);
+        buffers.inv_mp.clear();
+        buffers
+            .inv_mp
             .extend(self.links.iter().map(|l| p.inv_mass[l.particle as usize]));
         // The matrix depends on the links, the node masses (fixed at build) and
         // the linked particles' masses: factorise again only if those changed.
-        if self.factor.as_ref().is_none_or(|f| f.inv_mp != cg.inv_mp) {
-            let f = MultiplierFactor::new(&self.links, &self.tie, &cg.inv_mp)
+        if self
+            .factor
+            .as_ref()
+            .is_none_or(|f| f.inv_mp != buffers.inv_mp)
+        {
+            let f = MultiplierFactor::new(&self.links, &self.tie, &buffers.inv_mp)
                 .expect("the multiplier matrix is SPD for positive masses");
             self.factor = Some(f);
         }
         let (links, fem, tie) = (&self.links, &self.fem, &self.tie);
         // Right-hand side b = −(v*_p − N v*_F) / dt; unknown λ (N), per component.
-        cg.b.clear();
-        cg.b.extend(links.iter().map(|l| {
+        buffers.b.clear();
+        buffers.b.extend(links.iter().map(|l| {
             let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
             -(p.vel[l.particle as usize] - vf) / dt
         }));
         let factor = self.factor.as_ref().expect("factorised above");
-        factor.solve(links, tie, &mut cg);
+        factor.solve(links, tie, &mut buffers);
         let mut ke = 0.0;
         let mut max_dv = 0.0f64;
         for (k, l) in links.iter().enumerate() {
             let i = l.particle as usize;
-            let dv = cg.lam[k] * (dt * cg.inv_mp[k]);
+            let dv = buffers.lam[k] * (dt * buffers.inv_mp[k]);
             if measure {
                 ke += 0.5 * p.mass[i] * self.vp_before[k].dot(&dv);
             }
@@ -569,7 +574,7 @@ impl Hybrid {
         // share M⁻¹ Nᵀλ is the solve's y: Gᵀλ = Gᵀ D (b − G y) = t − (S − M) y
         // = M y (0 in prescribed components).
         for (c, &node) in tie.nodes.iter().enumerate() {
-            let (i, y) = (node as usize, cg.y[c]);
+            let (i, y) = (node as usize, buffers.y[c]);
             if y == Vec3::zeros() {
                 continue;
             }
@@ -582,8 +587,8 @@ impl Hybrid {
         }
         self.last.kinetic_correction_j = ke;
         self.last.max_dv = max_dv;
-        self.lambda.clone_from(&cg.lam);
-        self.cg = cg;
+        self.lambda.clone_from(&buffers.lam);
+        self.buffers = buffers;
     }
 
     /// Extra squared frequency the penalty adds (Gershgorin over its rows), 1/s².

@@ -11,9 +11,9 @@
 //! The radii are the scenario's (they also set the scene's resolution), so the
 //! search does not move them; it scales both bond strengths by
 //! g = K_target / K_measured instead (K_IC is proportional to the strengths at
-//! fixed stiffness, as UCS and σt are), measures K_IC again and refines g
-//! proportionally (at most [`TRIES`] SCB tests), then measures E, ν, UCS and σt
-//! with the final strengths. UCS and σt then move by g − 1 from their targets:
+//! fixed stiffness, as UCS and σt are), measures K_IC again and refines g by a
+//! secant in ln K against ln g (at most [`TRIES`] SCB tests; the closest is
+//! kept), then measures E, ν, UCS and σt with the final strengths. UCS and σt then move by g − 1 from their targets:
 //! the five are met together only at r̄ = r̄*, which the result reports
 //! ([`ToughnessFit`]). docs/rock-model.md, "K_IC as a target".
 use super::*;
@@ -27,8 +27,8 @@ const SPAN_RATIO: f64 = 0.8;
 const THICKNESS_RATIO: f64 = 0.4;
 /// Loader closing speed / √(E_bond/ρ) (as the UCS platens').
 const SCB_SPEED_RATIO: f64 = 2e-5;
-/// Most SCB tests of the strength-scaling search.
-pub(super) const TRIES: usize = 3;
+/// Most SCB tests of the strength-scaling search (each a few seconds).
+pub(super) const TRIES: usize = 5;
 
 /// The mean particle radius at which a rock whose K_IC is `k_measured` at mean
 /// radius `r_mean` reaches `k_target` with the same micro-parameters
@@ -118,6 +118,68 @@ fn met(c: &Calibration, name: &str) -> bool {
     })
 }
 
+/// The strength scale g and its K_IC: from K_IC `k0` at g = 1, `measure(g)`
+/// (an SCB test) until K_IC is within [`TOLERANCE`] or [`TRIES`] tests ran;
+/// the tried scale nearest the target.
+fn search_scale(
+    k0: f64,
+    k_target: f64,
+    mut measure: impl FnMut(f64) -> Result<f64, EngineError>,
+) -> Result<(f64, f64), EngineError> {
+    let mut tried = vec![(1.0, k0)];
+    while tried.len() < TRIES && !within(closest(&tried, k_target).1, k_target) {
+        let g = next_scale(&tried, k_target);
+        tried.push((g, measure(g)?));
+    }
+    Ok(closest(&tried, k_target))
+}
+
+fn within(k: f64, k_target: f64) -> bool {
+    (k / k_target - 1.0).abs() <= TOLERANCE
+}
+
+/// The tried (strength scale, K_IC) nearest the target in ln K.
+fn closest(tried: &[(f64, f64)], k_target: f64) -> (f64, f64) {
+    let miss = |&(_, k): &(f64, f64)| (k / k_target).ln().abs();
+    *tried
+        .iter()
+        .min_by(|a, b| miss(a).total_cmp(&miss(b)))
+        .expect("one SCB test")
+}
+
+/// The next strength scale: first proportional (K_IC ∝ strengths), then a
+/// secant in ln K against ln g through the two tried scales nearest the
+/// target, kept inside the tightest bracket of the target when there is one
+/// (few bonds break in a small SCB, so K(g) is rough and can be steeper than
+/// proportional: a proportional step alone overshot by 22 % on pick-small's
+/// granite).
+fn next_scale(tried: &[(f64, f64)], k_target: f64) -> f64 {
+    let (g1, k1) = closest(tried, k_target);
+    let ln_t = k_target.ln();
+    let others: Vec<_> = tried.iter().copied().filter(|&(g, _)| g != g1).collect();
+    let mut ln_g = g1.ln() + ln_t - k1.ln();
+    if let Some((g2, k2)) = closest_opt(&others, k_target) {
+        let slope = (k2.ln() - k1.ln()) / (g2.ln() - g1.ln());
+        if slope.is_finite() && slope > 0.0 {
+            ln_g = g1.ln() + (ln_t - k1.ln()) / slope;
+        }
+    }
+    let below = tried.iter().filter(|p| p.1 < k_target).map(|p| p.0.ln());
+    let above = tried.iter().filter(|p| p.1 > k_target).map(|p| p.0.ln());
+    let (lo, hi) = (
+        below.fold(f64::MIN, f64::max),
+        above.fold(f64::MAX, f64::min),
+    );
+    if lo < hi && !(lo < ln_g && ln_g < hi) {
+        ln_g = 0.5 * (lo + hi);
+    }
+    ln_g.exp()
+}
+
+fn closest_opt(tried: &[(f64, f64)], k_target: f64) -> Option<(f64, f64)> {
+    (!tried.is_empty()).then(|| closest(tried, k_target))
+}
+
 /// Both bond strengths × `g`.
 fn scaled(b: &BondSpec, g: f64) -> BondSpec {
     BondSpec {
@@ -147,14 +209,9 @@ pub(super) fn fit_toughness(
         lab.speed_scale = parallel::speed_scale(e / base.modulus_pa);
     }
     let k0 = scb_test(&mut lab, &base, k_target, e)?;
-    let (mut g, mut k) = (1.0, k0);
-    for _ in 1..TRIES {
-        if (k / k_target - 1.0).abs() <= TOLERANCE {
-            break;
-        }
-        g *= k_target / k;
-        k = scb_test(&mut lab, &scaled(&base, g), k_target, e)?;
-    }
+    let (g, k) = search_scale(k0, k_target, |g| {
+        scb_test(&mut lab, &scaled(&base, g), k_target, e)
+    })?;
     let bond = scaled(&base, g);
     if g != 1.0 {
         remeasure(&mut c, &mut lab, &bond, g)?;
@@ -233,5 +290,58 @@ mod tests {
         }
         // Halving K_IC asks for a quarter of the radius.
         assert!((radius_for_toughness(r, 2.0, 1.0) - 0.25 * r).abs() < 1e-18);
+    }
+
+    /// K(g) steeper than proportional, as pick-small's granite measured it
+    /// (K 11.94 MPa·√m at g = 1; 1.343 at g = 0.125 and 1.83 at g = 0.140,
+    /// a local ln K / ln g slope of 2.8): the search ends within the tolerance
+    /// and keeps the test nearest the target. The proportional refinement it
+    /// replaces ended at +22 % on that rock after its three tests.
+    #[test]
+    fn the_strength_scale_search_meets_a_k_ic_steeper_than_proportional() {
+        let target = 1.5e6;
+        // Log-linear between the three measured points, extended at the ends.
+        let points: [(f64, f64); 3] = [(0.125, 1.343e6), (0.140, 1.83e6), (1.0, 11.94e6)];
+        let k_of = |g: f64| {
+            let i = if g < 0.140 { 0 } else { 1 };
+            let ((g1, k1), (g2, k2)) = (points[i], points[i + 1]);
+            let slope = (k2 / k1).ln() / (g2 / g1).ln();
+            k1 * (g / g1).powf(slope)
+        };
+        let mut tests = 0;
+        let (g, k) = search_scale(k_of(1.0), target, |g| {
+            tests += 1;
+            Ok(k_of(g))
+        })
+        .unwrap();
+        assert!(within(k, target), "K {k} after {tests} tests");
+        assert!(tests < TRIES, "{tests} tests");
+        assert_eq!(k, k_of(g));
+        assert!((0.125..0.14).contains(&g), "g {g}");
+    }
+
+    /// A rough K(g) (±15 % noise on a proportional law, deterministic): the
+    /// result is the tried point nearest the target, never a later, worse one,
+    /// and the next scale stays inside the bracket the tests have found.
+    #[test]
+    fn the_strength_scale_search_keeps_the_nearest_test_and_its_bracket() {
+        let target = 1.0e6;
+        let noise = [1.0, 1.15, 0.85, 1.12, 0.88, 1.1];
+        let mut n = 0;
+        let mut seen = Vec::new();
+        let (g, k) = search_scale(4.0e6, target, |g| {
+            n += 1;
+            let k = 4.0e6 * g * noise[n];
+            seen.push((g, k));
+            Ok(k)
+        })
+        .unwrap();
+        let miss = |k: f64| (k / target).ln().abs();
+        assert!(seen.iter().all(|&(_, kk)| miss(k) <= miss(kk)));
+        assert!(miss(k) <= miss(4.0e6));
+        assert!(seen.iter().any(|&(gg, _)| gg == g) || g == 1.0);
+        let tried = [(0.2, 0.8e6), (0.3, 1.3e6)];
+        let next = next_scale(&tried, target);
+        assert!(0.2 < next && next < 0.3, "{next}");
     }
 }

@@ -217,7 +217,7 @@ pub(crate) fn eval_chunk_lanes<S: ShearStrength>(
         // SAFETY: the CPU has AVX2 (checked just above).
         return unsafe { chunk_avx2(how, params, slots, ut, intact, broke, state, moments) };
     }
-    chunk(how, params, slots, ut, intact, broke, state, moments)
+    chunk::<S, false>(how, params, slots, ut, intact, broke, state, moments)
 }
 
 /// [`chunk`] compiled for AVX2: four lanes fill one register and every
@@ -237,13 +237,14 @@ fn chunk_avx2<S: ShearStrength>(
     state: &mut [()],
     moments: &mut [()],
 ) -> BondChunkSums {
-    chunk(how, params, slots, ut, intact, broke, state, moments)
+    chunk::<S, true>(how, params, slots, ut, intact, broke, state, moments)
 }
 
-/// The body of [`eval_chunk_lanes`], inlined into each instruction set's copy.
+/// The body of [`eval_chunk_lanes`], inlined into each instruction set's copy
+/// (`AVX2`: the copy in [`chunk_avx2`], which may use its instructions).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn chunk<S: ShearStrength>(
+fn chunk<S: ShearStrength, const AVX2: bool>(
     how: &Evaluation<'_, ElasticBrittle<S>>,
     params: &[BondParams],
     slots: &mut [PairSlot],
@@ -280,6 +281,21 @@ fn chunk<S: ShearStrength>(
             continue;
         }
         let g = group(how, &view, &params[k..k + LANES], &ut[k..k + LANES]);
+        // Whether a lane breaks: `|` over the lanes, no branch per lane.
+        let breaks = (0..LANES).fold(false, |any, l| {
+            any | (g.f_n[l] > params[k + l].rn) | (g.ft2[l] > g.rt[l] * g.rt[l])
+        });
+        if !breaks {
+            // The common case: all four lanes written at once.
+            store_group::<AVX2>(&g, &mut ut[k..k + LANES], &mut slots[k..k + LANES]);
+            if how.energy {
+                for (b, u) in params[k..k + LANES].iter().zip(&ut[k..k + LANES]) {
+                    sums.strain_j += how.law.strain_energy(b, how.p, u, &());
+                }
+            }
+            k += LANES;
+            continue;
+        }
         for l in 0..LANES {
             let kl = k + l;
             // The scalar kernel's tests, in its order.
@@ -309,6 +325,101 @@ fn chunk<S: ShearStrength>(
         k += LANES;
     }
     sums
+}
+
+/// Write a group whose lanes all hold: `ut[l]` = u, `slots[l]` = (force,
+/// n × F_t) of lane l. With `AVX2` (only in [`chunk_avx2`]) the lanes are
+/// transposed in registers and stored a whole register at a time.
+#[inline(always)]
+fn store_group<const AVX2: bool>(g: &Group, ut: &mut [Vec3], slots: &mut [PairSlot]) {
+    let (ut, slots) = (&mut ut[..LANES], &mut slots[..LANES]);
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // SAFETY: `AVX2` is only set in `chunk_avx2`, which runs once AVX2
+        // was detected; both slices hold exactly LANES entries.
+        unsafe { avx2::store_group(g, ut, slots) };
+        return;
+    }
+    for l in 0..LANES {
+        ut[l] = g.u.at(l);
+        slots[l] = PairSlot {
+            force: g.force.at(l),
+            n_cross_ft: g.n_cross_ft.at(l),
+        };
+    }
+}
+
+/// The lanes-to-records transposes of [`store_group`] in AVX2 registers.
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{Group, PairSlot, Vec3, LANES};
+    use std::arch::x86_64::*;
+
+    // The records are plain f64s: a Vec3 three, a slot six.
+    const _: () = assert!(std::mem::size_of::<Vec3>() == 24 && LANES == 4);
+    const _: () = assert!(std::mem::size_of::<PairSlot>() == 48);
+
+    /// `[a, b, c]` lane vectors (a_l, b_l, c_l of lane l) to the 12 doubles
+    /// a0 b0 c0 a1 | b1 c1 a2 b2 | c2 a3 b3 c3 at `out`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn store_three(a: __m256d, b: __m256d, c: __m256d, out: *mut f64) {
+        // Each output register takes its three sources' lanes by a
+        // permute apiece, then two blends.
+        let pick = |x: __m256d, y: __m256d, z: __m256d| {
+            _mm256_blend_pd::<0b0100>(_mm256_blend_pd::<0b0010>(x, y), z)
+        };
+        let r0 = pick(
+            _mm256_permute4x64_pd::<0x40>(a),
+            _mm256_permute4x64_pd::<0x00>(b),
+            _mm256_permute4x64_pd::<0x00>(c),
+        );
+        let r1 = pick(
+            _mm256_permute4x64_pd::<0x81>(b),
+            _mm256_permute4x64_pd::<0x04>(c),
+            _mm256_permute4x64_pd::<0x20>(a),
+        );
+        let r2 = pick(
+            _mm256_permute4x64_pd::<0xC2>(c),
+            _mm256_permute4x64_pd::<0x0C>(a),
+            _mm256_permute4x64_pd::<0x30>(b),
+        );
+        _mm256_storeu_pd(out, r0);
+        _mm256_storeu_pd(out.add(4), r1);
+        _mm256_storeu_pd(out.add(8), r2);
+    }
+
+    /// [`super::store_group`]: `ut` and `slots` hold [`LANES`] entries each.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) unsafe fn store_group(g: &Group, ut: &mut [Vec3], slots: &mut [PairSlot]) {
+        debug_assert!(ut.len() == LANES && slots.len() == LANES);
+        let ld = |x: &[f64; LANES]| _mm256_loadu_pd(x.as_ptr());
+        store_three(ld(&g.u.x), ld(&g.u.y), ld(&g.u.z), ut.as_mut_ptr().cast());
+        // Slots: a 4 × 4 transpose of (Fx, Fy, Fz, Cx) gives each lane's
+        // first four doubles, an unpack of (Cy, Cz) its last two.
+        let (fx, fy, fz) = (ld(&g.force.x), ld(&g.force.y), ld(&g.force.z));
+        let (cx, cy, cz) = (
+            ld(&g.n_cross_ft.x),
+            ld(&g.n_cross_ft.y),
+            ld(&g.n_cross_ft.z),
+        );
+        let t0 = _mm256_unpacklo_pd(fx, fy); // fx0 fy0 fx2 fy2
+        let t1 = _mm256_unpackhi_pd(fx, fy); // fx1 fy1 fx3 fy3
+        let t2 = _mm256_unpacklo_pd(fz, cx); // fz0 cx0 fz2 cx2
+        let t3 = _mm256_unpackhi_pd(fz, cx); // fz1 cx1 fz3 cx3
+        let u0 = _mm256_unpacklo_pd(cy, cz); // cy0 cz0 cy2 cz2
+        let u1 = _mm256_unpackhi_pd(cy, cz); // cy1 cz1 cy3 cz3
+        let out: *mut f64 = slots.as_mut_ptr().cast();
+        _mm256_storeu_pd(out, _mm256_permute2f128_pd::<0x20>(t0, t2));
+        _mm_storeu_pd(out.add(4), _mm256_castpd256_pd128(u0));
+        _mm256_storeu_pd(out.add(6), _mm256_permute2f128_pd::<0x20>(t1, t3));
+        _mm_storeu_pd(out.add(10), _mm256_castpd256_pd128(u1));
+        _mm256_storeu_pd(out.add(12), _mm256_permute2f128_pd::<0x31>(t0, t2));
+        _mm_storeu_pd(out.add(16), _mm256_extractf128_pd::<1>(u0));
+        _mm256_storeu_pd(out.add(18), _mm256_permute2f128_pd::<0x31>(t1, t3));
+        _mm_storeu_pd(out.add(22), _mm256_extractf128_pd::<1>(u1));
+    }
 }
 
 #[cfg(test)]
@@ -408,7 +519,7 @@ mod tests {
         };
         let scalar = run(eval_chunk::<ElasticBrittle<S>>);
         // The portable copy, and the AVX2 copy where this CPU has AVX2.
-        let mut kernels: Vec<(&str, Kernel<S>)> = vec![("portable", chunk::<S>)];
+        let mut kernels: Vec<(&str, Kernel<S>)> = vec![("portable", chunk::<S, false>)];
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             kernels.push(("avx2", avx2::<S>));

@@ -120,6 +120,12 @@ pub struct Rows<'a> {
 }
 
 impl Rows<'_> {
+    /// No row holds an entry.
+    #[inline(always)]
+    pub fn is_empty(&self) -> bool {
+        self.start[0] == self.start[self.start.len() - 1]
+    }
+
     /// [`Adjacency::gather`] of row `first + k`: the same sums in the same order.
     #[inline(always)]
     pub fn gather(&self, k: usize, radius: f64) -> (Vec3, Vec3) {

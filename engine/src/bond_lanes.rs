@@ -151,8 +151,9 @@ struct Group {
 }
 
 /// Evaluate lanes `k..k + LANES` (all intact) without writing anything.
+/// `AVX2`: in [`chunk_avx2`], where [`unit`] may use its instructions.
 #[inline(always)]
-fn group<S: ShearStrength>(
+fn group<S: ShearStrength, const AVX2: bool>(
     how: &Evaluation<'_, ElasticBrittle<S>>,
     view: &View,
     b: &[BondParams],
@@ -168,11 +169,7 @@ fn group<S: ShearStrength>(
     let d = V::of(|l| ends[l].pos[1] - ends[l].pos[0]);
     let d2 = d.dot(&d);
     let dist = lanes(|l| d2[l].sqrt());
-    let n = V {
-        x: lanes(|l| d.x[l] / dist[l]),
-        y: lanes(|l| d.y[l] / dist[l]),
-        z: lanes(|l| d.z[l] / dist[l]),
-    };
+    let n = unit::<AVX2>(&d, &dist);
     let f_n = lanes(|l| b[l].kn * (dist[l] - b[l].d0));
     // shear_after_step, lane by lane.
     let e = &ends;
@@ -280,7 +277,7 @@ fn chunk<S: ShearStrength, const AVX2: bool>(
             k += 1;
             continue;
         }
-        let g = group(how, &view, &params[k..k + LANES], &ut[k..k + LANES]);
+        let g = group::<S, AVX2>(how, &view, &params[k..k + LANES], &ut[k..k + LANES]);
         // Whether a lane breaks: `|` over the lanes, no branch per lane.
         let breaks = (0..LANES).fold(false, |any, l| {
             any | (g.f_n[l] > params[k + l].rn) | (g.ft2[l] > g.rt[l] * g.rt[l])
@@ -327,6 +324,23 @@ fn chunk<S: ShearStrength, const AVX2: bool>(
     sums
 }
 
+/// `d / dist`, lane by lane. Left to itself the compiler divides blends of
+/// the x and y lanes, five packed divisions where three do (the divider is the
+/// group's slowest unit); in the AVX2 copy three are written out.
+#[inline(always)]
+fn unit<const AVX2: bool>(d: &V, dist: &L) -> V {
+    #[cfg(target_arch = "x86_64")]
+    if AVX2 {
+        // SAFETY: `AVX2` is only set in `chunk_avx2`, which runs once AVX2 was detected.
+        return unsafe { avx2::unit(d, dist) };
+    }
+    V {
+        x: lanes(|l| d.x[l] / dist[l]),
+        y: lanes(|l| d.y[l] / dist[l]),
+        z: lanes(|l| d.z[l] / dist[l]),
+    }
+}
+
 /// Write a group whose lanes all hold: `ut[l]` = u, `slots[l]` = (force,
 /// n × F_t) of lane l. With `AVX2` (only in [`chunk_avx2`]) the lanes are
 /// transposed in registers and stored a whole register at a time.
@@ -352,7 +366,7 @@ fn store_group<const AVX2: bool>(g: &Group, ut: &mut [Vec3], slots: &mut [PairSl
 /// The lanes-to-records transposes of [`store_group`] in AVX2 registers.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{Group, PairSlot, Vec3, LANES};
+    use super::{Group, PairSlot, Vec3, L, LANES, V};
     use std::arch::x86_64::*;
 
     // The records are plain f64s: a Vec3 three, a slot six.
@@ -387,6 +401,26 @@ mod avx2 {
         _mm256_storeu_pd(out, r0);
         _mm256_storeu_pd(out.add(4), r1);
         _mm256_storeu_pd(out.add(8), r2);
+    }
+
+    /// [`super::unit`]: one packed division per component.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    pub(super) unsafe fn unit(d: &V, dist: &L) -> V {
+        let r = _mm256_loadu_pd(dist.as_ptr());
+        let div = |x: &L| {
+            let mut out = [0.0; LANES];
+            _mm256_storeu_pd(
+                out.as_mut_ptr(),
+                _mm256_div_pd(_mm256_loadu_pd(x.as_ptr()), r),
+            );
+            out
+        };
+        V {
+            x: div(&d.x),
+            y: div(&d.y),
+            z: div(&d.z),
+        }
     }
 
     /// [`super::store_group`]: `ut` and `slots` hold [`LANES`] entries each.

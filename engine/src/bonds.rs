@@ -426,6 +426,12 @@ impl Bonds {
         t + self.adjacency.gather_moments(&self.state.moments, i)
     }
 
+    /// The law carries moments of its own ([`Bonds::with_moments`] adds them).
+    #[inline(always)]
+    pub fn has_moments(&self) -> bool {
+        !self.state.moments.is_empty()
+    }
+
     /// Fraction of each particle's initial bonds that are broken (0 for none).
     pub fn damage(&self, n: usize) -> Vec<f64> {
         (0..n)

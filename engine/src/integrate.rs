@@ -180,7 +180,15 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
     );
     let motion = &fixed.motion[range];
     let bond_rows = cfg.bonds.map(|b| b.adjacency.rows(&b.slots, first, n));
-    let contact_rows = cfg.contacts.map(|c| c.rows(first, n));
+    // Looked up once here, not per particle.
+    let bond_moments = cfg.bonds.filter(|b| b.has_moments());
+    // Once bonds are gathered, f and t are never −0 (a sum that starts at +0
+    // is not), so adding an empty contact row's +0 changes no bit: a chunk
+    // with no contact at all (an intact bonded block) skips the contact rows.
+    let contact_rows = cfg
+        .contacts
+        .map(|c| c.rows(first, n))
+        .filter(|rows| cfg.bonds.is_none() || !rows.is_empty());
     let mut sums = IntegrateSums::default();
     let s = &mut sums;
     for k in 0..n {
@@ -194,10 +202,13 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
         } else {
             (Vec3::zeros(), Vec3::zeros())
         };
-        if let (Some(b), Some(rows)) = (cfg.bonds, &bond_rows) {
+        if let Some(rows) = &bond_rows {
             let (bf, bt) = rows.gather(k, r);
             f += bf;
-            t += b.with_moments(bt, i);
+            t += match bond_moments {
+                Some(b) => b.with_moments(bt, i),
+                None => bt,
+            };
         }
         if let Some(rows) = &contact_rows {
             let (cf, ct) = rows.gather(k, r);
@@ -243,7 +254,8 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
         omega[k] = w1;
         pos[k] += v1 * dt;
         let v2 = v1.norm_squared();
-        if !(v2 + w1.norm_squared() * r * r).is_finite() || !pos[k].x.is_finite() {
+        // x · 0 is ±0 for a finite x, NaN otherwise: one test for both.
+        if !(v2 + w1.norm_squared() * r * r + pos[k].x * 0.0).is_finite() {
             s.first_bad.get_or_insert(i);
         }
         if v2 > s.max_v2 {

@@ -13,8 +13,9 @@
 //! g = K_target / K_measured instead (K_IC is proportional to the strengths at
 //! fixed stiffness, as UCS and σt are), measures K_IC again and refines g by a
 //! secant in ln K against ln g (at most [`TRIES`] SCB tests; the closest is
-//! kept), then measures E, ν, UCS and σt with the final strengths. UCS and σt then move by g − 1 from their targets:
-//! the five are met together only at r̄ = r̄*, which the result reports
+//! kept), then measures E, ν, UCS and σt with the final strengths. UCS and σt
+//! then move by g − 1 from their targets: the five are met together only at
+//! r̄ = r̄*, which the result reports
 //! ([`ToughnessFit`]). docs/rock-model.md, "K_IC as a target".
 use super::*;
 

@@ -159,7 +159,8 @@ fn next_scale(tried: &[(f64, f64)], k_target: f64) -> f64 {
     let ln_t = k_target.ln();
     let others: Vec<_> = tried.iter().copied().filter(|&(g, _)| g != g1).collect();
     let mut ln_g = g1.ln() + ln_t - k1.ln();
-    if let Some((g2, k2)) = closest_opt(&others, k_target) {
+    if !others.is_empty() {
+        let (g2, k2) = closest(&others, k_target);
         let slope = (k2.ln() - k1.ln()) / (g2.ln() - g1.ln());
         if slope.is_finite() && slope > 0.0 {
             ln_g = g1.ln() + (ln_t - k1.ln()) / slope;
@@ -175,10 +176,6 @@ fn next_scale(tried: &[(f64, f64)], k_target: f64) -> f64 {
         ln_g = 0.5 * (lo + hi);
     }
     ln_g.exp()
-}
-
-fn closest_opt(tried: &[(f64, f64)], k_target: f64) -> Option<(f64, f64)> {
-    (!tried.is_empty()).then(|| closest(tried, k_target))
 }
 
 /// Both bond strengths × `g`.

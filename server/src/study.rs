@@ -334,30 +334,32 @@ fn finished_run(dir: &Path, scenario: &Value) -> Option<RunSummary> {
     serde_json::from_slice(&std::fs::read(dir.join("result.json")).ok()?).ok()
 }
 
-/// The runs of variant `v` over `seeds` packing seeds, through the ensembles'
-/// machinery (`run.replicates` = `seeds`, replicate k = the plain scenario of
-/// seed + k, so a study's seeds are an ensemble job's replicates), one at a
-/// time (the wall times go into the front); replicate k runs into
-/// `out/runs/NAME` (k = 0) or `out/runs/NAME-seedK`. The summaries in seed order.
-fn variant_over_seeds(
+/// Seed `k` of variant `v` through the ensembles' machinery: a one-replicate
+/// ensemble of the scenario at seed + k, whose replicate is exactly replicate
+/// k of the variant's `seeds`-replicate ensemble (the plain scenario of
+/// seed + k), so a study's seeds are an ensemble job's replicates. It runs into
+/// `out/runs/NAME` (k = 0) or `out/runs/NAME-seedK`.
+fn variant_seed(
     v: &Variant,
     scenario: &Scenario,
-    seeds: u32,
+    k: usize,
     out: &Path,
     run_one: &(dyn Fn(usize, &Scenario, &Path) -> Outcome + Sync),
-) -> Result<Vec<RunSummary>, String> {
+) -> Result<RunSummary, String> {
     let mut ens = scenario.clone();
-    ens.run.replicates = Replicates::Count(seeds);
-    let one = |k: usize, s: &Scenario, _stop: &StopCheck| {
-        let dir = out.join("runs").join(if k == 0 {
-            v.name.clone()
-        } else {
-            format!("{}-seed{k}", v.name)
-        });
-        run_one(k, s, &dir)
-    };
+    ens.seed += k as u64;
+    ens.run.replicates = Replicates::Count(1);
+    let dir = out.join("runs").join(if k == 0 {
+        v.name.clone()
+    } else {
+        format!("{}-seed{k}", v.name)
+    });
+    let one = |_: usize, s: &Scenario, _stop: &StopCheck| run_one(k, s, &dir);
     match run_ensemble(&ens, 1, &one, &|_| {}) {
-        EnsembleOutcome::Succeeded(r) => Ok(r.replicates),
+        EnsembleOutcome::Succeeded(mut r) if r.replicates.len() == 1 => Ok(r.replicates.remove(0)),
+        EnsembleOutcome::Succeeded(_) => {
+            Err(format!("variant {}: no result for seed +{k}", v.name))
+        }
         EnsembleOutcome::Failed(e) => Err(format!("variant {}: {e}", v.name)),
         EnsembleOutcome::Cancelled | EnsembleOutcome::Interrupted => {
             Err(format!("variant {} was stopped", v.name))
@@ -402,6 +404,63 @@ fn run_seed(
     outcome
 }
 
+/// Where a variant's runs come from: its own scenario, or an earlier variant
+/// with the same scenario (the study's scenario is in several families; it
+/// runs once).
+enum Source {
+    Own(Box<Scenario>),
+    SameAs(usize),
+}
+
+/// Each variant with its defaults written out (so that equal scenarios
+/// compare equal) and where its runs come from; checks that its last seed
+/// can be set.
+fn plan(variants: Vec<Variant>, seeds: u64) -> Result<Vec<(Variant, Source)>, String> {
+    let mut planned: Vec<(Variant, Source)> = Vec::new();
+    for mut v in variants {
+        let text = serde_json::to_vec(&v.scenario).map_err(|e| e.to_string())?;
+        let scenario = parse_scenario(&text)
+            .map_err(|e| format!("variant {}: invalid scenario at {e}", v.name))?;
+        v.scenario = serde_json::to_value(&scenario).map_err(|e| e.to_string())?;
+        with_seed(&v, seeds - 1)?;
+        let same = planned
+            .iter()
+            .position(|(w, src)| matches!(src, Source::Own(_)) && w.scenario == v.scenario);
+        let source = match same {
+            Some(j) => {
+                eprintln!(
+                    "study: {} is the same scenario as {}",
+                    v.name, planned[j].0.name
+                );
+                Source::SameAs(j)
+            }
+            None => Source::Own(Box::new(scenario)),
+        };
+        planned.push((v, source));
+    }
+    Ok(planned)
+}
+
+/// Every variant's own runs, seed-major: seed k of every variant before
+/// seed k + 1 of any, so a host whose speed drifts during the study slows
+/// every variant alike and their wall-time ratios stay fair (the rule for
+/// benchmarks). Variants that share another's scenario get no runs here.
+fn seed_major(
+    planned: &[(Variant, Source)],
+    seeds: usize,
+    mut run: impl FnMut(&Variant, &Scenario, usize) -> Result<RunSummary, String>,
+) -> Result<Vec<Vec<RunSummary>>, String> {
+    let mut summaries: Vec<Vec<RunSummary>> = vec![Vec::new(); planned.len()];
+    for k in 0..seeds {
+        for (i, (v, source)) in planned.iter().enumerate() {
+            if let Source::Own(scenario) = source {
+                summaries[i].push(run(v, scenario, k)?);
+            }
+        }
+    }
+    Ok(summaries)
+}
+
 /// `reuse`: take the result of a variant already run into `out` (same scenario)
 /// instead of running it again.
 pub fn run(
@@ -437,39 +496,23 @@ pub fn run(
         calibrations: Some(CalibrationStore::in_data_dir(out)),
     };
     let store = CalibrationStore::in_data_dir(out);
+    let planned = plan(variants(&base, &unique, &store)?, seeds)?;
+    let summaries = seed_major(&planned, seeds as usize, |v, scenario, k| {
+        let run_one = |k: usize, s: &Scenario, dir: &Path| run_seed(v, k, s, dir, &cfg, reuse);
+        variant_seed(v, scenario, k, out, &run_one)
+    })?;
     let mut runs: Vec<Run> = Vec::new();
-    for mut v in variants(&base, &unique, &store)? {
-        let text = serde_json::to_vec(&v.scenario).map_err(|e| e.to_string())?;
-        let scenario = parse_scenario(&text)
-            .map_err(|e| format!("variant {}: invalid scenario at {e}", v.name))?;
-        // Defaults written out, so that equal scenarios compare equal.
-        v.scenario = serde_json::to_value(&scenario).map_err(|e| e.to_string())?;
-        with_seed(&v, seeds - 1)?;
-        // The scenario itself is a member of several families: run it once.
-        if let Some(same) = runs.iter().find(|r| r.variant.scenario == v.scenario) {
-            eprintln!(
-                "study: {} is the same scenario as {}",
-                v.name, same.variant.name
-            );
-            let same = (same.variant.family, same.variant.name.clone());
-            let copies: Vec<RunSummary> = runs
-                .iter()
-                .filter(|r| (r.variant.family, &r.variant.name) == (same.0, &same.1))
-                .map(|r| r.summary.clone())
-                .collect();
-            for (k, summary) in copies.into_iter().enumerate() {
-                let variant = with_seed(&v, k as u64)?;
-                runs.push(Run { variant, summary });
-            }
-            continue;
-        }
-        let run_one = |k: usize, s: &Scenario, dir: &Path| run_seed(&v, k, s, dir, &cfg, reuse);
-        for (k, summary) in variant_over_seeds(&v, &scenario, seeds as u32, out, &run_one)?
-            .into_iter()
-            .enumerate()
-        {
-            let variant = with_seed(&v, k as u64)?;
-            runs.push(Run { variant, summary });
+    for (i, (v, source)) in planned.iter().enumerate() {
+        let own = match source {
+            Source::Own(_) => &summaries[i],
+            Source::SameAs(j) => &summaries[*j],
+        };
+        for (k, summary) in own.iter().enumerate() {
+            let variant = with_seed(v, k as u64)?;
+            runs.push(Run {
+                variant,
+                summary: summary.clone(),
+            });
         }
     }
     let report = report(scenario_path, &runs, seeds, out, &store)?;
@@ -780,8 +823,8 @@ mod tests {
         assert_eq!(g[0].mean_of(|s| s.wall_time_s), 4.0);
     }
 
-    /// A variant's seeds run as an ensemble's replicates: seed + k into
-    /// `runs/NAME` and `runs/NAME-seedK`, the summaries in seed order.
+    /// A variant's seed k runs as replicate k of its ensemble would: seed + k
+    /// into `runs/NAME` and `runs/NAME-seedK`.
     #[test]
     fn a_variants_seeds_are_an_ensembles_replicates() {
         let scenario: Scenario =
@@ -803,7 +846,9 @@ mod tests {
                 ..Default::default()
             })
         };
-        let got = variant_over_seeds(&v, &scenario, 3, out, &fake).unwrap();
+        let got: Vec<RunSummary> = (0..3)
+            .map(|k| variant_seed(&v, &scenario, k, out, &fake).unwrap())
+            .collect();
         let s0 = scenario.seed;
         assert_eq!(
             got.iter().map(|s| s.steps).collect::<Vec<_>>(),
@@ -820,6 +865,34 @@ mod tests {
             };
             assert_eq!(dir, out.join("runs").join(name));
         }
+    }
+
+    /// Seeds run seed-major across the variants (a drifting host slows all
+    /// alike); a variant with another's scenario runs nothing of its own.
+    #[test]
+    fn seeds_run_seed_major_across_variants() {
+        let scenario: Scenario =
+            serde_json::from_str(include_str!("../../scenarios/tiny-cut.json")).unwrap();
+        let v = |name: &str| Variant {
+            family: "model",
+            name: name.into(),
+            level: 0.0,
+            label: name.into(),
+            scenario: serde_json::to_value(&scenario).unwrap(),
+        };
+        let planned = vec![
+            (v("a"), Source::Own(Box::new(scenario.clone()))),
+            (v("b"), Source::Own(Box::new(scenario.clone()))),
+            (v("c"), Source::SameAs(0)),
+        ];
+        let mut order = Vec::new();
+        let got = seed_major(&planned, 3, |v, _, k| {
+            order.push(format!("{}{k}", v.name));
+            Ok(RunSummary::default())
+        })
+        .unwrap();
+        assert_eq!(order, ["a0", "b0", "a1", "b1", "a2", "b2"]);
+        assert_eq!(got.iter().map(Vec::len).collect::<Vec<_>>(), [3, 3, 0]);
     }
 
     #[test]

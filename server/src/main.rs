@@ -57,6 +57,7 @@ mod study;
 mod study_dimension;
 mod study_front;
 mod study_replot;
+mod study_report;
 #[cfg(test)]
 mod table_tests;
 mod thread_probe;

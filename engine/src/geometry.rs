@@ -143,6 +143,58 @@ pub fn point_aabb_dist2(p: &Vector3<f64>, lo: &Vector3<f64>, hi: &Vector3<f64>) 
     d2
 }
 
+/// Slack of [`TriangleBounds::misses`], relative to the triangle's size plus r:
+/// far above the rounding of its few products, so a triangle it rejects could
+/// never have passed the exact test `|p − closest point|² < r²` (the contact
+/// selection stays bit-identical).
+const CULL_SLACK: f64 = 1e-9;
+
+/// sin² of the angle at `a` above which the plane test is used: the normal's
+/// direction is then good to ~1e-14 rad, its error over the triangle far below
+/// the slack.
+const PLANE_SIN2: f64 = 1e-4;
+
+/// Cheap bounds of a triangle for rejecting far spheres before the closest-point
+/// test: its bounding sphere and, unless it is a sliver, its plane.
+#[derive(Clone, Copy, Debug)]
+pub struct TriangleBounds {
+    centre: Vector3<f64>,
+    radius: f64,
+    /// Unit normal; zero turns the plane test off.
+    normal: Vector3<f64>,
+}
+
+impl TriangleBounds {
+    pub fn new(a: &Vector3<f64>, b: &Vector3<f64>, c: &Vector3<f64>) -> TriangleBounds {
+        let centre = (a + b + c) / 3.0;
+        let radius = [a, b, c]
+            .iter()
+            .map(|v| (*v - centre).norm())
+            .fold(0.0, f64::max);
+        let (ab, ac) = (b - a, c - a);
+        let n = ab.cross(&ac);
+        // A near-sliver's normal is too rough for the plane test.
+        let flat = n.norm_squared() > PLANE_SIN2 * ab.norm_squared() * ac.norm_squared();
+        let normal = if flat { n.normalize() } else { Vector3::zeros() };
+        TriangleBounds {
+            centre,
+            radius,
+            normal,
+        }
+    }
+
+    /// True when a sphere at `p` of radius r surely does not reach the triangle:
+    /// its centre is beyond r of the bounding sphere or of the plane. Every
+    /// point of the triangle lies in both, so the closest point is at least that far.
+    #[inline]
+    pub fn misses(&self, p: &Vector3<f64>, r: f64) -> bool {
+        let slack = CULL_SLACK * (self.radius + r);
+        let reach = self.radius + r + slack;
+        let d = p - self.centre;
+        d.norm_squared() > reach * reach || self.normal.dot(&d).abs() > r + slack
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -219,6 +271,42 @@ mod tests {
             );
             assert_eq!(f, feature, "p={p:?}");
         }
+    }
+
+    #[test]
+    fn bounds_reject_only_spheres_that_miss() {
+        let mut rng = Lcg(777);
+        let (mut rejected, mut touching) = (0, 0);
+        for case in 0..20_000 {
+            let (a, b, c) = (rng.vec(1.0), rng.vec(1.0), rng.vec(1.0));
+            let p = rng.vec(2.0);
+            let r = rng.next(0.01, 1.0);
+            let (q, _) = closest_point_on_triangle(&p, &a, &b, &c);
+            let hit = (p - q).norm_squared() < r * r;
+            if TriangleBounds::new(&a, &b, &c).misses(&p, r) {
+                rejected += 1;
+                assert!(!hit, "case {case}: rejected a sphere that touches");
+            }
+            touching += usize::from(hit);
+        }
+        // The bounds must also do their job: most misses are caught (93 % here).
+        let misses = 20_000 - touching;
+        assert!(rejected * 100 > misses * 85, "{rejected} of {misses} misses");
+    }
+
+    #[test]
+    fn bounds_at_the_edge_of_reach() {
+        let [a, b, c] = TRI.map(Vector3::from);
+        let bounds = TriangleBounds::new(&a, &b, &c);
+        // Above the face: the plane decides, exactly at r the sphere just touches.
+        let p = v(0.25, 0.25, 0.5);
+        assert!(!bounds.misses(&p, 0.5));
+        assert!(!bounds.misses(&p, 0.5 * (1.0 - 1e-12)));
+        assert!(bounds.misses(&p, 0.4999));
+        // A sliver has no plane test: only its bounding sphere rejects.
+        let sliver = TriangleBounds::new(&a, &b, &v(2.0, 1e-9, 0.0));
+        assert!(!sliver.misses(&v(1.0, 0.0, 0.6), 0.5));
+        assert!(sliver.misses(&v(1.0, 0.0, 3.0), 0.5));
     }
 
     #[test]

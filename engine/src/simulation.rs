@@ -392,7 +392,9 @@ impl Simulation {
             }
             let before = t.stored_energy(&self.particles);
             if let Some(w) = &mut t.wear {
-                w.recede(&mut t.mesh);
+                // The candidate lists hold what was within the skin of the
+                // old surface: the recession counts as tool travel.
+                self.neighbours.tool_travel += w.recede(&mut t.mesh);
             }
             t.mesh_changed();
             let worn_j = before - t.stored_energy(&self.particles);

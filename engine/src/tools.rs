@@ -7,7 +7,7 @@
 //! once: coincident closest points are merged, and an edge/vertex point lying in
 //! the plane of a triangle that gives a face contact is dropped.
 use crate::contact_law::{ContactGeometry, ContactLaw};
-use crate::geometry::{closest_point_on_triangle, point_aabb_dist2, Feature};
+use crate::geometry::{closest_point_on_triangle, point_aabb_dist2, Feature, TriangleBounds};
 use crate::mesh::TriMesh;
 use crate::neighbors::CellGrid;
 use crate::particles::{Motion, Particles, Vec3};
@@ -20,6 +20,8 @@ pub struct Tool {
     /// Surface in the tool frame, m.
     pub mesh: TriMesh,
     normals: Vec<Vec3>,
+    /// Per triangle, tool frame: rejects most candidates before the closest point.
+    bounds: Vec<TriangleBounds>,
     /// Largest distance of a vertex from the tool origin, m.
     reach: f64,
     pub position: Vec3,
@@ -206,13 +208,12 @@ impl Tool {
         rotation: UnitQuaternion<f64>,
         law: ContactLaw,
     ) -> Tool {
-        let normals = (0..mesh.triangles.len()).map(|t| mesh.normal(t)).collect();
-        let reach = mesh.vertices.iter().map(|v| v.norm()).fold(0.0, f64::max);
-        Tool {
+        let mut tool = Tool {
             name,
             mesh,
-            normals,
-            reach,
+            normals: Vec::new(),
+            bounds: Vec::new(),
+            reach: 0.0,
             position,
             rotation,
             velocity: Vec3::zeros(),
@@ -232,13 +233,20 @@ impl Tool {
             held: Vec::new(),
             dashpots: Vec::new(),
             scratch: Scratch::default(),
-        }
+        };
+        tool.mesh_changed();
+        tool
     }
 
-    /// Recompute the cached normals and reach after the mesh changed (wear).
+    /// Recompute the cached normals, bounds and reach after the mesh changed (wear).
     pub fn mesh_changed(&mut self) {
-        self.normals = (0..self.mesh.triangles.len())
-            .map(|t| self.mesh.normal(t))
+        let m = &self.mesh;
+        self.normals = (0..m.triangles.len()).map(|t| m.normal(t)).collect();
+        self.bounds = m
+            .triangles
+            .iter()
+            .map(|tri| tri.map(|v| m.vertices[v as usize]))
+            .map(|[a, b, c]| TriangleBounds::new(&a, &b, &c))
             .collect();
         self.reach = self
             .mesh
@@ -282,13 +290,19 @@ impl Tool {
             return;
         }
         let r_max = p.max_radius();
+        let inv = self.rotation.inverse();
         let mut found = Vec::new();
         for t in 0..self.mesh.triangles.len() {
             let (lo, hi) = self.world_triangle_aabb(t);
             let pad = Vec3::repeat(r_max + skin);
             grid.for_each_in_box(&(lo - pad), &(hi + pad), |j| {
                 let r = p.radius[j as usize] + skin;
-                if point_aabb_dist2(&p.pos[j as usize], &lo, &hi) < r * r {
+                let x = &p.pos[j as usize];
+                // The box first, then the triangle itself: a sloped facet's box
+                // holds many spheres its surface is far from.
+                if point_aabb_dist2(x, &lo, &hi) < r * r
+                    && self.within(t, &(inv * (x - self.position)), r)
+                {
                     found.push((j, t as u32));
                 }
             });
@@ -308,6 +322,17 @@ impl Tool {
         }
         self.candidates = found;
         self.ft = ft;
+    }
+
+    /// Whether triangle t comes within r of the tool-frame point xb.
+    fn within(&self, t: usize, xb: &Vec3, r: f64) -> bool {
+        if self.bounds[t].misses(xb, r) {
+            return false;
+        }
+        let tri = self.mesh.triangles[t];
+        let v = |q: usize| &self.mesh.vertices[tri[q] as usize];
+        let (c, _) = closest_point_on_triangle(xb, v(0), v(1), v(2));
+        (xb - c).norm_squared() < r * r
     }
 
     /// Contact forces of this step. Adds the particles' forces and moments to
@@ -497,6 +522,9 @@ impl Tool {
         hits.resize(group, None);
         for k in 0..group {
             let t = self.candidates[start + k].1 as usize;
+            if self.bounds[t].misses(xb, r) {
+                continue;
+            }
             let tri = self.mesh.triangles[t];
             let v = |q: usize| &self.mesh.vertices[tri[q] as usize];
             let (c, f) = closest_point_on_triangle(xb, v(0), v(1), v(2));

@@ -78,8 +78,9 @@ impl Wear {
             .collect()
     }
 
-    /// Move the surface inward by the depth worn since the last call.
-    pub fn recede(&mut self, mesh: &mut TriMesh) {
+    /// Move the surface inward by the depth worn since the last call; returns
+    /// the largest distance a vertex moved, m (no point of the surface moved more).
+    pub fn recede(&mut self, mesh: &mut TriMesh) -> f64 {
         let depth = self.vertex_depth(mesh);
         let mut normals = vec![Vec3::zeros(); mesh.vertices.len()];
         for tri in &mesh.triangles {
@@ -89,13 +90,16 @@ impl Wear {
                 normals[v as usize] += n;
             }
         }
+        let mut moved: f64 = 0.0;
         for (v, n) in normals.iter().enumerate() {
             let d = depth[v] - self.applied_depth_m[v];
             let len = n.norm();
             if d > 0.0 && len > 0.0 {
                 mesh.vertices[v] -= n / len * d;
                 self.applied_depth_m[v] = depth[v];
+                moved = moved.max(d);
             }
         }
+        moved
     }
 }

@@ -11,7 +11,11 @@ const E_TOOL: f64 = 10e9; // the paper's cutter stiffness modulus
 const H: f64 = 0.1; // box half extent
 
 fn box_tool() -> rockcut_engine::tools::Tool {
-    let spec = ToolSpec {
+    tool_of(&box_spec(), "tool", None).unwrap()
+}
+
+fn box_spec() -> ToolSpec {
+    ToolSpec {
         name: "box".into(),
         shape: ToolShape::Box {
             half_extents_m: [H, H, H],
@@ -27,8 +31,7 @@ fn box_tool() -> rockcut_engine::tools::Tool {
             shear_stiffness_ratio: 0.25,
             model: ContactModel::Linear,
         },
-    };
-    tool_of(&spec, "tool", None).unwrap()
+    }
 }
 
 /// Force on a resting sphere at `centre` after one step.
@@ -111,4 +114,60 @@ fn sphere_clear_of_the_tool_feels_nothing() {
     let (f, t) = force_at(Vec3::new(0.0, 0.0, H + 1.01 * R));
     assert_eq!(f, Vec3::zeros());
     assert_eq!(t, Vec3::zeros());
+}
+
+/// The candidate list after a rebuild is exactly the (sphere, triangle) pairs
+/// whose true distance is below r + skin (brute force over a cloud of spheres
+/// around a cone's tip): none missing, so every contact is found until the
+/// skin is used up, and none that only a facet's bounding box reaches (the
+/// sloped facets' boxes hold many spheres they are far from).
+#[test]
+fn candidates_are_the_pairs_within_the_skin_of_the_surface() {
+    use rockcut_engine::geometry::closest_point_on_triangle;
+    let spec = ToolSpec {
+        name: "cone".into(),
+        shape: ToolShape::Cone {
+            half_angle_rad: 0.7,
+            height_m: 0.05,
+            segments: 24,
+        },
+        ..box_spec()
+    };
+    let tool = tool_of(&spec, "tool", None).unwrap();
+    let (r, skin) = (0.002, 0.0004);
+    let mut p = Particles::default();
+    let mut seed: u64 = 99;
+    let mut next = |lo: f64, hi: f64| {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
+    };
+    for _ in 0..3000 {
+        let x = Vec3::new(next(-0.04, 0.04), next(-0.04, 0.04), next(-0.01, 0.06));
+        p.push(x, r, 0, 2700.0);
+    }
+    let mesh = tool.mesh.clone();
+    let settings = Settings {
+        dt: 1e-12,
+        gravity: Vec3::zeros(),
+        local_damping: 0.0,
+        skin,
+        energy_interval: 100,
+        energy_error_limit: 1e9,
+        max_speed: 1e4,
+        domain: None,
+    };
+    let mut sim = Simulation::new(p, None, None, vec![tool], settings);
+    sim.step().unwrap();
+    let mut want = Vec::new();
+    for (i, x) in sim.particles.pos.iter().enumerate() {
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let [a, b, c] = tri.map(|v| mesh.vertices[v as usize]);
+            let (q, _) = closest_point_on_triangle(x, &a, &b, &c);
+            if (x - q).norm() < r + skin {
+                want.push((i as u32, t as u32));
+            }
+        }
+    }
+    assert!(want.len() > 100, "the cloud must reach the surface: {}", want.len());
+    assert_eq!(sim.tools[0].candidates, want);
 }

@@ -59,6 +59,9 @@ pub struct Checkpoint {
     pub particle_travel: f64,
     pub tool_travel: f64,
     pub needs_rebuild: bool,
+    /// The travel weights of the lists in use (empty in older checkpoints: 1).
+    #[serde(default)]
+    pub travel_scale2: Vec<f64>,
     /// FE displacements and half-step velocities (hybrid scenes; empty otherwise).
     pub fem_u: Vec<Vec3>,
     pub fem_v: Vec<Vec3>,
@@ -119,6 +122,7 @@ impl Simulation {
             particle_travel: self.neighbours.particle_travel,
             tool_travel: self.neighbours.tool_travel,
             needs_rebuild: self.neighbours.needs_rebuild,
+            travel_scale2: self.neighbours.travel_scale2.clone(),
             fem_u: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.u.clone()),
             fem_v: self.hybrid.as_ref().map_or(Vec::new(), |h| h.fem.v.clone()),
             coupling_lambda: self
@@ -242,6 +246,7 @@ impl Simulation {
         self.neighbours.particle_travel = c.particle_travel;
         self.neighbours.tool_travel = c.tool_travel;
         self.neighbours.needs_rebuild = c.needs_rebuild;
+        self.neighbours.travel_scale2 = c.travel_scale2;
         if let Some(h) = &mut self.hybrid {
             h.fem.u = c.fem_u;
             h.fem.v = c.fem_v;

@@ -175,12 +175,22 @@ impl TriangleBounds {
         let n = ab.cross(&ac);
         // A near-sliver's normal is too rough for the plane test.
         let flat = n.norm_squared() > PLANE_SIN2 * ab.norm_squared() * ac.norm_squared();
-        let normal = if flat { n.normalize() } else { Vector3::zeros() };
+        let normal = if flat {
+            n.normalize()
+        } else {
+            Vector3::zeros()
+        };
         TriangleBounds {
             centre,
             radius,
             normal,
         }
+    }
+
+    /// A lower bound of the distance from `p` to the triangle (its bounding sphere's).
+    #[inline]
+    pub fn distance_at_least(&self, p: &Vector3<f64>) -> f64 {
+        (p - self.centre).norm() - self.radius
     }
 
     /// True when a sphere at `p` of radius r surely does not reach the triangle:
@@ -291,7 +301,10 @@ mod tests {
         }
         // The bounds must also do their job: most misses are caught (93 % here).
         let misses = 20_000 - touching;
-        assert!(rejected * 100 > misses * 85, "{rejected} of {misses} misses");
+        assert!(
+            rejected * 100 > misses * 85,
+            "{rejected} of {misses} misses"
+        );
     }
 
     #[test]

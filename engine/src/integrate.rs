@@ -23,12 +23,16 @@ pub struct Integration<'a> {
     pub external: bool,
     /// Also sum the kinetic energy at time t (from the two half-step velocities).
     pub measure_kinetic: bool,
+    /// Per particle, the weight of its squared speed in `max_travel_v2`; None: 1.
+    pub travel_scale2: Option<&'a [f64]>,
 }
 
 /// Sums of one integration pass. Energies in J.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct IntegrateSums {
     pub max_v2: f64,
+    /// The largest squared speed times the particle's travel weight, m²/s².
+    pub max_travel_v2: f64,
     pub first_bad: Option<usize>,
     pub kinetic_j: f64,
     pub damping_j: f64,
@@ -87,6 +91,7 @@ pub fn integrate(
     let mut total = IntegrateSums::default();
     for s in sums.iter() {
         total.max_v2 = total.max_v2.max(s.max_v2);
+        total.max_travel_v2 = total.max_travel_v2.max(s.max_travel_v2);
         if total.first_bad.is_none() {
             total.first_bad = s.first_bad;
         }
@@ -178,6 +183,7 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
         &fixed.inv_mass[range.clone()],
         &fixed.inv_inertia[range.clone()],
     );
+    let travel_scale2 = cfg.travel_scale2.map(|s| &s[range.clone()]);
     let motion = &fixed.motion[range];
     let bond_rows = cfg.bonds.map(|b| b.adjacency.rows(&b.slots, first, n));
     // Looked up once here, not per particle.
@@ -260,6 +266,10 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
         }
         if v2 > s.max_v2 {
             s.max_v2 = v2;
+        }
+        let v2_travel = travel_scale2.map_or(v2, |w| v2 * w[k]);
+        if v2_travel > s.max_travel_v2 {
+            s.max_travel_v2 = v2_travel;
         }
         if let Some((lo, hi)) = cfg.domain {
             s.escaped += outside(&pos[k], &lo, &hi) as u32;

@@ -60,6 +60,7 @@ pub mod simulation;
 pub mod stages;
 pub mod timestep;
 pub mod tools;
+pub mod travel;
 pub mod wear;
 
 pub use build::{build, build_cancellable, build_given, build_with_packing, calibration_input};

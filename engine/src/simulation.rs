@@ -273,6 +273,8 @@ impl Simulation {
             domain: self.settings.domain,
             external,
             measure_kinetic,
+            travel_scale2: Some(&self.neighbours.travel_scale2[..])
+                .filter(|w| w.len() == self.particles.len()),
         };
         integrate(&mut self.particles, &cfg, &mut self.chunk_sums)
     }
@@ -298,8 +300,8 @@ impl Simulation {
         }
         e += stages::integration_energy(sums);
         e += stages::tool_dashpot_corrections(&self.particles, &self.tools, dt);
-        let max_speed = self.check_velocities(sums)?;
-        self.neighbours.particle_travel += max_speed * dt + coupling_travel;
+        self.check_velocities(sums)?;
+        self.neighbours.particle_travel += sums.max_travel_v2.sqrt() * dt + coupling_travel;
         self.neighbours.tool_travel += stages::advance_tools(&mut self.tools, dt);
         if sums.escaped > 0 {
             // Removed after this step's measurement: its kinetic energy too was counted.
@@ -316,8 +318,8 @@ impl Simulation {
         Ok(())
     }
 
-    /// NaN/∞ and runaway speed stop the run naming the particle; returns the largest speed, m/s.
-    fn check_velocities(&self, sums: &IntegrateSums) -> Result<f64, EngineError> {
+    /// NaN/∞ and runaway speed stop the run naming the particle.
+    fn check_velocities(&self, sums: &IntegrateSums) -> Result<(), EngineError> {
         if let Some(i) = sums.first_bad {
             return Err(self.unstable(i, "non-finite velocity (NaN or infinity)".into()));
         }
@@ -332,7 +334,7 @@ impl Simulation {
                 ),
             ));
         }
-        Ok(max_speed)
+        Ok(())
     }
 
     /// Close the energy balance at a check step; an imbalance above the limit stops the run.

@@ -32,6 +32,9 @@ pub struct NeighbourState {
     pub tool_travel: f64,
     pub needs_rebuild: bool,
     pub rebuilds: u64,
+    /// Per particle, the weight of its squared speed in `particle_travel`
+    /// ([`crate::travel::travel_scales`]); empty: 1 for all.
+    pub travel_scale2: Vec<f64>,
 }
 
 impl NeighbourState {
@@ -74,12 +77,14 @@ pub fn refresh_neighbours(
     }
     let reach = 2.0 * p.max_radius() + skin;
     nb.grid = CellGrid::build(p, reach);
+    for t in tools.iter_mut() {
+        t.rebuild(p, &nb.grid, skin);
+    }
+    nb.travel_scale2.clear();
     if let Some(c) = contacts {
         let pairs = verlet_pairs(p, &nb.grid, skin);
         c.rebuild(&pairs, bonds);
-    }
-    for t in tools {
-        t.rebuild(p, &nb.grid, skin);
+        nb.travel_scale2 = crate::travel::travel_scales(p, &nb.grid, &pairs, tools, skin);
     }
     nb.particle_travel = 0.0;
     nb.tool_travel = 0.0;

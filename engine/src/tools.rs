@@ -324,6 +324,15 @@ impl Tool {
         self.ft = ft;
     }
 
+    /// A lower bound of the distance from the world point x to the surface, m.
+    pub fn distance_at_least(&self, x: &Vec3) -> f64 {
+        let xb = self.rotation.inverse() * (x - self.position);
+        self.bounds
+            .iter()
+            .map(|b| b.distance_at_least(&xb))
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Whether triangle t comes within r of the tool-frame point xb.
     fn within(&self, t: usize, xb: &Vec3, r: f64) -> bool {
         if self.bounds[t].misses(xb, r) {

@@ -138,7 +138,9 @@ fn candidates_are_the_pairs_within_the_skin_of_the_surface() {
     let mut p = Particles::default();
     let mut seed: u64 = 99;
     let mut next = |lo: f64, hi: f64| {
-        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         lo + (hi - lo) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
     };
     for _ in 0..3000 {
@@ -168,6 +170,10 @@ fn candidates_are_the_pairs_within_the_skin_of_the_surface() {
             }
         }
     }
-    assert!(want.len() > 100, "the cloud must reach the surface: {}", want.len());
+    assert!(
+        want.len() > 100,
+        "the cloud must reach the surface: {}",
+        want.len()
+    );
     assert_eq!(sim.tools[0].candidates, want);
 }

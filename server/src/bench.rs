@@ -341,7 +341,7 @@ pub fn scene(
             sim.step().map_err(|e| e.to_string())?;
         }
         sim.timers = Default::default();
-        let (step0, time0) = (sim.step, sim.time_s);
+        let (step0, time0, rebuilds0) = (sim.step, sim.time_s, sim.neighbours.rebuilds);
         let (t, cpu0) = (Instant::now(), process_cpu_s());
         for _ in 0..steps.min(total - sim.step.min(total)) {
             sim.step().map_err(|e| e.to_string())?;
@@ -366,6 +366,7 @@ pub fn scene(
             "steps_for_whole_run": total,
             "estimated_whole_run_wall_s": wall / timed as f64 * total as f64,
             "stage_s": stage_seconds(&sim.timers),
+            "neighbour_rebuilds": sim.neighbours.rebuilds - rebuilds0,
             "state_checksum": state_checksum(&sim.particles),
         }))
     })

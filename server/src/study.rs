@@ -418,7 +418,7 @@ pub fn run(
             });
         }
     }
-    let report = report(scenario_path, &runs, seeds, out, &store)?;
+    let report = report(scenario_path, &runs, (seeds, threads), out, &store)?;
     std::fs::write(out.join("report.md"), report).map_err(|e| e.to_string())?;
     eprintln!("study: wrote {}", out.join("report.md").display());
     Ok(())

@@ -226,6 +226,12 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
             // The boundary does work on the rest through the reaction −F.
             s.boundary_j -= (f.dot(&v0) + t.dot(&w0)) * dt;
             pos[k] += v0 * dt;
+            // Its path counts in the lists' travel bound (not in the runaway check).
+            let v2 = v0.norm_squared();
+            let v2_travel = travel_scale2.map_or(v2, |w| v2 * w[k]);
+            if v2_travel > s.max_travel_v2 {
+                s.max_travel_v2 = v2_travel;
+            }
             continue;
         }
         let m = mass[k];

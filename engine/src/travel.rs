@@ -25,8 +25,10 @@ use crate::particles::{Motion, Particles};
 use crate::tools::Tool;
 
 /// Squared speed weights (skin / allowed gap)², one per particle (1 for all
-/// but the isolated ones), from the lists just built: `pairs` the Verlet
-/// pairs within the skin, `grid` the cell grid they came from.
+/// but the isolated ones, and 0 for a ring tool's spheres, whose path the tool
+/// travel counts), from the lists just built: `pairs` the Verlet pairs within
+/// the skin, `grid` the cell grid they came from. A prescribed particle's
+/// speed counts like a free one's.
 pub fn travel_scales(
     p: &Particles,
     grid: &CellGrid,
@@ -50,6 +52,12 @@ pub fn travel_scales(
         if gap > skin {
             let s = skin / gap;
             scale2[i] = s * s;
+        }
+    }
+    // A ring tool's spheres move with the tool: their path is the tool travel.
+    for ring in tools.iter().filter_map(|t| t.ring.as_ref()) {
+        for &m in &ring.members {
+            scale2[m as usize] = 0.0;
         }
     }
     scale2

@@ -162,3 +162,37 @@ fn fragments_in_empty_space_do_not_set_the_rebuild_rate() {
     let rebuilds = sim.neighbours.rebuilds;
     assert!(rebuilds < 112, "{rebuilds} rebuilds in 2000 steps");
 }
+
+/// A fixed particle on a prescribed path (a generic scene's `fixed` particle
+/// with a velocity) must make the lists stale too: before, only free
+/// particles' speeds counted, and this one passed into a resting sphere
+/// unseen by the contact list.
+#[test]
+fn a_prescribed_particle_moving_onto_a_resting_one_is_listed_before_they_touch() {
+    let mut p = Particles::default();
+    p.push(Vec3::zeros(), R, 0, 2700.0);
+    p.push(Vec3::new(-(2.0 * R + 3.0 * SKIN), 0.0, 0.0), R, 0, 2700.0);
+    p.prescribe(1, Vec3::new(5.0, 0.0, 0.0), Vec3::zeros());
+    let mut sim = scene(0.0, 0.0);
+    sim.particles = p;
+    sim.tools.clear();
+    let mut touched = false;
+    for step in 0..2000 {
+        sim.step().unwrap();
+        let gap = (sim.particles.pos[1] - sim.particles.pos[0]).norm() - 2.0 * R;
+        if gap < 0.0 {
+            touched = true;
+            let pairs = &sim.contacts.as_ref().unwrap().pairs;
+            assert!(
+                pairs.contains(&(0, 1)),
+                "step {step}: overlap {} m with no contact",
+                -gap
+            );
+        }
+    }
+    assert!(touched, "the spheres never met");
+    assert!(
+        sim.particles.vel[0].x > 0.0,
+        "the resting sphere was never pushed"
+    );
+}

@@ -132,109 +132,19 @@ impl Simulation {
         }
     }
 
-    /// Overwrite the state of this (freshly built) simulation with `c`.
-    pub fn restore(&mut self, c: Checkpoint) -> Result<(), EngineError> {
-        let n = self.particles.len();
-        let bad = |what: &str| {
-            Err(EngineError::Checkpoint(format!(
-                "{what} does not match this scene"
-            )))
-        };
-        if c.pos.len() != n || c.vel.len() != n || c.omega.len() != n || c.motion.len() != n {
-            return bad("particle count");
-        }
-        if c.tools.len() != self.tools.len() || c.recorder.tools.len() != self.tools.len() {
-            return bad("tool count");
-        }
-        let nb = self.bonds.as_ref().map_or(0, |b| b.len());
-        if c.bond_ut.len() != nb || c.bond_intact.len() != nb {
-            return bad("bond count");
-        }
-        let n_rotation = self.bonds.as_ref().map_or(0, |b| b.state.rotation.len());
-        if c.bond_rotation.len() != n_rotation {
-            return bad("bond law state (rotation count)");
-        }
-        let joints = self.bonds.as_ref().map(|b| &b.state.joints);
-        let (np, nr) = joints.map_or((0, 0), |j| (j.plain.len(), j.rotation.len()));
-        if c.bond_joints.plain.len() != np || c.bond_joints.rotation.len() != nr {
-            return bad("bond law state (joint count)");
-        }
-        let n_flat = self.bonds.as_ref().map_or(0, |b| b.state.flat_joint.len());
-        if c.bond_flat_joint.len() != n_flat {
-            return bad("bond law state (flat-joint count)");
-        }
-        if c.contact_pairs.len() != c.contact_ft.len()
-            || c.contact_pairs
-                .iter()
-                .any(|&(i, j)| i as usize >= n || j as usize >= n)
-        {
-            return bad("contact list");
-        }
-        for (t, s) in self.tools.iter().zip(&c.tools) {
-            let nt = t.mesh.triangles.len() as u32;
-            if s.candidates.len() != s.ft.len()
-                || s.candidates
-                    .iter()
-                    .any(|&(i, k)| i as usize >= n || k >= nt)
-            {
-                return bad("tool candidate list");
-            }
-        }
-        let nf = self.hybrid.as_ref().map_or(0, |h| h.fem.nodes());
-        if c.fem_u.len() != nf || c.fem_v.len() != nf {
-            return bad("FE node count");
-        }
-        let p = &mut self.particles;
-        for i in 0..n {
-            if c.motion[i] != p.motion[i] {
-                match c.motion[i] {
-                    Motion::Removed => p.remove(i),
-                    Motion::Prescribed => p.prescribe(i, c.vel[i], c.omega[i]),
-                    Motion::Free => return bad("particle motion"),
-                }
-            }
-        }
-        p.pos = c.pos;
-        p.vel = c.vel;
-        p.omega = c.omega;
-        if let Some(b) = &mut self.bonds {
-            b.ut = c.bond_ut;
-            b.state.rotation = c.bond_rotation;
-            b.state.joints = c.bond_joints;
-            b.state.flat_joint = c.bond_flat_joint;
-            b.intact = c.bond_intact;
-            b.intact_count = b.intact.iter().filter(|&&x| x).count();
-            b.excluded = c.bonds_excluded;
-            b.events = c.bond_events;
-        }
+    /// Overwrite the state of this (freshly built) simulation with `c`. A
+    /// checkpoint of another scene is refused before anything is written.
+    pub fn restore(&mut self, mut c: Checkpoint) -> Result<(), EngineError> {
+        self.check_fits(&c)
+            .map_err(|what| EngineError::Checkpoint(format!("{what} does not match this scene")))?;
+        self.restore_particles(&mut c);
+        self.restore_bonds(&mut c);
+        self.restore_tools(&mut c);
         if let Some(ct) = &mut self.contacts {
             ct.pairs.clear();
             ct.ft.clear();
             ct.add_pairs(&c.contact_pairs);
             ct.ft = c.contact_ft;
-        } else if !c.contact_pairs.is_empty() {
-            return bad("contact list");
-        }
-        for (t, s) in self.tools.iter_mut().zip(c.tools) {
-            t.position = s.position;
-            t.rotation = s.rotation;
-            if s.mesh.triangles.len() != t.mesh.triangles.len()
-                || s.mesh.vertices.len() != t.mesh.vertices.len()
-            {
-                return bad("tool mesh");
-            }
-            t.candidates = s.candidates;
-            t.ft = s.ft;
-            t.mesh = s.mesh;
-            t.wear = s.wear;
-            t.ring = s.ring;
-            if s.rollers.as_ref().map(|r| r.rollers.len())
-                != t.rollers.as_ref().map(|r| r.rollers.len())
-            {
-                return bad("tool rollers");
-            }
-            t.rollers = s.rollers;
-            t.mesh_changed();
         }
         self.step = c.step;
         self.time_s = c.time_s;
@@ -253,5 +163,127 @@ impl Simulation {
             h.lambda = c.coupling_lambda;
         }
         Ok(())
+    }
+
+    /// What of `c` does not fit this scene (particle, bond, contact, tool and
+    /// FE counts and index ranges), named for the error.
+    fn check_fits(&self, c: &Checkpoint) -> Result<(), &'static str> {
+        let n = self.particles.len();
+        if c.pos.len() != n || c.vel.len() != n || c.omega.len() != n || c.motion.len() != n {
+            return Err("particle count");
+        }
+        // A removed or prescribed particle never becomes free again.
+        let freed =
+            (0..n).any(|i| c.motion[i] == Motion::Free && self.particles.motion[i] != Motion::Free);
+        if freed {
+            return Err("particle motion");
+        }
+        self.check_bonds_fit(c)?;
+        let listed = |&(i, j): &(u32, u32)| (i as usize) < n && (j as usize) < n;
+        if c.contact_pairs.len() != c.contact_ft.len()
+            || !c.contact_pairs.iter().all(listed)
+            || (self.contacts.is_none() && !c.contact_pairs.is_empty())
+        {
+            return Err("contact list");
+        }
+        self.check_tools_fit(c)?;
+        let nf = self.hybrid.as_ref().map_or(0, |h| h.fem.nodes());
+        if c.fem_u.len() != nf || c.fem_v.len() != nf {
+            return Err("FE node count");
+        }
+        Ok(())
+    }
+
+    fn check_bonds_fit(&self, c: &Checkpoint) -> Result<(), &'static str> {
+        let nb = self.bonds.as_ref().map_or(0, |b| b.len());
+        if c.bond_ut.len() != nb || c.bond_intact.len() != nb {
+            return Err("bond count");
+        }
+        let n_rotation = self.bonds.as_ref().map_or(0, |b| b.state.rotation.len());
+        if c.bond_rotation.len() != n_rotation {
+            return Err("bond law state (rotation count)");
+        }
+        let joints = self.bonds.as_ref().map(|b| &b.state.joints);
+        let (np, nr) = joints.map_or((0, 0), |j| (j.plain.len(), j.rotation.len()));
+        if c.bond_joints.plain.len() != np || c.bond_joints.rotation.len() != nr {
+            return Err("bond law state (joint count)");
+        }
+        let n_flat = self.bonds.as_ref().map_or(0, |b| b.state.flat_joint.len());
+        if c.bond_flat_joint.len() != n_flat {
+            return Err("bond law state (flat-joint count)");
+        }
+        Ok(())
+    }
+
+    fn check_tools_fit(&self, c: &Checkpoint) -> Result<(), &'static str> {
+        if c.tools.len() != self.tools.len() || c.recorder.tools.len() != self.tools.len() {
+            return Err("tool count");
+        }
+        let n = self.particles.len();
+        for (t, s) in self.tools.iter().zip(&c.tools) {
+            let nt = t.mesh.triangles.len() as u32;
+            if s.candidates.len() != s.ft.len()
+                || s.candidates
+                    .iter()
+                    .any(|&(i, k)| i as usize >= n || k >= nt)
+            {
+                return Err("tool candidate list");
+            }
+            if s.mesh.triangles.len() != t.mesh.triangles.len()
+                || s.mesh.vertices.len() != t.mesh.vertices.len()
+            {
+                return Err("tool mesh");
+            }
+            if s.rollers.as_ref().map(|r| r.rollers.len())
+                != t.rollers.as_ref().map(|r| r.rollers.len())
+            {
+                return Err("tool rollers");
+            }
+        }
+        Ok(())
+    }
+
+    /// Motions first (a removal or prescription of its own), then the state.
+    fn restore_particles(&mut self, c: &mut Checkpoint) {
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            if c.motion[i] != p.motion[i] {
+                match c.motion[i] {
+                    Motion::Removed => p.remove(i),
+                    Motion::Prescribed => p.prescribe(i, c.vel[i], c.omega[i]),
+                    Motion::Free => unreachable!("refused by check_fits"),
+                }
+            }
+        }
+        p.pos = std::mem::take(&mut c.pos);
+        p.vel = std::mem::take(&mut c.vel);
+        p.omega = std::mem::take(&mut c.omega);
+    }
+
+    fn restore_bonds(&mut self, c: &mut Checkpoint) {
+        if let Some(b) = &mut self.bonds {
+            b.ut = std::mem::take(&mut c.bond_ut);
+            b.state.rotation = std::mem::take(&mut c.bond_rotation);
+            b.state.joints = std::mem::take(&mut c.bond_joints);
+            b.state.flat_joint = std::mem::take(&mut c.bond_flat_joint);
+            b.intact = std::mem::take(&mut c.bond_intact);
+            b.intact_count = b.intact.iter().filter(|&&x| x).count();
+            b.excluded = c.bonds_excluded;
+            b.events = std::mem::take(&mut c.bond_events);
+        }
+    }
+
+    fn restore_tools(&mut self, c: &mut Checkpoint) {
+        for (t, s) in self.tools.iter_mut().zip(&mut c.tools) {
+            t.position = s.position;
+            t.rotation = s.rotation;
+            t.candidates = std::mem::take(&mut s.candidates);
+            t.ft = std::mem::take(&mut s.ft);
+            std::mem::swap(&mut t.mesh, &mut s.mesh);
+            t.wear = std::mem::take(&mut s.wear);
+            t.ring = std::mem::take(&mut s.ring);
+            t.rollers = std::mem::take(&mut s.rollers);
+            t.mesh_changed();
+        }
     }
 }

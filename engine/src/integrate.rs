@@ -227,11 +227,7 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
             s.boundary_j -= (f.dot(&v0) + t.dot(&w0)) * dt;
             pos[k] += v0 * dt;
             // Its path counts in the lists' travel bound (not in the runaway check).
-            let v2 = v0.norm_squared();
-            let v2_travel = travel_scale2.map_or(v2, |w| v2 * w[k]);
-            if v2_travel > s.max_travel_v2 {
-                s.max_travel_v2 = v2_travel;
-            }
+            note_travel(s, v0.norm_squared(), travel_scale2.map(|w| w[k]));
             continue;
         }
         let m = mass[k];
@@ -273,15 +269,21 @@ fn chunk<const DAMPED: bool, const WEIGHED: bool>(
         if v2 > s.max_v2 {
             s.max_v2 = v2;
         }
-        let v2_travel = travel_scale2.map_or(v2, |w| v2 * w[k]);
-        if v2_travel > s.max_travel_v2 {
-            s.max_travel_v2 = v2_travel;
-        }
+        note_travel(s, v2, travel_scale2.map(|w| w[k]));
         if let Some((lo, hi)) = cfg.domain {
             s.escaped += outside(&pos[k], &lo, &hi) as u32;
         }
     }
     sums
+}
+
+/// Raise the chunk's largest weighted squared speed (weight None: 1), m²/s².
+#[inline(always)]
+fn note_travel(s: &mut IntegrateSums, v2: f64, weight: Option<f64>) {
+    let v2_travel = weight.map_or(v2, |w| v2 * w);
+    if v2_travel > s.max_travel_v2 {
+        s.max_travel_v2 = v2_travel;
+    }
 }
 
 /// Whether `x` lies outside the box [lo, hi]. `|`, not `||`: all six

@@ -10,7 +10,7 @@ use crate::packing::Packing;
 use crate::scene::build_generic;
 pub use crate::scene::BuiltScene;
 use crate::scenes::{cutting, fracture, lab, tbm, BuildContext, ResolvedRock};
-use crate::timestep::choose_time_step;
+use crate::timestep::{check_interval, choose_time_step, fe_substeps};
 use rockcut_proto::*;
 
 /// The rock of a named scene (None for the generic scene, which has micro-parameters).
@@ -138,9 +138,16 @@ fn dispatch(
 }
 
 /// The one time-step decision of a build: from every contributor's bound the
-/// scene gathered, dt and the run plan.
+/// scene gathered, dt and the run plan (and a hybrid's FE step from dt).
 fn settle_time_step(built: &mut BuiltScene) -> Result<(), EngineError> {
     let step = choose_time_step(&built.bounds, &built.run)?;
+    if let Some(h) = built.sim.hybrid.as_deref_mut() {
+        h.fe_substeps = fe_substeps(h.fe_substeps_asked, step.dt_s, h.fem.critical_step())?;
+        let s = &mut built.sim.settings;
+        s.energy_interval = check_interval(s.energy_interval, h.fe_substeps);
+        let out = &mut built.sim.scene_outputs;
+        out.insert("fe_substeps".into(), f64::from(h.fe_substeps));
+    }
     built.sim.settings.dt = step.dt_s;
     built.info.critical_step_s = step.critical_s;
     built.info.time_step_s = step.dt_s;

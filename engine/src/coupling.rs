@@ -122,26 +122,37 @@ pub struct Hybrid {
     buffers: SolveBuffers,
     /// The multiplier matrix's factor (Lagrange), built at the first solve.
     factor: Option<MultiplierFactor>,
+    /// Particle steps per FE step (multi-rate; 1: the FE steps with the
+    /// particles), set with the time step ([`crate::timestep::fe_substeps`]).
+    pub fe_substeps: u32,
+    /// The scenario's `fe_substeps` (None: the longest stable FE step).
+    pub fe_substeps_asked: Option<u32>,
 }
 
-/// The FE side's trial step: it needs no particle (forces at u(t) with
-/// [`Hybrid::prepare`]'s `ext`, then the leapfrog move of the FE nodes), so it
-/// may run beside the DEM stages.
+/// The FE side's trial step: it needs no particle (at a kick, forces at u(t)
+/// with [`Hybrid::prepare`]'s `ext`; then the move of the FE nodes), so it may
+/// run beside the DEM stages.
 pub struct FeTrial<'a> {
     pub fem: &'a mut FemModel,
     /// FE node velocities before the move (Lagrange, measured steps).
     v_before: &'a mut Vec<Vec3>,
     lagrange: bool,
+    /// The FE step Δt if this step is a kick, s ([`Hybrid::fe_kick`]).
+    pub kick_s: Option<f64>,
 }
 
 impl FeTrial<'_> {
-    /// Forces at u(t) (the strain energy if `measure`), then v(t + dt/2), u(t + dt).
+    /// At a kick, forces at u(t) (the strain energy if `measure`); then
+    /// v(t + dt/2), u(t + dt).
     pub fn run(self, dt: f64, measure: bool) -> FemSums {
         if self.lagrange && measure {
             self.v_before.clone_from(&self.fem.v);
         }
-        let strain = self.fem.compute_forces(measure);
-        let mut s = self.fem.advance(dt, measure);
+        let strain = match self.kick_s {
+            Some(_) => self.fem.compute_forces(measure),
+            None => 0.0,
+        };
+        let mut s = self.fem.advance(dt, self.kick_s, measure);
         s.strain_j = strain;
         s
     }
@@ -379,6 +390,8 @@ impl Hybrid {
             link_force: Vec::new(),
             buffers: SolveBuffers::default(),
             factor: None,
+            fe_substeps: 1,
+            fe_substeps_asked: None,
         };
         h.set_method(method);
         if method == Method::Lagrange && !h.links.is_empty() {
@@ -474,10 +487,10 @@ impl Hybrid {
         }
     }
 
-    /// Stage 1 as one call: [`Self::prepare`], then the penalty forces onto the particles.
-    pub fn apply_constraint_forces(&mut self, p: &mut Particles, measure: bool) {
-        self.prepare(p, measure);
-        add_link_forces(&self.links, &self.link_force, p);
+    /// The FE step Δt = n dt if particle step `step` starts one (a kick), s.
+    pub fn fe_kick(&self, step: u64, dt: f64) -> Option<f64> {
+        let n = self.fe_substeps.max(1);
+        step.is_multiple_of(u64::from(n)).then(|| f64::from(n) * dt)
     }
 
     /// [`Self::prepare`], then the state split for the rest of the step: the
@@ -485,6 +498,7 @@ impl Hybrid {
     pub fn prepare_split(
         &mut self,
         p: &Particles,
+        kick_s: Option<f64>,
         measure: bool,
     ) -> (&[Link], &[Vec3], FeTrial<'_>) {
         self.prepare(p, measure);
@@ -493,6 +507,7 @@ impl Hybrid {
             fem: &mut self.fem,
             v_before: &mut self.v_before,
             lagrange,
+            kick_s,
         };
         (&self.links, &self.link_force, trial)
     }
@@ -511,20 +526,6 @@ impl Hybrid {
             self.lagrange_correct(p, dt, measure);
         }
         self.last
-    }
-
-    /// Stage 2 as one call: the FE trial step, then [`Self::finish_step`].
-    pub fn step_fem(&mut self, p: &mut Particles, dt: f64, measure: bool) -> HybridSums {
-        let s = self.fe_trial().run(dt, measure);
-        self.finish_step(p, dt, s, measure)
-    }
-
-    fn fe_trial(&mut self) -> FeTrial<'_> {
-        FeTrial {
-            fem: &mut self.fem,
-            v_before: &mut self.v_before,
-            lagrange: self.method == Method::Lagrange,
-        }
     }
 
     /// Solve for the multipliers and apply v += dt λ / m (particle), v −= dt Nᵀλ / m (nodes).

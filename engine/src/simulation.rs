@@ -5,6 +5,7 @@
 //! no bonds, no contacts, no tools means none of those stages run or allocate.
 use crate::bonds::Bonds;
 use crate::contacts::Contacts;
+use crate::coupling::Hybrid;
 use crate::energy::{EnergyLedger, StageEnergy, StageFlows};
 use crate::error::EngineError;
 use crate::integrate::{integrate, IntegrateSums, Integration};
@@ -57,8 +58,11 @@ pub struct StageTimers {
     pub tools_s: f64,
     pub integrate_s: f64,
     pub monitors_s: f64,
-    /// Coupling forces and the FE step (hybrid scenes only).
+    /// The FE forces and move, run beside the DEM stages (hybrid scenes only).
     pub fem_s: f64,
+    /// The tie's serial parts: its preparation before the DEM stages and the
+    /// Lagrange correction after them (hybrid scenes only).
+    pub coupling_s: f64,
 }
 
 #[derive(Clone, Debug)]
@@ -83,7 +87,7 @@ pub struct Simulation {
     /// A virtual laboratory test's measurement, sampled by the run loop.
     pub probe: Option<crate::probe::LabProbe>,
     /// The FE subdomain and its coupling (hybrid scenes); None builds and runs none of it.
-    pub hybrid: Option<Box<crate::coupling::Hybrid>>,
+    pub hybrid: Option<Box<Hybrid>>,
     /// The Verlet lists' grid, travel since their build and rebuild count.
     pub neighbours: NeighbourState,
     chunk_sums: Vec<IntegrateSums>,
@@ -142,38 +146,56 @@ impl Simulation {
         let dt_slip = if self.step == 0 { 0.0 } else { dt };
         stages::place_ring_spheres(&mut self.particles, &self.tools);
         let external = self.has_external_loads();
-        // Hybrid: the tie reads the state at t first; the FE forces at u(t) and
-        // the FE trial move then run beside the DEM stages (disjoint state, so
-        // the result does not depend on the threads); the tie corrects both
-        // sides once the particles have moved.
-        let mut hybrid = self.hybrid.take();
-        let ((e, sums), fe_forces) = match hybrid.as_deref_mut() {
-            Some(h) => {
-                let (tie, trial) = timed(&mut timers.fem_s, || {
-                    stages::coupling_prepare(h, &self.particles, check)
-                });
-                let mut fe_s = 0.0;
-                let out = rayon::join(
-                    || self.dem_stages(timers, dt_slip, external, check, Some(tie)),
-                    || timed(&mut fe_s, || stages::fe_trial(trial, dt, check)),
-                );
-                timers.fem_s += fe_s;
-                (out.0, Some(out.1))
+        let (e, sums, fe) = match self.hybrid.take() {
+            Some(mut h) => {
+                let (e, sums, fe) = self.coupled_stages(&mut h, timers, dt_slip, external, check);
+                self.hybrid = Some(h);
+                (e, sums, Some(fe))
             }
-            None => (
-                self.dem_stages(timers, dt_slip, external, check, None),
-                None,
-            ),
+            None => {
+                let (e, sums) = self.dem_stages(timers, dt_slip, external, check, None);
+                (e, sums, None)
+            }
         };
-        self.hybrid = hybrid;
-        let fe = self.hybrid.as_mut().zip(fe_forces).map(|(h, trial)| {
-            timed(&mut timers.fem_s, || {
-                stages::fe_step(h, &mut self.particles, dt, trial, check)
-            })
-        });
         timed(&mut timers.monitors_s, || {
             self.monitors(&sums, fe, e, check)
         })
+    }
+
+    /// A hybrid step's stages. The tie reads the state at t first; at a kick
+    /// the FE forces at u(t) and the FE trial move then run beside the DEM
+    /// stages (disjoint state, so the result does not depend on the threads),
+    /// between kicks the nodes' drift runs after them; the tie corrects both
+    /// sides once the particles have moved.
+    fn coupled_stages(
+        &mut self,
+        h: &mut Hybrid,
+        timers: &mut StageTimers,
+        dt_slip: f64,
+        external: bool,
+        check: bool,
+    ) -> (StageEnergy, IntegrateSums, stages::FeStage) {
+        let dt = self.settings.dt;
+        let kick = h.fe_kick(self.step, dt);
+        let (tie, trial) = timed(&mut timers.coupling_s, || {
+            stages::coupling_prepare(h, &self.particles, kick, check)
+        });
+        let mut fe_s = 0.0;
+        let ((e, sums), fe) = match kick {
+            Some(_) => rayon::join(
+                || self.dem_stages(timers, dt_slip, external, check, Some(tie)),
+                || timed(&mut fe_s, || stages::fe_trial(trial, dt, check)),
+            ),
+            None => {
+                let dem = self.dem_stages(timers, dt_slip, external, check, Some(tie));
+                (dem, timed(&mut fe_s, || stages::fe_trial(trial, dt, check)))
+            }
+        };
+        timers.fem_s += fe_s;
+        let fe = timed(&mut timers.coupling_s, || {
+            stages::fe_step(h, &mut self.particles, dt, fe, check)
+        });
+        (e, sums, fe)
     }
 
     /// The DEM stages of a step, neighbours to integration; `tie`: a hybrid's

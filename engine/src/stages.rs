@@ -181,13 +181,15 @@ pub struct TieForces<'a> {
 /// Stage 1b (hybrid), before the DEM stages: the tie reads the state at t
 /// (penalty: forces at x(t), u(t); Lagrange: v(t − dt/2)). Returns the
 /// particles' share for [`coupling_forces`] and the FE trial step for
-/// [`fe_trial`], borrowed apart so the two can run side by side.
+/// [`fe_trial`], borrowed apart so the two can run side by side; `kick_s`:
+/// the FE step if this step starts one ([`Hybrid::fe_kick`]).
 pub fn coupling_prepare<'a>(
     h: &'a mut Hybrid,
     p: &Particles,
+    kick_s: Option<f64>,
     measure: bool,
 ) -> (TieForces<'a>, FeTrial<'a>) {
-    let (links, link_force, trial) = h.prepare_split(p, measure);
+    let (links, link_force, trial) = h.prepare_split(p, kick_s, measure);
     (TieForces { links, link_force }, trial)
 }
 
@@ -196,8 +198,9 @@ pub fn coupling_forces(tie: TieForces<'_>, p: &mut Particles) {
     add_link_forces(tie.links, tie.link_force, p);
 }
 
-/// Stage 5b (hybrid), beside stages 1–7: the FE internal forces at u(t) and
-/// the FE nodes' trial move to u(t + dt) (the strain energy at u(t) if `measure`).
+/// Stage 5b (hybrid), beside stages 1–7 at a kick: the FE internal forces at
+/// u(t) (the strain energy if `measure`), kicking the nodes over the FE step;
+/// at every step the nodes' trial move to u(t + dt).
 pub fn fe_trial(trial: FeTrial<'_>, dt: f64, measure: bool) -> FemSums {
     trial.run(dt, measure)
 }

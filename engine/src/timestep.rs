@@ -154,3 +154,68 @@ pub fn choose_time_step(b: &StepBounds, run: &RunSpec) -> Result<TimeStep, Engin
         plan: RunPlan::new(run, dt),
     })
 }
+
+/// Fraction of the FE mesh's critical step that a hybrid's automatic FE step
+/// uses. Stability alone would allow nearly 1; the limit is accuracy at the
+/// overlap, whose nodes are kicked once per FE step but tied to particles
+/// that move every particle step: the energy balance is no longer exact
+/// there, its error growing as the square of the FE step (`tests/coupling.rs`,
+/// a pulse of 20 elements: 5e-4–8e-4 of its energy at about 0.5 of the
+/// critical step, 2e-3 at 0.75, 3.6e-3 at 0.95, while the pulse is past the
+/// overlap; ~1e-7 once it has come back).
+pub const FE_STEP_FRACTION: f64 = 0.5;
+
+/// Particle steps per FE step of a hybrid (multi-rate): `asked` (refused
+/// beyond the mesh's critical step), or the largest n with
+/// n dt ≤ [`FE_STEP_FRACTION`] × the mesh's critical step.
+pub fn fe_substeps(asked: Option<u32>, dt: f64, fe_critical_s: f64) -> Result<u32, EngineError> {
+    match asked {
+        Some(n) if f64::from(n) * dt > fe_critical_s => Err(EngineError::invalid(
+            "scene.hybrid.fe_substeps",
+            format!(
+                "{n} × the time step {dt:.4e} s exceeds the FE mesh's critical step {fe_critical_s:.4e} s (at most {})",
+                (fe_critical_s / dt).floor().max(1.0)
+            ),
+        )),
+        Some(n) => Ok(n),
+        None => Ok((FE_STEP_FRACTION * fe_critical_s / dt).floor().clamp(1.0, 1000.0) as u32),
+    }
+}
+
+/// The energy check interval of a multi-rate hybrid: `interval` rounded up to
+/// a multiple of the FE step, so that every check is at a kick, where the
+/// FE's kinetic energy ½ m v(t − Δt/2)·v(t + Δt/2) closes the balance.
+pub fn check_interval(interval: u64, fe_substeps: u32) -> u64 {
+    interval.max(1).div_ceil(u64::from(fe_substeps)) * u64::from(fe_substeps)
+}
+
+#[cfg(test)]
+mod fe_step_tests {
+    use super::*;
+
+    #[test]
+    fn the_automatic_fe_step_is_half_the_mesh_bound() {
+        assert_eq!(fe_substeps(None, 1.0, 6.31).unwrap(), 3);
+        assert_eq!(fe_substeps(None, 1.0, 10.0).unwrap(), 5);
+        // A mesh whose own step is shorter: the FE steps with the particles.
+        assert_eq!(fe_substeps(None, 1.0, 0.7).unwrap(), 1);
+        assert_eq!(check_interval(100, 3), 102);
+        assert_eq!(check_interval(100, 5), 100);
+        assert_eq!(check_interval(100, 1), 100);
+    }
+
+    #[test]
+    fn an_asked_fe_step_beyond_the_mesh_bound_is_refused_naming_the_field() {
+        assert_eq!(fe_substeps(Some(6), 1.0, 6.31).unwrap(), 6);
+        match fe_substeps(Some(7), 1.0, 6.31).unwrap_err() {
+            EngineError::Invalid { field, reason } => {
+                assert_eq!(field, "scene.hybrid.fe_substeps");
+                assert!(
+                    reason.contains("exceeds the FE mesh's critical step"),
+                    "{reason}"
+                );
+            }
+            e => panic!("{e:?}"),
+        }
+    }
+}

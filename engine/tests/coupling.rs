@@ -12,7 +12,7 @@ use rockcut_engine::coupling::{apply_weights, Hybrid, Method, Overlap};
 use rockcut_engine::fem::{Elastic, FemModel, TetMesh};
 use rockcut_engine::particles::{Particles, Vec3};
 use rockcut_engine::simulation::{Settings, Simulation};
-use rockcut_engine::timestep::critical_step;
+use rockcut_engine::timestep::{check_interval, critical_step, fe_substeps};
 
 const H: f64 = 0.005;
 const E: f64 = 50e9;
@@ -108,9 +108,11 @@ fn coupled_bar(n_fe: usize, n_o: usize, n_dem: usize, e_dem: f64, method: Method
 
 /// Right-going cos² displacement pulse of width `w` centred at `x0` in the FE part.
 fn launch(bar: &mut Bar, x0: f64, w: f64, amp: f64) {
-    let dt = bar.sim.settings.dt;
     let c = bar.c;
-    let fem = &mut bar.sim.hybrid.as_mut().unwrap().fem;
+    let h = bar.sim.hybrid.as_mut().unwrap();
+    // The FE's velocities live at its own half steps.
+    let dt = bar.sim.settings.dt * f64::from(h.fe_substeps);
+    let fem = &mut h.fem;
     let g = |x: f64| {
         let s = (x - x0) / w;
         if s.abs() < 0.5 {
@@ -165,12 +167,45 @@ fn run_until(bar: &mut Bar, t_end: f64, gap: &mut f64) {
     }
 }
 
+/// The particles step at dt / `div`, the FE side every `n` of their steps.
+fn subcycle(bar: &mut Bar, div: u32, n: u32) {
+    bar.sim.settings.dt /= f64::from(div);
+    bar.sim.hybrid.as_mut().unwrap().fe_substeps = n;
+}
+
+/// The chain `s` times stiffer and lighter: the same impedance (no reflection
+/// from the materials), waves `s` times faster, a particle step `s` times
+/// shorter; dt becomes 0.9 of the particles' bound and the FE side takes the
+/// step `timestep::fe_substeps` chooses.
+fn stiff_chain(bar: &mut Bar, s: f64) -> u32 {
+    let sim = &mut bar.sim;
+    let p = &mut sim.particles;
+    for i in 0..p.len() {
+        p.mass[i] /= s;
+        p.inv_mass[i] *= s;
+        p.inv_inertia[i] *= s;
+    }
+    let b = sim.bonds.as_mut().unwrap();
+    for q in &mut b.params {
+        q.kn *= s;
+        q.kt *= s;
+    }
+    let dem = critical_step(&sim.particles, sim.bonds.as_ref(), None, &[]);
+    let h = sim.hybrid.as_mut().unwrap();
+    sim.settings.dt = 0.9 * h.critical_step(&sim.particles, dem.dt_s);
+    let (dt, fe) = (sim.settings.dt, h.fem.critical_step());
+    h.fe_substeps = fe_substeps(None, dt, fe).unwrap();
+    sim.settings.energy_interval = check_interval(sim.settings.energy_interval, h.fe_substeps);
+    h.fe_substeps
+}
+
 /// Reflected fraction at the first crossing (FEM → DEM), fraction lost after the
 /// round trip (DEM free end, back into FEM), and max |χ| / amplitude.
-fn crossing(method: Method, width_cells: usize) -> (f64, f64, f64) {
+fn crossing(method: Method, width_cells: usize, div: u32, n: u32) -> (f64, f64, f64) {
     let (n_fe, n_o) = (4 * width_cells, 4);
     let n_dem = 3 * width_cells;
     let mut bar = coupled_bar(n_fe, n_o, n_dem, E, method);
+    subcycle(&mut bar, div, n);
     let w = width_cells as f64 * H;
     let amp = 1e-6;
     let x0 = bar.l_f - bar.l_o - 1.5 * w;
@@ -196,11 +231,35 @@ fn crossing(method: Method, width_cells: usize) -> (f64, f64, f64) {
 #[test]
 fn lagrange_coupling_transmits_long_waves() {
     for cells in [10, 20, 40] {
-        let (r, lost, gap) = crossing(Method::Lagrange, cells);
+        let (r, lost, gap) = crossing(Method::Lagrange, cells, 1, 1);
         println!("lagrange, wavelength {cells} h: reflected {r:.3e}, lost after the round trip {lost:.3e}, max |χ|/amplitude {gap:.2e}");
         assert!(r < 0.02, "reflected energy {r} for {cells} h");
         assert!(lost.abs() < 0.02, "round-trip loss {lost} for {cells} h");
         // χ stays at round-off: the multipliers are solved directly (factorised).
+        assert!(gap < 1e-8, "constraint error {gap}");
+    }
+}
+
+/// Multi-rate at the automatic rule's FE step (0.45 of the mesh's critical
+/// step, 5 particle steps): the waves cross the overlap and come back with
+/// reflection and loss within 0.3 % of the energy of single-rate runs at the
+/// same particle step (whose loss is the chain's own dispersion), and the
+/// velocity tie holds at every particle step.
+#[test]
+fn multirate_lagrange_coupling_transmits_long_waves() {
+    for cells in [10, 20, 40] {
+        let (r1, lost1, _) = crossing(Method::Lagrange, cells, 10, 1);
+        let (r, lost, gap) = crossing(Method::Lagrange, cells, 10, 5);
+        println!("lagrange, wavelength {cells} h, particle step 0.09 of the critical: single-rate reflected {r1:.3e}, lost {lost1:.3e}; 5 particle steps per FE step reflected {r:.3e}, lost {lost:.3e}, max |χ|/amplitude {gap:.2e}");
+        assert!(r < 0.02, "reflected energy {r} for {cells} h");
+        assert!(
+            (r - r1).abs() < 3e-3,
+            "reflected {r} against {r1} single-rate"
+        );
+        assert!(
+            (lost - lost1).abs() < 3e-3,
+            "lost {lost} against {lost1} single-rate"
+        );
         assert!(gap < 1e-8, "constraint error {gap}");
     }
 }
@@ -218,7 +277,7 @@ fn penalty_table_reflection_and_constraint_error_against_k() {
         .settings
         .dt;
     for f in [0.01, 0.1, 1.0, 10.0, 100.0] {
-        let (r, lost, gap) = crossing(Method::Penalty { stiffness_n_m: f }, 20);
+        let (r, lost, gap) = crossing(Method::Penalty { stiffness_n_m: f }, 20, 1, 1);
         let dt = coupled_bar(80, 4, 60, E, Method::Penalty { stiffness_n_m: f })
             .sim
             .settings
@@ -322,18 +381,56 @@ fn coupled_energy_is_conserved_by_the_ledger() {
     }
 }
 
+/// Multi-rate with a chain whose own step is a sixth of the FE's: the FE side
+/// takes the automatic step (2–3 particle steps, under half the mesh's
+/// critical step) and the ledger closes to 1e-3 of the pulse energy,
+/// undamped, for both ties, as single-rate does. (Its error is no longer at
+/// round-off: the kicked overlap nodes' energy is measured to O(Δt²) while
+/// the wave crosses the overlap, and returns to ~1e-6 once it has left.)
+#[test]
+fn multirate_coupled_energy_is_conserved_by_the_ledger() {
+    for method in [
+        Method::Penalty { stiffness_n_m: 1.0 },
+        Method::Penalty {
+            stiffness_n_m: 10.0,
+        },
+        Method::Lagrange,
+    ] {
+        let mut bar = coupled_bar(80, 4, 60, E, method);
+        let n = stiff_chain(&mut bar, 6.0);
+        assert!(n >= 2, "{method:?}: {n} particle steps per FE step");
+        bar.sim.settings.energy_error_limit = 1e-3;
+        let x0 = bar.l_f - bar.l_o - 0.15;
+        launch(&mut bar, x0, 0.1, 1e-6);
+        let (t, mut gap) = (0.6 / bar.c, 0.0);
+        run_until(&mut bar, t, &mut gap);
+        let err = bar.sim.energy.worst_error;
+        println!("{method:?}, {n} particle steps per FE step: worst energy balance error {err:.3e}, at the end {:.3e}", bar.sim.energy.last.error);
+        assert!(err < 1e-3, "energy error {err}");
+        assert!(bar.sim.energy.fem_kinetic_j > 0.0 || bar.sim.energy.fem_strain_j > 0.0);
+    }
+}
+
 /// A hybrid state restored onto a fresh build continues bit-identically (both
-/// ties; the Lagrange multipliers' warm start is part of the state).
+/// ties, and multi-rate restored between two kicks; the Lagrange multipliers'
+/// warm start is part of the state).
 #[test]
 fn hybrid_checkpoint_restores_bit_identically() {
-    for method in [Method::Penalty { stiffness_n_m: 1.0 }, Method::Lagrange] {
+    let lagrange_multirate = (Method::Lagrange, 5);
+    for (method, n) in [
+        (Method::Penalty { stiffness_n_m: 1.0 }, 1),
+        (Method::Lagrange, 1),
+        lagrange_multirate,
+    ] {
         let make = || {
             let mut b = coupled_bar(60, 4, 40, E, method);
+            subcycle(&mut b, n, n);
             launch(&mut b, 0.2, 0.1, 1e-6);
             b
         };
         let mut a = make();
-        for _ in 0..300 {
+        // 301: mid-way through an FE step when it is 5 particle steps long.
+        for _ in 0..301 {
             a.sim.step().unwrap();
         }
         let cp = a.sim.checkpoint();

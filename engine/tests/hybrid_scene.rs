@@ -283,14 +283,14 @@ fn bench_scenarios() {
             );
         }
         println!(
-            "{f}: {} particles, {} FE nodes, {} elements, dt {:.3e} s, build {build_s:.1} s, {steps} steps {run_s:.2} s ({:.1} µs/step, {:.2} s per simulated ms); bonds {:.2} contacts {:.2} tools {:.2} integrate {:.2} neighbours {:.2} fem {:.2} s",
+            "{f}: {} particles, {} FE nodes, {} elements, dt {:.3e} s, build {build_s:.1} s, {steps} steps {run_s:.2} s ({:.1} µs/step, {:.2} s per simulated ms); bonds {:.2} contacts {:.2} tools {:.2} integrate {:.2} neighbours {:.2} fem {:.2} coupling {:.2} s",
             b.sim.particles.len(),
             b.sim.hybrid.as_ref().map_or(0, |h| h.fem.nodes()),
             b.sim.hybrid.as_ref().map_or(0, |h| h.fem.tets.len()),
             b.sim.settings.dt,
             run_s / steps as f64 * 1e6,
             run_s / (steps as f64 * b.sim.settings.dt) * 1e-3,
-            t.bonds_s, t.contacts_s, t.tools_s, t.integrate_s, t.neighbours_s, t.fem_s
+            t.bonds_s, t.contacts_s, t.tools_s, t.integrate_s, t.neighbours_s, t.fem_s, t.coupling_s
         );
     }
 }

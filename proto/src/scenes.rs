@@ -235,6 +235,13 @@ pub struct HybridSpec {
     /// Co-rotational elements (large rotations) instead of small strain.
     #[serde(default)]
     pub corotational: bool,
+    /// Particle time steps per FE time step (multi-rate: the elements take
+    /// their own, longer step; 1: they step with the particles). At most the
+    /// mesh's critical step; the energy check interval is rounded up to a
+    /// multiple of it. Default (null): the largest count within half the
+    /// mesh's critical step.
+    #[serde(default)]
+    pub fe_substeps: Option<u32>,
 }
 
 /// Linear cutting test: a disc cutter rolls along x over a block, penetration p.

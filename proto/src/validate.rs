@@ -650,6 +650,14 @@ fn hybrid_ok(
         ));
     }
     in_range(&format!("{q}.penalty_factor"), h.penalty_factor, 1e-6, 1e6)?;
+    if let Some(n) = h.fe_substeps {
+        if !(1..=1000).contains(&n) {
+            return Err(FieldError::new(
+                format!("{q}.fe_substeps"),
+                format!("must be 1 … 1000 particle steps per FE step, got {n}"),
+            ));
+        }
+    }
     match &h.dem_box {
         Some(b) => boxed(&format!("{q}.dem_box"), &b.min_m, &b.max_m),
         None => {

@@ -295,7 +295,9 @@ pub fn bytes_per_particle_step(particles: usize, bonds: usize, contacts: usize) 
     per_particle as f64 + pairs / particles as f64
 }
 
-/// Wall time per stage of the step, s (`fem`: coupling and FE, hybrid scenes only).
+/// Wall time per stage of the step, s (hybrid scenes only: `fem`, the FE
+/// forces and move, which run beside the DEM stages; `coupling`, the tie's
+/// serial parts before and after them).
 fn stage_seconds(t: &rockcut_engine::simulation::StageTimers) -> serde_json::Value {
     serde_json::json!({
         "neighbours": t.neighbours_s,
@@ -305,6 +307,7 @@ fn stage_seconds(t: &rockcut_engine::simulation::StageTimers) -> serde_json::Val
         "integrate": t.integrate_s,
         "monitors": t.monitors_s,
         "fem": t.fem_s,
+        "coupling": t.coupling_s,
     })
 }
 
@@ -354,6 +357,7 @@ pub fn scene(
             "scenario": scenario.scene.kind(),
             "particles": n,
             "bonds": sim.bonds.as_ref().map_or(0, |b| b.len()),
+            "scene_outputs": sim.scene_outputs,
             "skipped_steps": step0,
             "steps": sim.step - step0,
             "threads": threads,

@@ -1,7 +1,10 @@
 //! `FemModel`: explicit linear-elastic finite elements on a [`TetMesh`].
 //!
 //! Lumped mass, central differences in the DEM's leapfrog convention —
-//! v(t+dt/2) = v(t−dt/2) + dt f(t)/m, u(t+dt) = u(t) + dt v(t+dt/2) — with fixed
+//! v(t+dt/2) = v(t−dt/2) + dt f(t)/m, u(t+dt) = u(t) + dt v(t+dt/2) — or, in a
+//! hybrid scene, multi-rate: the model's own forces act as a kick every FE step
+//! Δt = n dt, the coupling's (`ext`) every dt, and the nodes drift every dt
+//! (the impulse form of leapfrog, exactly leapfrog at Δt where no `ext` acts) — with fixed
 //! and prescribed-velocity components, constant tractions lumped to nodes, and
 //! Lysmer–Kuhlemeyer dashpots (ρ c_p A normal, ρ c_s A tangential per face,
 //! lumped A/3 to each node) that let waves leave the model.
@@ -62,7 +65,8 @@ pub struct FemModel {
     pub loads: Vec<Vec3>,
     /// Dashpot matrix of each node, N·s/m (empty: no absorbing boundary).
     pub damp: Vec<Matrix3<f64>>,
-    /// Total force on each node in the last step (internal + loads + ext + dashpot), N.
+    /// The model's own force on each node at the last kick (internal + loads +
+    /// dashpot; not `ext`), N.
     pub force: Vec<Vec3>,
     elem_f: Vec<[Vec3; 4]>,
     elem_e: Vec<f64>,
@@ -316,7 +320,8 @@ impl FemModel {
         self.element_forces(true)
     }
 
-    /// Total internal + load + external + dashpot force on every node at u(t) and
+    /// The model's own force (internal + load + dashpot; the coupling's `ext`
+    /// is added by [`advance`](Self::advance)) on every node at u(t) and
     /// v(t−dt/2), without moving anything. Dashpot forces use v(t−dt/2). Returns
     /// the strain energy at u(t) if `measure` (else 0), J.
     pub fn compute_forces(&mut self, measure: bool) -> f64 {
@@ -325,9 +330,9 @@ impl FemModel {
         }
         let strain = self.element_forces(measure);
         let (elem_f, slots, start) = (&self.elem_f, &self.slots, &self.slot_start);
-        let (loads, ext, damp, v) = (&self.loads, &self.ext, &self.damp, &self.v);
+        let (loads, damp, v) = (&self.loads, &self.damp, &self.v);
         self.force.par_iter_mut().enumerate().for_each(|(a, f)| {
-            let mut s = loads[a] + ext[a];
+            let mut s = loads[a];
             for &slot in &slots[start[a] as usize..start[a + 1] as usize] {
                 s += elem_f[(slot >> 2) as usize][(slot & 3) as usize];
             }
@@ -346,7 +351,7 @@ impl FemModel {
         let Some(k) = &self.stiffness else {
             return 0.0;
         };
-        let (loads, ext, damp, v, u) = (&self.loads, &self.ext, &self.damp, &self.v, &self.u);
+        let (loads, damp, v, u) = (&self.loads, &self.damp, &self.v, &self.u);
         self.force
             .par_chunks_mut(CHUNK)
             .zip(self.node_e.par_chunks_mut(CHUNK))
@@ -355,7 +360,7 @@ impl FemModel {
                 for (i, (f, e)) in fs.iter_mut().zip(es.iter_mut()).enumerate() {
                     let a = c * CHUNK + i;
                     let ku = k.row_times(a, u);
-                    let mut s = loads[a] + ext[a] - ku;
+                    let mut s = loads[a] - ku;
                     if !damp.is_empty() {
                         s -= damp[a] * v[a];
                     }
@@ -372,35 +377,25 @@ impl FemModel {
         }
     }
 
-    /// Move with the forces of [`compute_forces`](Self::compute_forces):
-    /// v(t+dt/2) = v(t−dt/2) + dt f/m on free components, u += dt v.
-    pub fn advance(&mut self, dt: f64, measure: bool) -> FemSums {
+    /// One step dt. At a kick (`kick_s` = the FE step Δt, [`compute_forces`]
+    /// just called) the model's own forces act over Δt; `ext` acts over dt at
+    /// every step; then u += dt v. With Δt = dt at every step this is plain
+    /// leapfrog: v(t+dt/2) = v(t−dt/2) + dt f/m on free components, u += dt v.
+    /// The energy flows (dashpots, supports, tractions) are booked at the kick
+    /// for the whole Δt, and the kinetic energy ½ m v(t−dt/2)·v(t+dt/2) is the
+    /// one that closes the balance at a kick.
+    ///
+    /// [`compute_forces`]: Self::compute_forces
+    pub fn advance(&mut self, dt: f64, kick_s: Option<f64>, measure: bool) -> FemSums {
         let mut s = FemSums::default();
         for a in 0..self.nodes() {
-            let f = self.force[a];
             let v0 = self.v[a];
-            let fd = if self.damp.is_empty() {
-                Vec3::zeros()
-            } else {
-                -(self.damp[a] * v0)
+            let v1 = match kick_s {
+                Some(big) => self.kicked_velocity(a, dt, big, &mut s),
+                None => self.coupled_velocity(a, dt),
             };
-            let mut v1 = v0;
-            let m = self.mass[a];
-            for k in 0..3 {
-                if self.prescribed[a][k] {
-                    // The support takes every load on this component; the elements
-                    // receive the work −f_int,k v_k dt from it.
-                    let f_int = f[k] - self.loads[a][k] - self.ext[a][k] - fd[k];
-                    s.boundary_work_j -= f_int * v0[k] * dt;
-                } else {
-                    v1[k] = v0[k] + dt * f[k] / m;
-                    let vm = 0.5 * (v0[k] + v1[k]);
-                    s.damping_j -= fd[k] * vm * dt;
-                    s.boundary_work_j += self.loads[a][k] * vm * dt;
-                }
-            }
             if measure {
-                s.kinetic_j += 0.5 * m * v0.dot(&v1);
+                s.kinetic_j += 0.5 * self.mass[a] * v0.dot(&v1);
             }
             self.v[a] = v1;
             self.u[a] += v1 * dt;
@@ -414,10 +409,47 @@ impl FemModel {
         s
     }
 
+    /// Node `a`'s velocity after a kick of the model's forces over `big` and
+    /// `ext` over `dt`, booking the flows of the kick into `s`.
+    fn kicked_velocity(&self, a: usize, dt: f64, big: f64, s: &mut FemSums) -> Vec3 {
+        let (f, e, v0, m) = (self.force[a], self.ext[a], self.v[a], self.mass[a]);
+        let fd = if self.damp.is_empty() {
+            Vec3::zeros()
+        } else {
+            -(self.damp[a] * v0)
+        };
+        let mut v1 = v0;
+        for k in 0..3 {
+            if self.prescribed[a][k] {
+                // The support takes every load on this component; the elements
+                // receive the work −f_int,k v_k Δt from it.
+                let f_int = f[k] - self.loads[a][k] - fd[k];
+                s.boundary_work_j -= f_int * v0[k] * big;
+            } else {
+                v1[k] = v0[k] + (big * f[k] + dt * e[k]) / m;
+                let vm = 0.5 * (v0[k] + v1[k]);
+                s.damping_j -= fd[k] * vm * big;
+                s.boundary_work_j += self.loads[a][k] * vm * big;
+            }
+        }
+        v1
+    }
+
+    /// Node `a`'s velocity after `ext` over `dt` alone (a step between kicks).
+    fn coupled_velocity(&self, a: usize, dt: f64) -> Vec3 {
+        let (e, mut v) = (self.ext[a], self.v[a]);
+        for k in 0..3 {
+            if !self.prescribed[a][k] {
+                v[k] += dt * e[k] / self.mass[a];
+            }
+        }
+        v
+    }
+
     /// One full step on its own (no coupling): forces at t, then move.
     pub fn step(&mut self, dt: f64, measure: bool) -> FemSums {
         let strain = self.compute_forces(measure);
-        let mut s = self.advance(dt, measure);
+        let mut s = self.advance(dt, Some(dt), measure);
         s.strain_j = strain;
         s
     }

@@ -283,8 +283,9 @@ fn attach(
         Method::Lagrange => unweighted,
         Method::Penalty { .. } => dem_step(sim),
     };
-    let hybrid = Hybrid::new(fem, &sim.particles, overlap, method)
+    let mut hybrid = Hybrid::new(fem, &sim.particles, overlap, method)
         .map_err(|e| EngineError::invalid("scene.hybrid", e))?;
+    hybrid.fe_substeps_asked = p.h.fe_substeps;
     // The FE and coupling bound; dt follows in the build's one decision.
     built.bounds.coupled_s = Some(hybrid.critical_step(&sim.particles, dem.dt_s));
     let out = &mut sim.scene_outputs;

@@ -17,7 +17,10 @@ use serde::{Deserialize, Serialize};
 
 /// Bonds are processed in chunks of this size. Fixed (not thread-dependent) so
 /// per-chunk partial sums are added in the same order on any thread count.
-pub const CHUNK: usize = 2048;
+/// Small enough that a small scene's few thousand bonds split evenly over two
+/// threads (2,048 gave the hybrid pick's 5,748 bonds three chunks, 2 : 1);
+/// only the ledger's energy sums depend on it, never a force.
+pub const CHUNK: usize = 512;
 
 /// Static per-bond constants (SI): stiffnesses N/m, strengths N, d0 m.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

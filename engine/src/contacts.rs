@@ -10,7 +10,9 @@ use crate::materials::PairLaws;
 use crate::particles::{Particles, Vec3};
 use rayon::prelude::*;
 
-pub const CHUNK: usize = 2048;
+/// Contacts are processed in chunks of this size (fixed, as the bonds'
+/// [`crate::bonds::CHUNK`], and small for the same reason).
+pub const CHUNK: usize = 512;
 
 #[derive(Clone, Copy, Debug, Default)]
 pub struct ContactChunkSums {

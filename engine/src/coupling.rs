@@ -125,13 +125,13 @@ pub struct Hybrid {
     /// Particle steps per FE step (multi-rate; 1: the FE steps with the
     /// particles), set with the time step ([`crate::timestep::fe_substeps`]).
     pub fe_substeps: u32,
-    /// The scenario's `fe_substeps` (None: the longest stable FE step).
+    /// The scenario's `fe_substeps` (None: the automatic FE step).
     pub fe_substeps_asked: Option<u32>,
 }
 
-/// The FE side's trial step: it needs no particle (at a kick, forces at u(t)
-/// with [`Hybrid::prepare`]'s `ext`; then the move of the FE nodes), so it may
-/// run beside the DEM stages.
+/// The FE side's trial step: it needs no particle (at a kick, the FE forces at
+/// u(t); at every step [`Hybrid::prepare`]'s `ext` and the move of the FE
+/// nodes), so it may run beside the DEM stages.
 pub struct FeTrial<'a> {
     pub fem: &'a mut FemModel,
     /// FE node velocities before the move (Lagrange, measured steps).

@@ -264,6 +264,8 @@ impl Simulation {
                 o
             },
             lab_test: self.probe.as_ref().map(|p| p.result()),
+            // Known only to the caller that chose the threads.
+            stepping_threads: 0,
         }
     }
 

@@ -178,7 +178,8 @@ pub fn fe_substeps(asked: Option<u32>, dt: f64, fe_critical_s: f64) -> Result<u3
             ),
         )),
         Some(n) => Ok(n),
-        None => Ok((FE_STEP_FRACTION * fe_critical_s / dt).floor().clamp(1.0, 1000.0) as u32),
+        // A NaN ratio casts to 0: at least 1 (the FE steps with the particles).
+        None => Ok(((FE_STEP_FRACTION * fe_critical_s / dt).floor().clamp(1.0, 1000.0) as u32).max(1)),
     }
 }
 
@@ -186,7 +187,8 @@ pub fn fe_substeps(asked: Option<u32>, dt: f64, fe_critical_s: f64) -> Result<u3
 /// a multiple of the FE step, so that every check is at a kick, where the
 /// FE's kinetic energy ½ m v(t − Δt/2)·v(t + Δt/2) closes the balance.
 pub fn check_interval(interval: u64, fe_substeps: u32) -> u64 {
-    interval.max(1).div_ceil(u64::from(fe_substeps)) * u64::from(fe_substeps)
+    let n = u64::from(fe_substeps.max(1));
+    interval.max(1).div_ceil(n) * n
 }
 
 #[cfg(test)]
@@ -202,6 +204,7 @@ mod fe_step_tests {
         assert_eq!(check_interval(100, 3), 102);
         assert_eq!(check_interval(100, 5), 100);
         assert_eq!(check_interval(100, 1), 100);
+        assert_eq!(fe_substeps(None, 1.0, f64::NAN).unwrap(), 1);
     }
 
     #[test]

@@ -564,6 +564,10 @@ fn run_in_pool(
         fenced_out: false,
     };
     let threads = crate::thread_probe::stepping_threads(cfg.threads, &sim);
+    tracing::info!(
+        "stepping on {threads} of {} thread(s) (start-up probe)",
+        cfg.threads.max(1)
+    );
     let end = if threads < cfg.threads.max(1) {
         match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
             Ok(pool) => pool.install(|| sim.run(&built.plan, &mut rec)),
@@ -573,7 +577,7 @@ fn run_in_pool(
         sim.run(&built.plan, &mut rec)
     };
     rec.flush_pending(sim.step);
-    finish_run(rec, &sim, end, scenario, kind)
+    finish_run(rec, &sim, (end, threads), scenario, kind)
 }
 
 /// The scene built and checked against this server's limits, or the outcome
@@ -681,13 +685,15 @@ fn open_outputs(
 /// After the last step: the histories flushed and synced, then the final
 /// files (maps, breaks, result, the sealed MCAP) written and the checkpoint
 /// removed, each step only while this node still holds the job.
+/// `run`: how the stepping ended, and on how many threads it ran.
 fn finish_run(
     mut rec: Recorder,
     sim: &Simulation,
-    end: Result<RunEnd, rockcut_engine::EngineError>,
+    run: (Result<RunEnd, rockcut_engine::EngineError>, usize),
     scenario: &Scenario,
     kind: &str,
 ) -> Result<Outcome, Error> {
+    let (end, threads) = run;
     let files = rec.files;
     if let Some(e) = rec.err.take() {
         return Err(e);
@@ -743,7 +749,8 @@ fn finish_run(
         Ok(end) => end,
     };
     at(&files.mcap_partial(), mcap.sync())?;
-    let summary = sim.summary(kind, wall);
+    let mut summary = sim.summary(kind, wall);
+    summary.stepping_threads = threads;
     at(&files.dir, crate::maps::write(sim, scenario, &files.dir))?;
     let breaks = files.breaks_csv();
     at(

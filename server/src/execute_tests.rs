@@ -119,6 +119,10 @@ fn reference(dir: &std::path::Path) -> (Vec<u8>, usize, u64) {
     else {
         panic!("the reference run succeeds")
     };
+    assert!(
+        s.stepping_threads >= 1,
+        "the result records the threads it stepped on"
+    );
     let csv = std::fs::read(files.forces_csv()).unwrap();
     (csv, particle_snapshots(&files), s.steps)
 }

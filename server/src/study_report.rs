@@ -143,9 +143,32 @@ pub(crate) fn report(
         }
         write_family(&mut md, &mut front, &groups, fam, seeds);
     }
+    write_walls(&mut md, &groups);
     plot_front(&front, &out.join("front.png"))?;
     write_front_section(&mut md, &front);
     Ok(md)
+}
+
+/// Each variant's wall time per seed, with the threads each run stepped on
+/// (the start-up probe may take one of those asked): speed comparisons are
+/// per seed pair, on the threads actually used.
+fn write_walls(md: &mut String, groups: &[Group]) {
+    let _ = writeln!(
+        md,
+        "## Wall times per seed\n\n| variant | wall (s) per seed (threads stepped on) |\n|---|---|"
+    );
+    for g in groups {
+        let walls: Vec<String> = g
+            .runs
+            .iter()
+            .map(|s| match s.stepping_threads {
+                0 => format!("{:.1}", s.wall_time_s),
+                t => format!("{:.1} ({t})", s.wall_time_s),
+            })
+            .collect();
+        let _ = writeln!(md, "| {} | {} |", g.variant.label, walls.join(" / "));
+    }
+    let _ = writeln!(md);
 }
 
 /// The report's title, the command that made it (with the thread count its
@@ -375,6 +398,34 @@ mod tests {
         write_header(&mut md, scenario, &[], (4, 2), out);
         assert!(
             md.contains("`rockcut-server study s.json --vary  --seeds 4 --threads 2 --out OUT`"),
+            "{md}"
+        );
+    }
+
+    /// Each run's wall time and the threads it stepped on, in seed order.
+    #[test]
+    fn the_wall_times_are_listed_per_seed_with_their_threads() {
+        let variant = Variant {
+            family: "model",
+            name: "model-hybrid".into(),
+            level: 1.0,
+            label: "hybrid".into(),
+            scenario: serde_json::Value::Null,
+        };
+        let runs =
+            [(30.25, 2), (41.0, 1), (12.5, 0)].map(|(wall_time_s, stepping_threads)| RunSummary {
+                wall_time_s,
+                stepping_threads,
+                ..RunSummary::default()
+            });
+        let group = Group {
+            variant: &variant,
+            runs: runs.iter().collect(),
+        };
+        let mut md = String::new();
+        write_walls(&mut md, &[group]);
+        assert!(
+            md.contains("| hybrid | 30.2 (2) / 41.0 (1) / 12.5 |"),
             "{md}"
         );
     }

@@ -382,8 +382,8 @@ impl FemModel {
     /// every step; then u += dt v. With Δt = dt at every step this is plain
     /// leapfrog: v(t+dt/2) = v(t−dt/2) + dt f/m on free components, u += dt v.
     /// The energy flows (dashpots, supports, tractions) are booked at the kick
-    /// for the whole Δt, and the kinetic energy ½ m v(t−dt/2)·v(t+dt/2) is the
-    /// one that closes the balance at a kick.
+    /// for the whole Δt; the kinetic energy ½ m v_before·v_after measured at a
+    /// kick is the one that closes leapfrog's balance.
     ///
     /// [`compute_forces`]: Self::compute_forces
     pub fn advance(&mut self, dt: f64, kick_s: Option<f64>, measure: bool) -> FemSums {

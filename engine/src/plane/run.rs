@@ -117,6 +117,8 @@ impl PlaneSimulation {
             damaged_volume_m3: self.damaged_volume_m3(),
             scene_outputs,
             lab_test: None,
+            // Known only to the caller that chose the threads.
+            stepping_threads: 0,
         }
     }
 

@@ -161,7 +161,7 @@ pub fn choose_time_step(b: &StepBounds, run: &RunSpec) -> Result<TimeStep, Engin
 /// that move every particle step: the energy balance is no longer exact
 /// there, its error growing as the square of the FE step (`tests/coupling.rs`,
 /// a pulse of 20 elements: 5e-4–8e-4 of its energy at about 0.5 of the
-/// critical step, 2e-3 at 0.75, 3.6e-3 at 0.95, while the pulse is past the
+/// critical step, 2e-3 at 0.75, 3.6e-3 at 0.93–1.0, while the pulse is past the
 /// overlap; ~1e-7 once it has come back).
 pub const FE_STEP_FRACTION: f64 = 0.5;
 

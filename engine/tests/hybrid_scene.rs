@@ -64,6 +64,21 @@ fn hybrid_validation_names_the_field() {
     assert_eq!(err.field, "scene.hybrid.overlap_m", "{err:?}");
     let err = tiny_pick("dem", Some(zone())).validate().unwrap_err();
     assert_eq!(err.field, "scene.hybrid", "{err:?}");
+    // FE steps: 0 is refused by validation, one beyond the mesh's critical
+    // step when the scene is built (its particle step is known then).
+    let mut h = zone();
+    h["fe_substeps"] = serde_json::json!(0);
+    let err = tiny_pick("hybrid", Some(h)).validate().unwrap_err();
+    assert_eq!(err.field, "scene.hybrid.fe_substeps", "{err:?}");
+    let mut h = zone();
+    h["fe_substeps"] = serde_json::json!(1000);
+    match rockcut_engine::build(&tiny_pick("hybrid", Some(h))) {
+        Err(rockcut_engine::EngineError::Invalid { field, .. }) => {
+            assert_eq!(field, "scene.hybrid.fe_substeps")
+        }
+        Err(e) => panic!("{e}"),
+        Ok(_) => panic!("an FE step of 1000 particle steps was accepted"),
+    }
 }
 
 /// The tool-path zone ends one half-width past the pick's end point (snapped

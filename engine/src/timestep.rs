@@ -178,8 +178,11 @@ pub fn fe_substeps(asked: Option<u32>, dt: f64, fe_critical_s: f64) -> Result<u3
             ),
         )),
         Some(n) => Ok(n),
-        // A NaN ratio casts to 0: at least 1 (the FE steps with the particles).
-        None => Ok(((FE_STEP_FRACTION * fe_critical_s / dt).floor().clamp(1.0, 1000.0) as u32).max(1)),
+        None => {
+            let n = (FE_STEP_FRACTION * fe_critical_s / dt).floor();
+            // Below 1 (or NaN): the FE steps with the particles.
+            Ok(if n >= 1.0 { n.min(1000.0) as u32 } else { 1 })
+        }
     }
 }
 

@@ -49,13 +49,7 @@ fn hybrid_validation_names_the_field() {
     // A zone narrower than the pick's footprint is refused when the scene is built.
     let mut h = zone();
     h["dem_half_width_m"] = serde_json::json!(0.004);
-    match rockcut_engine::build(&tiny_pick("hybrid", Some(h))) {
-        Err(rockcut_engine::EngineError::Invalid { field, .. }) => {
-            assert_eq!(field, "scene.hybrid.dem_half_width_m")
-        }
-        Err(e) => panic!("{e}"),
-        Ok(_) => panic!("a zone narrower than the pick was accepted"),
-    }
+    assert_eq!(build_refusal(h), "scene.hybrid.dem_half_width_m");
     let err = tiny_pick("hybrid", None).validate().unwrap_err();
     assert_eq!(err.field, "scene.hybrid", "{err:?}");
     let mut h = zone();
@@ -72,12 +66,15 @@ fn hybrid_validation_names_the_field() {
     assert_eq!(err.field, "scene.hybrid.fe_substeps", "{err:?}");
     let mut h = zone();
     h["fe_substeps"] = serde_json::json!(1000);
+    assert_eq!(build_refusal(h), "scene.hybrid.fe_substeps");
+}
+
+/// The field named by the build's refusal of the tiny hybrid pick with zone `h`.
+fn build_refusal(h: serde_json::Value) -> String {
     match rockcut_engine::build(&tiny_pick("hybrid", Some(h))) {
-        Err(rockcut_engine::EngineError::Invalid { field, .. }) => {
-            assert_eq!(field, "scene.hybrid.fe_substeps")
-        }
+        Err(rockcut_engine::EngineError::Invalid { field, .. }) => field,
         Err(e) => panic!("{e}"),
-        Ok(_) => panic!("an FE step of 1000 particle steps was accepted"),
+        Ok(_) => panic!("the build accepted it"),
     }
 }
 

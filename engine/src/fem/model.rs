@@ -391,7 +391,7 @@ impl FemModel {
         for a in 0..self.nodes() {
             let v0 = self.v[a];
             let v1 = match kick_s {
-                Some(big) => self.kicked_velocity(a, dt, big, &mut s),
+                Some(kick_dt) => self.kicked_velocity(a, dt, kick_dt, &mut s),
                 None => self.coupled_velocity(a, dt),
             };
             if measure {
@@ -409,9 +409,9 @@ impl FemModel {
         s
     }
 
-    /// Node `a`'s velocity after a kick of the model's forces over `big` and
+    /// Node `a`'s velocity after a kick of the model's forces over `kick_dt` and
     /// `ext` over `dt`, booking the flows of the kick into `s`.
-    fn kicked_velocity(&self, a: usize, dt: f64, big: f64, s: &mut FemSums) -> Vec3 {
+    fn kicked_velocity(&self, a: usize, dt: f64, kick_dt: f64, s: &mut FemSums) -> Vec3 {
         let (f, e, v0, m) = (self.force[a], self.ext[a], self.v[a], self.mass[a]);
         let fd = if self.damp.is_empty() {
             Vec3::zeros()
@@ -424,12 +424,12 @@ impl FemModel {
                 // The support takes every load on this component; the elements
                 // receive the work −f_int,k v_k Δt from it.
                 let f_int = f[k] - self.loads[a][k] - fd[k];
-                s.boundary_work_j -= f_int * v0[k] * big;
+                s.boundary_work_j -= f_int * v0[k] * kick_dt;
             } else {
-                v1[k] = v0[k] + (big * f[k] + dt * e[k]) / m;
+                v1[k] = v0[k] + (kick_dt * f[k] + dt * e[k]) / m;
                 let vm = 0.5 * (v0[k] + v1[k]);
-                s.damping_j -= fd[k] * vm * big;
-                s.boundary_work_j += self.loads[a][k] * vm * big;
+                s.damping_j -= fd[k] * vm * kick_dt;
+                s.boundary_work_j += self.loads[a][k] * vm * kick_dt;
             }
         }
         v1

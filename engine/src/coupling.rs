@@ -110,7 +110,8 @@ pub struct Hybrid {
     pub last: HybridSums,
     /// FE node velocities before the trial step (Lagrange, check steps), m/s.
     v_before: Vec<Vec3>,
-    /// Particle velocities before the DEM step, per link (Lagrange), m/s.
+    /// Particle velocities before the DEM step, per link (Lagrange, measured
+    /// steps), m/s.
     vp_before: Vec<Vec3>,
     /// The FE nodes of the links, for the Lagrange solve.
     tie: TieNodes,
@@ -152,7 +153,12 @@ impl FeTrial<'_> {
             Some(_) => self.fem.compute_forces(measure),
             None => 0.0,
         };
-        let mut s = self.fem.advance(dt, self.kick_s, measure);
+        let mut s = match self.kick_s {
+            // The Lagrange tie puts nothing in `ext`: between kicks the nodes
+            // only move.
+            None if self.lagrange => self.fem.drift(dt, measure),
+            _ => self.fem.advance(dt, self.kick_s, measure),
+        };
         s.strain_j = strain;
         s
     }
@@ -167,7 +173,10 @@ impl FeTrial<'_> {
 /// linked particles' masses it was built with.
 #[derive(Clone, Debug)]
 struct MultiplierFactor {
+    /// 1/m_p per link, 1/kg: what the factor was built with.
     inv_mp: Vec<f64>,
+    /// m_p = 1/(1/m_p) per link, kg (D's diagonal, as S was built with it).
+    mp: Vec<f64>,
     factors: Vec<SparseCholesky>,
     /// Which factor serves each Cartesian component.
     of_component: [usize; 3],
@@ -193,18 +202,22 @@ impl MultiplierFactor {
             .collect::<Result<_, _>>()?;
         Ok(MultiplierFactor {
             inv_mp: inv_mp.to_vec(),
+            mp: inv_mp.iter().map(|im| 1.0 / im).collect(),
             factors,
             of_component,
         })
     }
 
-    /// λ = D (b − G S⁻¹ Gᵀ D b) per component, from `s.b` into `s.lam`.
-    fn solve(&self, links: &[Link], tie: &TieNodes, s: &mut SolveBuffers) {
-        let b = &s.b;
-        s.db.clear();
-        s.db.extend(b.iter().zip(&self.inv_mp).map(|(b, &im)| b / im));
-        s.t.resize(tie.nodes.len(), Vec3::zeros());
-        tie.scatter(links, &s.db, &mut s.t);
+    /// Whether the linked particles' masses are still those it was built with.
+    fn fits(&self, links: &[Link], p: &Particles) -> bool {
+        links
+            .iter()
+            .zip(&self.inv_mp)
+            .all(|(l, &im)| p.inv_mass[l.particle as usize] == im)
+    }
+
+    /// y = S⁻¹ t per component, from `s.t` (= Gᵀ D b) into `s.y`.
+    fn solve(&self, tie: &TieNodes, s: &mut SolveBuffers) {
         // A prescribed component's node is not in S: it takes no share.
         for (t, w) in s.t.iter_mut().zip(&tie.inv_mf) {
             for k in 0..3 {
@@ -224,45 +237,29 @@ impl MultiplierFactor {
                 }
             }
         }
-        let (b, y) = (&s.b, &s.y);
-        s.lam.clear();
-        s.lam.extend(links.iter().enumerate().map(|(i, l)| {
-            let mut gy = Vec3::zeros();
-            for a in 0..4 {
-                gy += y[tie.corner[i][a] as usize] * l.n[a];
-            }
-            (b[i] - gy) / self.inv_mp[i]
-        }));
     }
 }
 
 /// Scratch of the multiplier solve, kept so the step loop does not allocate.
 #[derive(Clone, Debug, Default)]
 struct SolveBuffers {
-    inv_mp: Vec<f64>,
     /// The right-hand side per link, m/s².
     b: Vec<Vec3>,
-    /// D b per link, N.
-    db: Vec<Vec3>,
-    /// t = Gᵀ D b and y = S⁻¹ t per tie node (N; m/s²).
+    /// t = Gᵀ D b (N) and y = S⁻¹ t (m/s²) per tie node.
     t: Vec<Vec3>,
     y: Vec<Vec3>,
     part: Vec<Vec3>,
-    lam: Vec<Vec3>,
     work: SolveScratch,
 }
 
-/// The FE nodes the links name, in the order they first name them, with each
-/// node's (link, corner) slots in link order: Nᵀx is then one pass over the
-/// slots and N y one pass over the links, with no full-mesh scratch to clear.
+/// The FE nodes the links name, in the order they first name them, and each
+/// link's corners as tie-node indices: Nᵀx and N y are then one pass over the
+/// links each, with no full-mesh scratch to clear.
 #[derive(Clone, Debug, Default)]
 struct TieNodes {
     nodes: Vec<u32>,
     /// 1/m per tie node and component (0 where prescribed), 1/kg.
     inv_mf: Vec<Vec3>,
-    slot_start: Vec<u32>,
-    /// 4 · link + corner.
-    slots: Vec<u32>,
     /// Tie-node index of each link's corners.
     corner: Vec<[u32; 4]>,
 }
@@ -271,39 +268,18 @@ impl TieNodes {
     fn new(links: &[Link], inv_mf_of: impl Fn(usize) -> Vec3) -> TieNodes {
         let mut t = TieNodes::default();
         let mut index = std::collections::HashMap::new();
-        let mut slots_of: Vec<Vec<u32>> = Vec::new();
-        for (k, l) in links.iter().enumerate() {
+        for l in links {
             let mut corner = [0u32; 4];
             for a in 0..4 {
-                let c = *index.entry(l.nodes[a]).or_insert_with(|| {
+                corner[a] = *index.entry(l.nodes[a]).or_insert_with(|| {
                     t.nodes.push(l.nodes[a]);
                     t.inv_mf.push(inv_mf_of(l.nodes[a] as usize));
-                    slots_of.push(Vec::new());
                     t.nodes.len() as u32 - 1
                 });
-                slots_of[c as usize].push((4 * k + a) as u32);
-                corner[a] = c;
             }
             t.corner.push(corner);
         }
-        t.slot_start.push(0);
-        for s in slots_of {
-            t.slots.extend(s);
-            t.slot_start.push(t.slots.len() as u32);
-        }
         t
-    }
-
-    /// nodes = Nᵀ x (each tie node's slots summed in link order).
-    fn scatter(&self, links: &[Link], x: &[Vec3], nodes: &mut [Vec3]) {
-        for (c, out) in nodes.iter_mut().enumerate() {
-            let mut s = Vec3::zeros();
-            for &slot in &self.slots[self.slot_start[c] as usize..self.slot_start[c + 1] as usize] {
-                let (k, a) = ((slot >> 2) as usize, (slot & 3) as usize);
-                s += x[k] * links[k].n[a];
-            }
-            *out = s;
-        }
     }
 
     /// Rows of S = M_F + Gᵀ D G for Cartesian component `k` over the tie
@@ -455,8 +431,9 @@ impl Hybrid {
     /// Stage 1 (before the particles move), the tie's side that reads only the
     /// state at t: penalty forces at x(t), u(t) into the FE nodes' `ext` and
     /// [`Self::link_force`] (the particles get them in [`add_link_forces`]);
-    /// for Lagrange, remember the particle velocities v(t − dt/2). Run before
-    /// the DEM stages, so the FE forces can be computed beside them.
+    /// for Lagrange on measured steps, remember the particle velocities
+    /// v(t − dt/2). Run before the DEM stages, so the FE forces can be
+    /// computed beside them.
     pub fn prepare(&mut self, p: &Particles, measure: bool) {
         self.last = HybridSums::default();
         self.link_force.clear();
@@ -479,11 +456,12 @@ impl Hybrid {
                 self.last.coupling_strain_j = e;
                 self.last.max_gap_m = gmax;
             }
-            Method::Lagrange => {
+            Method::Lagrange if measure => {
                 self.vp_before.clear();
                 self.vp_before
                     .extend(self.links.iter().map(|l| p.vel[l.particle as usize]));
             }
+            Method::Lagrange => {}
         }
     }
 
@@ -529,53 +507,101 @@ impl Hybrid {
     }
 
     /// Solve for the multipliers and apply v += dt λ / m (particle), v −= dt Nᵀλ / m (nodes).
+    ///
+    /// Woodbury (see [`MultiplierFactor`]): with b = −(v*_p − N v*_F)/dt per
+    /// link and y = S⁻¹ Gᵀ D b per tie node, λ/m_p = b − N y and the nodes'
+    /// share M⁻¹ Nᵀλ = y. Two passes over the links around one solve.
     fn lagrange_correct(&mut self, p: &mut Particles, dt: f64, measure: bool) {
-        let nl = self.links.len();
-        if nl == 0 {
+        if self.links.is_empty() {
             return;
         }
-        let mut buffers = std::mem::take(&mut self.buffers);
-        buffers.inv_mp.clear();
-        buffers
-            .inv_mp
-            .extend(self.links.iter().map(|l| p.inv_mass[l.particle as usize]));
         // The matrix depends on the links, the node masses (fixed at build) and
         // the linked particles' masses: factorise again only if those changed.
-        if self
-            .factor
-            .as_ref()
-            .is_none_or(|f| f.inv_mp != buffers.inv_mp)
-        {
-            let f = MultiplierFactor::new(&self.links, &self.tie, &buffers.inv_mp)
+        if !self.factor.as_ref().is_some_and(|f| f.fits(&self.links, p)) {
+            let inv_mp: Vec<f64> = self
+                .links
+                .iter()
+                .map(|l| p.inv_mass[l.particle as usize])
+                .collect();
+            let f = MultiplierFactor::new(&self.links, &self.tie, &inv_mp)
                 .expect("the multiplier matrix is SPD for positive masses");
             self.factor = Some(f);
         }
-        let (links, fem, tie) = (&self.links, &self.fem, &self.tie);
-        // Right-hand side b = −(v*_p − N v*_F) / dt; unknown λ (N), per component.
-        buffers.b.clear();
-        buffers.b.extend(links.iter().map(|l| {
-            let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
-            -(p.vel[l.particle as usize] - vf) / dt
-        }));
+        let mut buffers = std::mem::take(&mut self.buffers);
         let factor = self.factor.as_ref().expect("factorised above");
-        factor.solve(links, tie, &mut buffers);
-        let mut ke = 0.0;
-        let mut max_dv = 0.0f64;
-        for (k, l) in links.iter().enumerate() {
+        self.tie_right_hand_side(p, dt, factor, &mut buffers);
+        factor.solve(&self.tie, &mut buffers);
+        let (ke_p, max_dv) = self.correct_particles(p, dt, &buffers, measure);
+        let ke_f = self.correct_nodes(dt, &buffers.y, measure);
+        self.last.kinetic_correction_j = ke_p + ke_f;
+        self.last.max_dv = max_dv;
+        self.buffers = buffers;
+    }
+
+    /// b per link into `s.b`, and t = Gᵀ D b = Σ over a node's links of
+    /// N_a m_p b (summed in link order) into `s.t`.
+    fn tie_right_hand_side(
+        &self,
+        p: &Particles,
+        dt: f64,
+        factor: &MultiplierFactor,
+        s: &mut SolveBuffers,
+    ) {
+        let (fem, tie, inv_dt) = (&self.fem, &self.tie, 1.0 / dt);
+        s.t.clear();
+        s.t.resize(tie.nodes.len(), Vec3::zeros());
+        s.b.clear();
+        for (k, l) in self.links.iter().enumerate() {
+            let vf: Vec3 = (0..4).map(|a| fem.v[l.nodes[a] as usize] * l.n[a]).sum();
+            let b = (vf - p.vel[l.particle as usize]) * inv_dt;
+            s.b.push(b);
+            let db = b * factor.mp[k];
+            for a in 0..4 {
+                s.t[tie.corner[k][a] as usize] += db * l.n[a];
+            }
+        }
+    }
+
+    /// v_p += dt λ/m_p (and x_p += dt² λ/m_p) per link, the multipliers kept
+    /// in [`Self::lambda`]; the kinetic-energy change (if `measure`) and the
+    /// largest velocity change.
+    fn correct_particles(
+        &mut self,
+        p: &mut Particles,
+        dt: f64,
+        s: &SolveBuffers,
+        measure: bool,
+    ) -> (f64, f64) {
+        let factor = self.factor.as_ref().expect("factorised before the solve");
+        let (tie, y) = (&self.tie, &s.y);
+        self.lambda.resize(self.links.len(), Vec3::zeros());
+        let (mut ke, mut max_dv2) = (0.0, 0.0f64);
+        for (k, l) in self.links.iter().enumerate() {
+            let mut gy = Vec3::zeros();
+            for a in 0..4 {
+                gy += y[tie.corner[k][a] as usize] * l.n[a];
+            }
+            let lam_per_m = s.b[k] - gy;
+            self.lambda[k] = lam_per_m * factor.mp[k];
             let i = l.particle as usize;
-            let dv = buffers.lam[k] * (dt * buffers.inv_mp[k]);
+            let dv = lam_per_m * dt;
             if measure {
                 ke += 0.5 * p.mass[i] * self.vp_before[k].dot(&dv);
             }
-            max_dv = max_dv.max(dv.norm());
+            // One square root for the largest (the same bits: it is monotonic).
+            max_dv2 = max_dv2.max(dv.norm_squared());
             p.vel[i] += dv;
             p.pos[i] += dv * dt;
         }
-        // Each linked node once, in the order the links first name them. Its
-        // share M⁻¹ Nᵀλ is the solve's y: Gᵀλ = Gᵀ D (b − G y) = t − (S − M) y
-        // = M y (0 in prescribed components).
-        for (c, &node) in tie.nodes.iter().enumerate() {
-            let (i, y) = (node as usize, buffers.y[c]);
+        (ke, max_dv2.sqrt())
+    }
+
+    /// Each linked node once, in the order the links first name them: v −= dt y
+    /// (0 in prescribed components); the kinetic-energy change if `measure`.
+    fn correct_nodes(&mut self, dt: f64, y: &[Vec3], measure: bool) -> f64 {
+        let mut ke = 0.0;
+        for (c, &node) in self.tie.nodes.iter().enumerate() {
+            let (i, y) = (node as usize, y[c]);
             if y == Vec3::zeros() {
                 continue;
             }
@@ -586,10 +612,7 @@ impl Hybrid {
             self.fem.v[i] += dv;
             self.fem.u[i] += dv * dt;
         }
-        self.last.kinetic_correction_j = ke;
-        self.last.max_dv = max_dv;
-        self.lambda.clone_from(&buffers.lam);
-        self.buffers = buffers;
+        ke
     }
 
     /// Extra squared frequency the penalty adds (Gershgorin over its rows), 1/s².

@@ -69,6 +69,6 @@ pub use calibration::{Calibration, CalibrationInput, PropertyFit};
 pub use cancel::{never, Cancel};
 pub use error::EngineError;
 pub use observer::{NullObserver, Observer, Progress};
-pub use run::{RunEnd, RunPlan};
+pub use run::{RunEnd, RunPlan, StopClock, STOP_CHECK_WALL_S};
 pub use scene::{BuiltScene, SceneInfo};
 pub use simulation::{Settings, Simulation};

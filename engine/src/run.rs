@@ -88,23 +88,41 @@ impl Simulation {
     /// Step until `plan.total_steps`, or until the observer asks to stop (asked
     /// after every force sample and at least every [`STOP_CHECK_WALL_S`] of wall time).
     pub fn run(&mut self, plan: &RunPlan, obs: &mut dyn Observer) -> Result<RunEnd, EngineError> {
+        let mut clock = StopClock::new(STOP_CHECK_WALL_S);
+        Ok(self
+            .run_for(plan, obs, u64::MAX, &mut clock)?
+            .unwrap_or(RunEnd::Finished))
+    }
+
+    /// [`Self::run`] for at most `max_steps` steps: None if it stopped for the
+    /// count alone (the run goes on with the next call, exactly as if it had
+    /// not paused), else how the run ended. Lets a caller change what the run
+    /// steps on (its thread pool) between stretches. `clock` spans the
+    /// stretches, so short ones still ask the observer on time.
+    pub fn run_for(
+        &mut self,
+        plan: &RunPlan,
+        obs: &mut dyn Observer,
+        max_steps: u64,
+        clock: &mut StopClock,
+    ) -> Result<Option<RunEnd>, EngineError> {
         if self.step == 0 {
             obs.snapshot(self);
         }
-        let mut clock = StopClock::new(STOP_CHECK_WALL_S);
-        while self.step < plan.total_steps {
+        let stop_at = self.step.saturating_add(max_steps).min(plan.total_steps);
+        while self.step < stop_at {
             self.step()?;
             let last = self.step == plan.total_steps;
             let probe_done = self.scheduled_actions(plan, last);
             let sampled = self.report(plan, obs, last || probe_done);
             if probe_done {
-                break;
+                return Ok(Some(RunEnd::Finished));
             }
             if !last && (sampled || clock.due(self.step)) && obs.should_stop(self) {
-                return Ok(RunEnd::Stopped);
+                return Ok(Some(RunEnd::Stopped));
             }
         }
-        Ok(RunEnd::Finished)
+        Ok((self.step >= plan.total_steps).then_some(RunEnd::Finished))
     }
 
     /// The state-changing actions on their own intervals: wear recession and the

@@ -167,8 +167,8 @@ pub struct RunSummary {
     pub scene_outputs: std::collections::BTreeMap<String, f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lab_test: Option<LabTestResult>,
-    /// Threads the run stepped on: the start-up probe's choice between one and
-    /// the requested count (0: not recorded).
+    /// Threads the run stepped most of its steps on: one or the requested
+    /// count, as checks on its own steps chose (0: not recorded).
     #[serde(default)]
     pub stepping_threads: usize,
 }

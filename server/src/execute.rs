@@ -32,7 +32,8 @@ use std::time::Instant;
 #[derive(Clone, Debug)]
 pub struct ExecConfig {
     /// The most threads this run's rayon pool uses while stepping: it steps on
-    /// one instead where a start-up probe finds that faster (`thread_probe`).
+    /// one instead while checks on its own steps find that faster
+    /// (`thread_probe`).
     pub threads: usize,
     /// Checkpoint when this much wall time passed since the last one, s.
     pub checkpoint_every_s: Option<f64>,
@@ -563,19 +564,15 @@ fn run_in_pool(
         stop: None,
         fenced_out: false,
     };
-    let threads = crate::thread_probe::stepping_threads(cfg.threads, &sim);
+    let (end, used) =
+        crate::thread_probe::run_adaptive(cfg.threads, &mut sim, &built.plan, &mut rec);
     tracing::info!(
-        "stepping on {threads} of {} thread(s) (start-up probe)",
-        cfg.threads.max(1)
+        "stepped {} step(s) on 1 thread and {} on {} (checked as it ran)",
+        used.steps_on_one,
+        used.steps_on_requested,
+        used.requested
     );
-    let end = if threads < cfg.threads.max(1) {
-        match rayon::ThreadPoolBuilder::new().num_threads(threads).build() {
-            Ok(pool) => pool.install(|| sim.run(&built.plan, &mut rec)),
-            Err(_) => sim.run(&built.plan, &mut rec),
-        }
-    } else {
-        sim.run(&built.plan, &mut rec)
-    };
+    let threads = used.mostly();
     rec.flush_pending(sim.step);
     finish_run(rec, &sim, (end, threads), scenario, kind)
 }

@@ -1,76 +1,219 @@
-//! How many threads a run steps on, measured at start-up on the built scene.
+//! How many threads a run steps on, measured on the run's own steps as it goes.
 //!
-//! Whether a second thread pays depends on the scene (its size, its stages)
-//! and on how busy the machine is, so a fixed particles-per-thread rule is
-//! wrong somewhere: on a quiet 2-core machine two threads already gain at
-//! 1,713 particles, on a loaded one they lose at 6,875. Before the first step,
-//! a copy of the built simulation steps a few short rounds on one thread and
-//! on the requested count, alternately (so a change of load hits both), and the
-//! run takes the faster. The copy is dropped: the run itself starts from the
-//! untouched state, and its results do not depend on the thread count anyway.
-use rockcut_engine::Simulation;
+//! Whether a second thread pays depends on the scene (its size, its stages),
+//! on what the scene is doing (a cutting tool in the air against one deep in
+//! the rock) and on how busy the machine is, so a fixed particles-per-thread
+//! rule, or one measurement at start-up, is wrong somewhere: a hybrid pick
+//! gains 1.1× from two threads before the cut and 1.7× in it. So the run
+//! steps in stretches: every [`RECHECK_EVERY_S`] of wall time a short stretch
+//! on one thread and one on the requested count (in alternating order, so a
+//! change of load hits both) are timed per step, and until the next check the
+//! run steps on the count whose median over the last [`RATIOS_KEPT`] checks
+//! is faster. The results do not depend on the thread count (bit for bit), so
+//! switching mid-run changes nothing but the wall time.
+use rockcut_engine::{EngineError, Observer, RunEnd, RunPlan, Simulation, StopClock};
+use std::collections::VecDeque;
 use std::time::Instant;
 
-/// Steps per round and rounds per candidate: about 4 ms of work for a
-/// 2,000-sphere scene, a fraction of a second for the largest.
-const PROBE_STEPS: u32 = 20;
-const PROBE_ROUNDS: usize = 3;
+/// Wall time between two checks, s: a check's slower stretch costs about
+/// [`PROBE_STRETCH_S`] × (its slowdown − 1), so about 1 % of the run.
+const RECHECK_EVERY_S: f64 = 1.0;
+/// Wall time of each of a check's two stretches, s.
+const PROBE_STRETCH_S: f64 = 0.03;
+/// Steps of a probe stretch before a step time is known.
+const FIRST_PROBE_STEPS: u64 = 20;
+/// Checks at the start (the run has no history yet) and checks whose ratios
+/// decide (the median of the last three: one outlier does not).
+const FIRST_CHECKS: usize = 3;
+const RATIOS_KEPT: usize = 3;
 
-/// More threads are taken only if their median round is this much faster:
-/// a tie costs the machine a core for nothing.
+/// More threads are taken only if their median is this much faster: a tie
+/// costs the machine a core for nothing.
 const MIN_GAIN: f64 = 1.05;
 
-/// Above this many particles the requested count is taken without a probe:
+/// Above this many particles the requested count is taken without checks:
 /// such scenes gain from threads (1.9–2.0× at 40,000 on two cores, README
-/// "Speed"), and the probe's copy would double a large scene's memory.
+/// "Speed").
 const PROBE_MAX_PARTICLES: usize = 100_000;
 
-/// The threads the run steps on, at most `requested`: 1 or `requested`,
-/// whichever steps `sim` faster now. A probe step that fails (the scene is
-/// unstable) leaves the decision to the run: it gets `requested`.
-pub fn stepping_threads(requested: usize, sim: &Simulation) -> usize {
-    let requested = requested.max(1);
-    if requested == 1 || sim.particles.is_empty() {
-        return 1;
-    }
-    if sim.particles.len() > PROBE_MAX_PARTICLES {
-        return requested;
-    }
-    let pools = [1, requested].map(|n| rayon::ThreadPoolBuilder::new().num_threads(n).build());
-    let [Ok(one), Ok(many)] = pools else {
-        return requested;
-    };
-    let mut probe = sim.clone();
-    let mut rounds = [Vec::new(), Vec::new()];
-    for _ in 0..PROBE_ROUNDS {
-        for (k, pool) in [&one, &many].into_iter().enumerate() {
-            match pool.install(|| time_round(&mut probe)) {
-                Some(s) => rounds[k].push(s),
-                None => return requested,
-            }
+/// How a run went on its thread counts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ThreadUse {
+    /// Steps on one thread and on the requested count.
+    pub steps_on_one: u64,
+    pub steps_on_requested: u64,
+    pub requested: usize,
+}
+
+impl ThreadUse {
+    /// The count that stepped the most steps (the result's `stepping_threads`).
+    pub fn mostly(&self) -> usize {
+        if self.steps_on_requested > self.steps_on_one {
+            self.requested
+        } else {
+            1
         }
     }
-    choose(requested, &rounds[0], &rounds[1])
 }
 
-/// Wall time of `PROBE_STEPS` steps, s; None if a step fails.
-fn time_round(sim: &mut Simulation) -> Option<f64> {
-    let t = Instant::now();
-    for _ in 0..PROBE_STEPS {
-        sim.step().ok()?;
+/// [`Simulation::run`] on the current rayon pool (`requested` threads) or on
+/// one thread, whichever steps `sim` faster now, checked as the run goes.
+pub fn run_adaptive(
+    requested: usize,
+    sim: &mut Simulation,
+    plan: &RunPlan,
+    obs: &mut (dyn Observer + Send),
+) -> (Result<RunEnd, EngineError>, ThreadUse) {
+    let requested = requested.max(1);
+    let mut used = ThreadUse {
+        requested,
+        ..Default::default()
+    };
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build();
+    let (true, false, Ok(one)) = (
+        requested > 1,
+        sim.particles.len() > PROBE_MAX_PARTICLES,
+        one,
+    ) else {
+        let start = sim.step;
+        let end = sim.run(plan, obs);
+        *used.steps_mut(requested) += sim.step - start;
+        return (end, used);
+    };
+    let mut pace = Pace::new(requested);
+    let mut clock = StopClock::new(rockcut_engine::STOP_CHECK_WALL_S);
+    let mut stretch = |threads: usize, steps: u64, sim: &mut Simulation, used: &mut ThreadUse| {
+        let (start, t) = (sim.step, Instant::now());
+        let end = if threads == 1 {
+            one.install(|| sim.run_for(plan, obs, steps, &mut clock))
+        } else {
+            sim.run_for(plan, obs, steps, &mut clock)
+        };
+        let stepped = sim.step - start;
+        *used.steps_mut(threads) += stepped;
+        (end, t.elapsed().as_secs_f64(), stepped)
+    };
+    loop {
+        for threads in pace.check_order() {
+            let (end, wall_s, stepped) = stretch(threads, pace.probe_steps(), sim, &mut used);
+            match end {
+                Ok(None) => pace.timed(threads, wall_s, stepped),
+                Ok(Some(end)) => return (Ok(end), used),
+                Err(e) => return (Err(e), used),
+            }
+        }
+        let Some(threads) = pace.decide() else {
+            continue;
+        };
+        match stretch(threads, pace.stretch_steps(), sim, &mut used).0 {
+            Ok(None) => {}
+            Ok(Some(end)) => return (Ok(end), used),
+            Err(e) => return (Err(e), used),
+        }
     }
-    Some(t.elapsed().as_secs_f64())
 }
 
-/// `requested` if its median round beats one thread's by [`MIN_GAIN`], else 1.
-fn choose(requested: usize, one_s: &[f64], many_s: &[f64]) -> usize {
-    if median(many_s) * MIN_GAIN < median(one_s) {
+impl ThreadUse {
+    fn steps_mut(&mut self, threads: usize) -> &mut u64 {
+        if threads == 1 {
+            &mut self.steps_on_one
+        } else {
+            &mut self.steps_on_requested
+        }
+    }
+}
+
+/// The checks' measurements and the choice they make.
+struct Pace {
+    requested: usize,
+    /// Wall time per step on the requested count over one thread's, per check.
+    ratios: VecDeque<f64>,
+    /// This check's seconds per step on one thread and on the requested count.
+    step_s: [Option<f64>; 2],
+    checks: usize,
+    chosen: usize,
+}
+
+impl Pace {
+    fn new(requested: usize) -> Pace {
+        Pace {
+            requested,
+            ratios: VecDeque::new(),
+            step_s: [None, None],
+            checks: 0,
+            chosen: requested,
+        }
+    }
+
+    /// The two counts of the next check, which one first alternating.
+    fn check_order(&self) -> [usize; 2] {
+        if self.checks.is_multiple_of(2) {
+            [1, self.requested]
+        } else {
+            [self.requested, 1]
+        }
+    }
+
+    /// Seconds per step of the step time known best (the chosen count's).
+    fn known_step_s(&self) -> Option<f64> {
+        let [one, many] = self.step_s;
+        if self.chosen == 1 {
+            one.or(many)
+        } else {
+            many.or(one)
+        }
+    }
+
+    fn probe_steps(&self) -> u64 {
+        self.known_step_s()
+            .map_or(FIRST_PROBE_STEPS, |s| steps_for(PROBE_STRETCH_S, s))
+    }
+
+    fn stretch_steps(&self) -> u64 {
+        self.known_step_s()
+            .map_or(FIRST_PROBE_STEPS, |s| steps_for(RECHECK_EVERY_S, s))
+    }
+
+    fn timed(&mut self, threads: usize, wall_s: f64, steps: u64) {
+        if steps > 0 {
+            self.step_s[usize::from(threads != 1)] = Some(wall_s / steps as f64);
+        }
+    }
+
+    /// Close a check: its ratio joins the last ones, and the count for the
+    /// stretch until the next check is chosen (None: take another check first,
+    /// as the run's first ones do).
+    fn decide(&mut self) -> Option<usize> {
+        if let [Some(one), Some(many)] = self.step_s {
+            self.ratios.push_back(many / one);
+            if self.ratios.len() > RATIOS_KEPT {
+                self.ratios.pop_front();
+            }
+        }
+        self.checks += 1;
+        let ratios: Vec<f64> = self.ratios.iter().copied().collect();
+        self.chosen = choose(self.requested, &ratios);
+        (self.checks >= FIRST_CHECKS).then_some(self.chosen)
+    }
+}
+
+/// Steps that take about `wall_s` at `step_s` a step (at least 1).
+fn steps_for(wall_s: f64, step_s: f64) -> u64 {
+    let n = (wall_s / step_s.max(1e-9)).round();
+    (n.min(1e9) as u64).max(1)
+}
+
+/// `requested` if the median ratio (its wall per step over one thread's)
+/// shows it [`MIN_GAIN`] faster, else 1 (also with no ratio yet).
+fn choose(requested: usize, ratios: &[f64]) -> usize {
+    if median(ratios) * MIN_GAIN < 1.0 {
         requested
     } else {
         1
     }
 }
 
+/// The median (the upper one of an even count: the cautious side here).
 fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
@@ -83,25 +226,74 @@ mod tests {
 
     #[test]
     fn more_threads_only_when_their_median_is_clearly_faster() {
-        // Median 1.0 s on one thread; 0.9 s on two is > 5 % faster.
-        assert_eq!(choose(2, &[1.0, 1.2, 0.8], &[0.9, 0.5, 2.0]), 2);
-        // 0.97 s is within the 5 % margin: one thread.
-        assert_eq!(choose(2, &[1.0, 1.0, 1.0], &[0.97, 0.97, 0.97]), 1);
+        // Ratios (many / one) with median 0.9: > 5 % faster.
+        assert_eq!(choose(2, &[0.9, 0.5, 2.0]), 2);
+        // 0.97 is within the 5 % margin: one thread.
+        assert_eq!(choose(2, &[0.97, 0.97, 0.97]), 1);
         // Slower on more threads (a loaded machine): one thread.
-        assert_eq!(choose(8, &[1.0, 1.0, 1.0], &[1.4, 0.6, 1.3]), 1);
-        // One outlier round does not decide: the median does.
-        assert_eq!(choose(2, &[1.0, 9.0, 1.0], &[0.5, 0.5, 0.5]), 2);
+        assert_eq!(choose(8, &[1.4, 0.6, 1.3]), 1);
+        // One outlier check does not decide: the median does.
+        assert_eq!(choose(2, &[0.5, 9.0, 0.5]), 2);
+        // No check yet, or two that disagree: the cautious one thread.
+        assert_eq!(choose(2, &[]), 1);
+        assert_eq!(choose(2, &[0.5, 1.2]), 1);
     }
 
     #[test]
-    fn a_built_scene_is_probed_on_both_counts_and_gets_one_of_them() {
+    fn a_check_switches_the_run_when_the_other_count_becomes_faster() {
+        let mut pace = Pace::new(2);
+        // Before the cut: two threads no faster (three checks, then a choice).
+        for _ in 0..FIRST_CHECKS - 1 {
+            pace.timed(1, 1.0, 100);
+            pace.timed(2, 1.0, 100);
+            assert_eq!(pace.decide(), None);
+        }
+        pace.timed(1, 1.0, 100);
+        pace.timed(2, 1.0, 100);
+        assert_eq!(pace.decide(), Some(1));
+        // Stretches are sized from the chosen count's step time.
+        assert_eq!(pace.stretch_steps(), 100);
+        assert_eq!(pace.probe_steps(), 3);
+        // In the cut two threads gain 1.7×: one check is not enough to move
+        // the median, two are.
+        pace.timed(1, 1.7, 100);
+        pace.timed(2, 1.0, 100);
+        assert_eq!(pace.decide(), Some(1));
+        pace.timed(2, 1.0, 100);
+        pace.timed(1, 1.7, 100);
+        assert_eq!(pace.decide(), Some(2));
+        assert_eq!(pace.stretch_steps(), 100);
+        // The order of a check's two stretches alternates.
+        assert_ne!(pace.check_order(), Pace::new(2).check_order());
+    }
+
+    #[test]
+    fn the_run_ends_as_a_plain_run_does_and_counts_its_steps() {
         let s: rockcut_proto::Scenario =
             serde_json::from_str(include_str!("../../scenarios/tiny-cut.json")).unwrap();
-        let sim = rockcut_engine::build(&s).unwrap().sim;
-        let threads = stepping_threads(2, &sim);
-        assert!(threads == 1 || threads == 2, "{threads} threads");
-        // One thread asked for (or none): no probe, one thread.
-        assert_eq!(stepping_threads(1, &sim), 1);
-        assert_eq!(stepping_threads(0, &sim), 1);
+        let built = rockcut_engine::build(&s).unwrap();
+        let plan = built.plan.clone();
+        let mut plain = built.sim.clone();
+        let mut adaptive = built.sim;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let end_plain = plain.run(&plan, &mut rockcut_engine::NullObserver);
+        let (end, used) = pool
+            .install(|| run_adaptive(2, &mut adaptive, &plan, &mut rockcut_engine::NullObserver));
+        assert_eq!(end.unwrap(), end_plain.unwrap());
+        assert_eq!(adaptive.step, plain.step);
+        assert_eq!(used.steps_on_one + used.steps_on_requested, plain.step);
+        assert_eq!(
+            crate::bench::state_checksum(&adaptive.particles),
+            crate::bench::state_checksum(&plain.particles)
+        );
+        assert!(used.mostly() == 1 || used.mostly() == 2);
+        // One thread asked for: no checks, every step on it.
+        let mut fresh = rockcut_engine::build(&s).unwrap().sim;
+        let (_, used) = run_adaptive(1, &mut fresh, &plan, &mut rockcut_engine::NullObserver);
+        assert_eq!(used.steps_on_one, plain.step);
+        assert_eq!(used.mostly(), 1);
     }
 }

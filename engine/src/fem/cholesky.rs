@@ -185,27 +185,39 @@ impl SparseCholesky {
         work.extend(self.order.iter().map(|&p| comps.map(|c| b[p as usize][c])));
         for k in 0..self.len() {
             let (s, e) = (self.row_start[k] as usize, self.row_start[k + 1] as usize);
-            let mut y = work[k];
-            for (&c, &l) in self.cols[s..e].iter().zip(&self.row_vals[s..e]) {
-                let w = work[c as usize];
-                for i in 0..K {
-                    y[i] -= w[i] * l;
-                }
-            }
-            work[k] = y.map(|v| v * self.inv_diag[k]);
+            let known = gathered(&self.cols[s..e], &self.row_vals[s..e], work);
+            work[k] = std::array::from_fn(|i| (work[k][i] - known[i]) * self.inv_diag[k]);
         }
         for k in (0..self.len()).rev() {
             let (s, e) = self.col(k);
-            let mut y = work[k];
-            for (&r, &l) in self.rows[s..e].iter().zip(&self.vals[s..e]) {
-                let w = work[r as usize];
-                for i in 0..K {
-                    y[i] -= w[i] * l;
-                }
-            }
-            work[k] = y.map(|v| v * self.inv_diag[k]);
+            let known = gathered(&self.rows[s..e], &self.vals[s..e], work);
+            work[k] = std::array::from_fn(|i| (work[k][i] - known[i]) * self.inv_diag[k]);
         }
     }
+}
+
+/// Σ l · work[c] over one row (or column) of the factor, in two interleaved
+/// partial sums: a sweep is a chain of dependent additions otherwise, bound
+/// by their latency, not by the arithmetic.
+#[inline(always)]
+fn gathered<const K: usize>(at: &[u32], vals: &[f64], work: &[[f64; K]]) -> [f64; K] {
+    let (mut even, mut odd) = ([0.0; K], [0.0; K]);
+    let (pairs, vals2) = (at.chunks_exact(2), vals.chunks_exact(2));
+    let rest = pairs.remainder().iter().zip(vals2.remainder());
+    for (c, l) in pairs.zip(vals2) {
+        let (w0, w1) = (work[c[0] as usize], work[c[1] as usize]);
+        for i in 0..K {
+            even[i] += w0[i] * l[0];
+            odd[i] += w1[i] * l[1];
+        }
+    }
+    for (&c, &l) in rest {
+        let w = work[c as usize];
+        for i in 0..K {
+            even[i] += w[i] * l;
+        }
+    }
+    std::array::from_fn(|i| even[i] + odd[i])
 }
 
 /// Minimum-degree order of the graph `adj` (sorted neighbour lists, no self

@@ -16,8 +16,9 @@ use std::collections::VecDeque;
 use std::time::Instant;
 
 /// Wall time between two checks, s: a check's slower stretch costs about
-/// [`PROBE_STRETCH_S`] × (its slowdown − 1), so about 1 % of the run.
-const RECHECK_EVERY_S: f64 = 1.0;
+/// [`PROBE_STRETCH_S`] × (its slowdown − 1), so about 1 % of the run for a
+/// slowdown of 1.7×.
+const RECHECK_EVERY_S: f64 = 2.0;
 /// Wall time of each of a check's two stretches, s.
 const PROBE_STRETCH_S: f64 = 0.03;
 /// Steps of a probe stretch before a step time is known.

@@ -252,9 +252,10 @@ mod tests {
         pace.timed(1, 1.0, 100);
         pace.timed(2, 1.0, 100);
         assert_eq!(pace.decide(), Some(1));
-        // Stretches are sized from the chosen count's step time.
-        assert_eq!(pace.stretch_steps(), 100);
-        assert_eq!(pace.probe_steps(), 3);
+        // Stretches are sized from the chosen count's step time (0.01 s).
+        let steps_at = |step_s: f64, wall_s: f64| (wall_s / step_s).round() as u64;
+        assert_eq!(pace.stretch_steps(), steps_at(0.01, RECHECK_EVERY_S));
+        assert_eq!(pace.probe_steps(), steps_at(0.01, PROBE_STRETCH_S));
         // In the cut two threads gain 1.7×: one check is not enough to move
         // the median, two are.
         pace.timed(1, 1.7, 100);
@@ -263,7 +264,8 @@ mod tests {
         pace.timed(2, 1.0, 100);
         pace.timed(1, 1.7, 100);
         assert_eq!(pace.decide(), Some(2));
-        assert_eq!(pace.stretch_steps(), 100);
+        // Now two threads' 0.01 s a step sizes them, not one thread's 0.017 s.
+        assert_eq!(pace.stretch_steps(), steps_at(0.01, RECHECK_EVERY_S));
         // The order of a check's two stretches alternates.
         assert_ne!(pace.check_order(), Pace::new(2).check_order());
     }
@@ -290,6 +292,10 @@ mod tests {
             crate::bench::state_checksum(&adaptive.particles),
             crate::bench::state_checksum(&plain.particles)
         );
+        // The run's first check stepped on both counts, so the bits above
+        // held across a switch of thread pool mid-run.
+        assert!(used.steps_on_one >= FIRST_PROBE_STEPS, "{used:?}");
+        assert!(used.steps_on_requested >= FIRST_PROBE_STEPS, "{used:?}");
         assert!(used.mostly() == 1 || used.mostly() == 2);
         // One thread asked for: no checks, every step on it.
         let mut fresh = rockcut_engine::build(&s).unwrap().sim;

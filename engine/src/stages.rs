@@ -179,7 +179,7 @@ pub struct TieForces<'a> {
 }
 
 /// Stage 1b (hybrid), before the DEM stages: the tie reads the state at t
-/// (penalty: forces at x(t), u(t); Lagrange: v(t − dt/2)). Returns the
+/// (penalty: forces at x(t), u(t); Lagrange on measured steps: v(t − dt/2)). Returns the
 /// particles' share for [`coupling_forces`] and the FE trial step for
 /// [`fe_trial`], borrowed apart so the two can run side by side; `kick_s`:
 /// the FE step if this step starts one ([`Hybrid::fe_kick`]).

@@ -168,7 +168,8 @@ pub struct RunSummary {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lab_test: Option<LabTestResult>,
     /// Threads the run stepped most of its steps on: one or the requested
-    /// count, as checks on its own steps chose (0: not recorded).
+    /// count, as checks on its own steps chose (scenes above 100,000
+    /// particles: the requested count, unchecked; 0: not recorded).
     #[serde(default)]
     pub stepping_threads: usize,
 }

@@ -149,9 +149,9 @@ pub(crate) fn report(
     Ok(md)
 }
 
-/// Each variant's wall time per seed, with the threads each run stepped on
-/// (the start-up probe may take one of those asked): speed comparisons are
-/// per seed pair, on the threads actually used.
+/// Each variant's wall time per seed, with the threads each run stepped most
+/// of its steps on (the run's thread checks may take one instead of those
+/// asked): speed comparisons are per seed pair, on the threads actually used.
 fn write_walls(md: &mut String, groups: &[Group]) {
     let _ = writeln!(
         md,

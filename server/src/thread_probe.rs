@@ -21,7 +21,7 @@ use std::time::Instant;
 const RECHECK_EVERY_S: f64 = 2.0;
 /// Wall time of each of a check's two stretches, s.
 const PROBE_STRETCH_S: f64 = 0.03;
-/// Steps of a probe stretch before a step time is known.
+/// Steps of a probe stretch (or a stretch) before a step time is known.
 const FIRST_PROBE_STEPS: u64 = 20;
 /// Checks at the start (the run has no history yet) and checks whose ratios
 /// decide (the median of the last three: one outlier does not).
@@ -70,12 +70,12 @@ pub fn run_adaptive(
         requested,
         ..Default::default()
     };
-    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build();
-    let (true, false, Ok(one)) = (
-        requested > 1,
-        sim.particles.len() > PROBE_MAX_PARTICLES,
-        one,
-    ) else {
+    let checked =
+        requested > 1 && !sim.particles.is_empty() && sim.particles.len() <= PROBE_MAX_PARTICLES;
+    let one = checked
+        .then(|| rayon::ThreadPoolBuilder::new().num_threads(1).build().ok())
+        .flatten();
+    let Some(one) = one else {
         let start = sim.step;
         let end = sim.run(plan, obs);
         *used.steps_mut(requested) += sim.step - start;

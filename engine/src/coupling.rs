@@ -153,12 +153,7 @@ impl FeTrial<'_> {
             Some(_) => self.fem.compute_forces(measure),
             None => 0.0,
         };
-        let mut s = match self.kick_s {
-            // The Lagrange tie puts nothing in `ext`: between kicks the nodes
-            // only move.
-            None if self.lagrange => self.fem.drift(dt, measure),
-            _ => self.fem.advance(dt, self.kick_s, measure),
-        };
+        let mut s = self.fem.advance(dt, self.kick_s, measure);
         s.strain_j = strain;
         s
     }

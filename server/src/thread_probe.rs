@@ -55,6 +55,14 @@ impl ThreadUse {
             1
         }
     }
+
+    fn steps_mut(&mut self, threads: usize) -> &mut u64 {
+        if threads == 1 {
+            &mut self.steps_on_one
+        } else {
+            &mut self.steps_on_requested
+        }
+    }
 }
 
 /// [`Simulation::run`] on the current rayon pool (`requested` threads) or on
@@ -81,9 +89,24 @@ pub fn run_adaptive(
         *used.steps_mut(requested) += sim.step - start;
         return (end, used);
     };
-    let mut pace = Pace::new(requested);
+    let end = run_checked(&one, sim, plan, obs, &mut used);
+    (end, used)
+}
+
+/// The run in stretches, on one thread (`one`) or the current pool, as the
+/// checks choose; `used` counts the steps on each.
+fn run_checked(
+    one: &rayon::ThreadPool,
+    sim: &mut Simulation,
+    plan: &RunPlan,
+    obs: &mut (dyn Observer + Send),
+    used: &mut ThreadUse,
+) -> Result<RunEnd, EngineError> {
+    let mut pace = Pace::new(used.requested);
     let mut clock = StopClock::new(rockcut_engine::STOP_CHECK_WALL_S);
-    let mut stretch = |threads: usize, steps: u64, sim: &mut Simulation, used: &mut ThreadUse| {
+    // Steps at most `steps` on `threads`: how the run ended (None: it goes
+    // on) and the wall time and steps of the stretch.
+    let mut stretch = |threads: usize, steps: u64, sim: &mut Simulation| {
         let (start, t) = (sim.step, Instant::now());
         let end = if threads == 1 {
             one.install(|| sim.run_for(plan, obs, steps, &mut clock))
@@ -92,34 +115,20 @@ pub fn run_adaptive(
         };
         let stepped = sim.step - start;
         *used.steps_mut(threads) += stepped;
-        (end, t.elapsed().as_secs_f64(), stepped)
+        end.map(|end| (end, t.elapsed().as_secs_f64(), stepped))
     };
     loop {
         for threads in pace.check_order() {
-            let (end, wall_s, stepped) = stretch(threads, pace.probe_steps(), sim, &mut used);
-            match end {
-                Ok(None) => pace.timed(threads, wall_s, stepped),
-                Ok(Some(end)) => return (Ok(end), used),
-                Err(e) => return (Err(e), used),
+            let (end, wall_s, stepped) = stretch(threads, pace.probe_steps(), sim)?;
+            if let Some(end) = end {
+                return Ok(end);
             }
+            pace.timed(threads, wall_s, stepped);
         }
-        let Some(threads) = pace.decide() else {
-            continue;
-        };
-        match stretch(threads, pace.stretch_steps(), sim, &mut used).0 {
-            Ok(None) => {}
-            Ok(Some(end)) => return (Ok(end), used),
-            Err(e) => return (Err(e), used),
-        }
-    }
-}
-
-impl ThreadUse {
-    fn steps_mut(&mut self, threads: usize) -> &mut u64 {
-        if threads == 1 {
-            &mut self.steps_on_one
-        } else {
-            &mut self.steps_on_requested
+        if let Some(threads) = pace.decide() {
+            if let (Some(end), ..) = stretch(threads, pace.stretch_steps(), sim)? {
+                return Ok(end);
+            }
         }
     }
 }

@@ -409,25 +409,6 @@ impl FemModel {
         s
     }
 
-    /// A step between kicks with no `ext` (the Lagrange tie): u += dt v, the
-    /// velocities unchanged (the same as [`Self::advance`] with `ext` = 0).
-    pub fn drift(&mut self, dt: f64, measure: bool) -> FemSums {
-        debug_assert!(self.ext.iter().all(|e| *e == Vec3::zeros()));
-        let mut s = FemSums::default();
-        for (a, (u, v)) in self.u.iter_mut().zip(&self.v).enumerate() {
-            let v2 = v.norm_squared();
-            if measure {
-                s.kinetic_j += 0.5 * self.mass[a] * v2;
-            }
-            *u += v * dt;
-            if !v2.is_finite() {
-                s.first_bad.get_or_insert(a);
-            }
-            s.max_v2 = s.max_v2.max(v2);
-        }
-        s
-    }
-
     /// Node `a`'s velocity after a kick of the model's forces over `kick_dt` and
     /// `ext` over `dt`, booking the flows of the kick into `s`.
     fn kicked_velocity(&self, a: usize, dt: f64, kick_dt: f64, s: &mut FemSums) -> Vec3 {
@@ -457,6 +438,10 @@ impl FemModel {
     /// Node `a`'s velocity after `ext` over `dt` alone (a step between kicks).
     fn coupled_velocity(&self, a: usize, dt: f64) -> Vec3 {
         let (e, mut v) = (self.ext[a], self.v[a]);
+        if e == Vec3::zeros() {
+            // Nothing to add (every node under the Lagrange tie): skip the divisions.
+            return v;
+        }
         for k in 0..3 {
             if !self.prescribed[a][k] {
                 v[k] += dt * e[k] / self.mass[a];
